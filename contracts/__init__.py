@@ -1,0 +1,14 @@
+"""Message contracts of the SPLC bus: immutable, versioned, msgpack on the wire.
+
+Importing this package must stay cheap (no torch, no zenoh).
+"""
+from contracts._base import REGISTRY, Contract, ContractError, contract, peek_header
+from contracts._fields import Arr, F, Qos
+from contracts._jsonschema import json_schema
+from contracts import keys
+from contracts.system import ArtifactAnnounced, ArtifactChunk, Blob, ServiceStatus
+
+__all__ = [
+    "REGISTRY", "Contract", "ContractError", "contract", "peek_header", "Arr", "F", "Qos",
+    "json_schema", "keys", "ArtifactAnnounced", "ArtifactChunk", "Blob", "ServiceStatus",
+]

@@ -1,0 +1,76 @@
+"""Reading recordings: raw records or decoded contracts, from one or many files, in time order."""
+from __future__ import annotations
+
+import heapq
+from collections.abc import Iterable, Iterator
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TypeVar
+
+from mcap.reader import make_reader
+
+from contracts import REGISTRY, Contract, ContractError
+
+C = TypeVar("C", bound=Contract)
+
+
+@dataclass(frozen=True)
+class Record:
+    key: str
+    log_time_ns: int
+    publish_time_ns: int
+    sequence: int
+    publisher: str
+    data: bytes
+
+
+def expand(paths: Iterable[str | Path]) -> list[Path]:
+    """Files, or directories holding ``*.mcap`` files, in name order."""
+    out: list[Path] = []
+    for p in map(Path, paths):
+        out.extend(sorted(p.glob("*.mcap")) if p.is_dir() else [p])
+    return out
+
+
+def _iter_file(path: Path, keys: set[str] | None) -> Iterator[tuple[int, int, Record]]:
+    with open(path, "rb") as f:
+        reader = make_reader(f)
+        for n, (_schema, channel, message) in enumerate(reader.iter_messages(log_time_order=True)):
+            if keys is not None and channel.topic not in keys:
+                continue
+            rec = Record(channel.topic, message.log_time, message.publish_time, message.sequence,
+                         channel.metadata.get("publisher", ""), bytes(message.data))
+            yield message.log_time, n, rec
+
+
+def iter_records(paths: Iterable[str | Path], keys: Iterable[str] | None = None) -> Iterator[Record]:
+    """Every message of every file, merged by log time (ties keep file order)."""
+    wanted = set(keys) if keys is not None else None
+    streams = [
+        ((t, i, n, r) for t, n, r in _iter_file(p, wanted)) for i, p in enumerate(expand(paths))
+    ]
+    for _t, _i, _n, rec in heapq.merge(*streams):
+        yield rec
+
+
+def iter_contracts(paths: Iterable[str | Path], contract: type[C] | None = None,
+                   keys: Iterable[str] | None = None, errors: list[ContractError] | None = None) -> Iterator[tuple[Record, Contract]]:
+    """Decoded messages; undecodable ones are skipped and appended to ``errors`` if given."""
+    import msgpack
+
+    for rec in iter_records(paths, keys):
+        try:
+            if contract is not None:
+                yield rec, contract.decode(rec.data)
+                continue
+            raw = msgpack.unpackb(rec.data, raw=False)
+            cls = REGISTRY.get(raw.get("_c")) if isinstance(raw, dict) else None
+            if cls is None:
+                raise ContractError("?", "_c", f"unknown contract on {rec.key}")
+            yield rec, cls.from_wire(raw)
+        except ContractError as exc:
+            if errors is not None:
+                errors.append(exc)
+        except Exception as exc:  # malformed msgpack in a foreign file
+            if errors is not None:
+                errors.append(ContractError("?", "<payload>", str(exc)))

@@ -1,0 +1,28 @@
+"""``splc up PROFILE``."""
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from services.cli.common import default_run_dir, parse_sets
+
+
+def add_up_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("profile", help="profile name in deploy/profiles (or a .toml path)")
+    p.add_argument("--set", action="append", metavar="SERVICE.KEY=VALUE", help="override one service setting")
+    p.add_argument("--run-dir", type=Path, help="where configs and logs go (default runs/up/<profile>__<time>)")
+
+
+def run_up(args: argparse.Namespace) -> int:
+    from services.launcher.launcher import Launcher
+    from services.launcher.profile import ProfileError, load_profile
+
+    try:
+        profile = load_profile(args.profile)
+    except ProfileError as exc:
+        print(f"splc up: {exc}")
+        return 2
+    run_dir = args.run_dir or default_run_dir("up", profile.name)
+    launcher = Launcher(profile, run_dir, parse_sets(args.set))
+    launcher.say(f"profile {profile.name}: {profile.description or profile.path}; run dir {run_dir}")
+    return launcher.run()

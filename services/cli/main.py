@@ -1,0 +1,43 @@
+"""``splc``: launch services and pipelines, inspect the bus, manage recordings.
+
+Subcommands import their modules lazily so ``splc --help`` stays fast and never
+imports torch.
+"""
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+from typing import Sequence
+
+# subcommand -> (module with add_arguments(parser) and run(args) -> int, one-line help)
+COMMANDS: dict[str, tuple[str, str]] = {
+    "up": ("services.cli.cmd_up", "start a deploy profile's services and supervise them"),
+    "status": ("services.cli.cmd_status", "list running services and their health"),
+    "recover": ("services.cli.cmd_recordings", "salvage an MCAP file left by a killed recorder"),
+    "replay": ("services.cli.cmd_replay", "republish a recording onto the bus"),
+    "bench": ("services.cli.cmd_bench", "benchmarks that print figures (bus, ...)"),
+}
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="splc", description="SPLC: social preference learning for crowd robot navigation")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    sub.required = True
+    for name, (module, help_text) in COMMANDS.items():
+        p = sub.add_parser(name, help=help_text, description=help_text)
+        p.set_defaults(_module=module, _name=name)
+        mod = importlib.import_module(module)
+        getattr(mod, f"add_{name}_arguments", getattr(mod, "add_arguments", lambda _p: None))(p)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    mod = importlib.import_module(args._module)
+    runner = getattr(mod, f"run_{args._name}", None) or getattr(mod, "run")
+    return int(runner(args) or 0)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

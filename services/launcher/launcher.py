@@ -1,0 +1,201 @@
+"""``splc up``: start each service of a profile as its own process and supervise them.
+
+The launcher opens its own bus session first (so in the embedded default it is
+the loopback hub), starts the services, waits until each declares its health
+token, streams their logs with a name prefix, applies the restart policy when
+one dies, and stops everything cleanly on Ctrl-C or SIGTERM.
+"""
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+from typing import Any, TextIO
+
+from adapters.bus import Bus, BusError
+from adapters.bus.config import bus_config_to_env
+from contracts import keys
+from services.launcher.profile import Profile, ServiceSpec
+
+EXIT_MEANING = {2: "invalid configuration", 3: "could not join the bus (endpoint or credentials)"}
+
+
+@dataclasses.dataclass
+class Child:
+    spec: ServiceSpec
+    proc: subprocess.Popen[bytes]
+    started: float
+    restarts: int = 0
+    healthy: bool = False
+    done: bool = False
+    exit_code: int | None = None
+
+
+class Launcher:
+    def __init__(self, profile: Profile, run_dir: Path, overrides: dict[str, dict[str, Any]] | None = None,
+                 out: TextIO = sys.stdout, extra_env: dict[str, str] | None = None) -> None:
+        self.profile, self.run_dir, self.out = profile, run_dir, out
+        self.overrides = overrides or {}
+        self.extra_env = extra_env or {}
+        self.children: dict[str, Child] = {}
+        self.stop_requested = threading.Event()
+        self._print_lock = threading.Lock()
+        self._health: dict[str, bool] = {}
+        self.bus: Bus | None = None
+        self.failure: str = ""
+
+    # -- output ---------------------------------------------------------------------
+    def say(self, text: str) -> None:
+        with self._print_lock:
+            print(f"{'launcher':>12} | {text}", file=self.out, flush=True)
+
+    def _pump(self, name: str, stream: Any, logfile: Path) -> None:
+        with open(logfile, "ab") as log:
+            for line in iter(stream.readline, b""):
+                log.write(line)
+                log.flush()
+                with self._print_lock:
+                    print(f"{name:>12} | {line.decode(errors='replace').rstrip()}", file=self.out, flush=True)
+
+    # -- lifecycle ------------------------------------------------------------------
+    def _on_token(self, key: str, alive: bool) -> None:
+        try:
+            name = keys.service_of_health_key(key)
+        except ValueError:
+            return
+        was = self._health.get(name)
+        self._health[name] = alive
+        child = self.children.get(name)
+        if child is not None:
+            child.healthy = alive
+            if was and not alive and child.proc.poll() is None and not self.stop_requested.is_set():
+                self.say(f"{name}: health token lost while its process is running")
+
+    def _config_file(self, spec: ServiceSpec) -> Path:
+        cfg = {**spec.config, **self.overrides.get(spec.name, {}), "name": spec.name}
+        bus = dataclasses.asdict(self.profile.bus_for(spec))
+        path = self.run_dir / "config" / f"{spec.name}.json"
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(json.dumps({**cfg, "bus": {k: list(v) if isinstance(v, tuple) else v for k, v in bus.items()}}, indent=2))
+        return path
+
+    def _spawn(self, spec: ServiceSpec) -> subprocess.Popen[bytes]:
+        cfg = self._config_file(spec)
+        env = {**os.environ, **self.extra_env, "SPLC_BUS": bus_config_to_env(self.profile.bus_for(spec)), "PYTHONUNBUFFERED": "1"}
+        cmd = [sys.executable, "-m", f"services.{spec.module}", "--config", str(cfg), *spec.args]
+        proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, env=env,
+                                start_new_session=True)  # our own signals only; Ctrl-C reaches us
+        logdir = self.run_dir / "logs"
+        logdir.mkdir(parents=True, exist_ok=True)
+        threading.Thread(target=self._pump, args=(spec.name, proc.stdout, logdir / f"{spec.name}.log"), daemon=True).start()
+        return proc
+
+    def start(self) -> None:
+        self.run_dir.mkdir(parents=True, exist_ok=True)
+        try:
+            self.bus = Bus.open(self.profile.bus_with(self.profile.launcher_bus))
+        except BusError as exc:
+            raise BusError(f"launcher cannot join the bus: {exc}") from None
+        self.bus.watch_tokens(keys.HEALTH_ALL, self._on_token)
+        for spec in self.profile.services:
+            self.children[spec.name] = Child(spec, self._spawn(spec), time.monotonic())
+            self.say(f"started {spec.name} (python -m services.{spec.module}, pid {self.children[spec.name].proc.pid})")
+
+    def wait_ready(self) -> bool:
+        deadline = time.monotonic() + self.profile.policy.ready_timeout_s
+        while time.monotonic() < deadline and not self.stop_requested.is_set():
+            for name, child in self.children.items():
+                if not child.healthy and self._health.get(name):
+                    child.healthy = True
+                if child.proc.poll() is not None and not child.healthy:
+                    code = child.proc.returncode
+                    self.failure = f"{name} exited with {code} before it was ready" + (f" ({EXIT_MEANING[code]})" if code in EXIT_MEANING else "")
+                    self.say(self.failure)
+                    return False
+            if all(c.healthy for c in self.children.values()):
+                self.say(f"all {len(self.children)} services healthy: {', '.join(self.children)}")
+                return True
+            time.sleep(0.05)
+        missing = [n for n, c in self.children.items() if not c.healthy]
+        if missing:
+            self.failure = f"not healthy after {self.profile.policy.ready_timeout_s:.0f} s: {', '.join(missing)}"
+            self.say(self.failure)
+            return False
+        return True
+
+    def supervise(self) -> int:
+        """Run until stopped, a stop-all exit, or a failure the policy does not absorb."""
+        policy = self.profile.policy
+        while not self.stop_requested.is_set():
+            active = 0
+            for name, child in self.children.items():
+                if child.done:
+                    continue
+                code = child.proc.poll()
+                if code is None:
+                    active += 1
+                    continue
+                child.exit_code = code
+                wants_restart = child.spec.restart == "always" or (child.spec.restart == "on-failure" and code != 0)
+                if wants_restart and child.restarts < policy.max_restarts:
+                    delay = policy.restart_backoff_s * 2 ** child.restarts
+                    self.say(f"{name} exited with {code}; restart {child.restarts + 1}/{policy.max_restarts} in {delay:.1f} s")
+                    time.sleep(delay)
+                    child.restarts += 1
+                    child.proc, child.started, child.healthy = self._spawn(child.spec), time.monotonic(), False
+                    active += 1
+                    continue
+                child.done = True
+                if code != 0:
+                    self.failure = f"{name} failed with exit code {code}" + (f" ({EXIT_MEANING[code]})" if code in EXIT_MEANING else "")
+                    self.say(self.failure + "; stopping all")
+                    return 1
+                self.say(f"{name} finished")
+                if child.spec.exit == "stop-all":
+                    self.say(f"{name} is the profile's job: stopping the others")
+                    return 0
+            if active == 0:
+                return 0
+            time.sleep(0.1)
+        return 0
+
+    def stop_all(self) -> None:
+        running = [c for c in self.children.values() if c.proc.poll() is None]
+        for child in reversed(running):
+            child.proc.send_signal(signal.SIGTERM)
+        deadline = time.monotonic() + self.profile.policy.stop_timeout_s
+        for child in reversed(running):
+            try:
+                child.proc.wait(timeout=max(0.1, deadline - time.monotonic()))
+            except subprocess.TimeoutExpired:
+                self.say(f"{child.spec.name} ignored SIGTERM for {self.profile.policy.stop_timeout_s:.0f} s: killing it")
+                child.proc.kill()
+                child.proc.wait()
+        for child in running:
+            self.say(f"{child.spec.name} stopped (exit {child.proc.returncode})")
+        if self.bus is not None:
+            self.bus.close()
+            self.bus = None
+
+    def run(self) -> int:
+        """Start, wait until healthy, supervise, and always stop everything."""
+        def on_signal(signum: int, _frame: object) -> None:
+            self.say(f"received {signal.Signals(signum).name}: stopping all services")
+            self.stop_requested.set()
+
+        previous = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+        try:
+            self.start()
+            if not self.wait_ready():
+                return 1
+            return self.supervise()
+        finally:
+            self.stop_all()
+            for s, h in previous.items():
+                signal.signal(s, h)

@@ -1,0 +1,1 @@
+"""Recorder service: bus traffic into MCAP."""

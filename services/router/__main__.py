@@ -1,0 +1,6 @@
+import sys
+
+from services.router.service import RouterService
+from services.runtime import service_main
+
+sys.exit(service_main(RouterService))

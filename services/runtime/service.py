@@ -1,0 +1,151 @@
+"""The small framework every service uses: config, bus, health, counters, shutdown.
+
+A service subclasses :class:`Service`, declares its ``Config`` dataclass and
+implements ``setup`` (declare publishers and subscribers) and optionally ``run``
+(a loop that checks ``self.stopping``). ``service_main`` is the entry point of
+``python -m services.<name>``.
+"""
+from __future__ import annotations
+
+import argparse
+import logging
+import os
+import signal
+import sys
+import threading
+import time
+from typing import ClassVar, Generic, Sequence, TypeVar
+
+import zenoh
+
+from adapters.bus import Bus, BusConfig, BusConfigError, BusError, add_bus_arguments, bus_config_from_args
+from contracts import ServiceStatus, keys
+from services.runtime.config import ConfigError, ServiceConfig, add_config_arguments, config_from_args, load_file
+from adapters.bus.config import bus_config_from_mapping, bus_config_from_env
+
+Cfg = TypeVar("Cfg", bound=ServiceConfig)
+EXIT_CONFIG = 2
+EXIT_BUS = 3
+
+
+class Service(Generic[Cfg]):
+    kind: ClassVar[str] = "service"
+    Config: ClassVar[type[ServiceConfig]] = ServiceConfig
+    description: ClassVar[str] = ""
+
+    def __init__(self, config: Cfg, bus: Bus) -> None:
+        self.config = config
+        self.bus = bus
+        self.name = config.name or self.kind
+        self.log = logging.getLogger(f"splc.{self.name}")
+        self.stopping = threading.Event()
+        self.state = "starting"
+        self.message = ""
+        self.started = time.monotonic()
+
+    # -- hooks ------------------------------------------------------------------------
+    def setup(self) -> None:
+        """Declare publishers, subscribers and queryables."""
+
+    def run(self) -> None:
+        """The service's main loop; the default waits for a stop request."""
+        self.stopping.wait()
+
+    def teardown(self) -> None:
+        """Flush and release resources (called once, also after errors)."""
+
+    def detail(self) -> dict[str, float]:
+        """Service-specific figures for the status reply."""
+        return {}
+
+    # -- runtime ----------------------------------------------------------------------
+    def stop(self) -> None:
+        self.stopping.set()
+
+    def status(self) -> ServiceStatus:
+        c = self.bus.counters
+        return ServiceStatus(
+            service=self.name, kind=self.kind, state=self.state, pid=os.getpid(),
+            uptime_s=time.monotonic() - self.started, received=c.received, published=c.published,
+            dropped=c.dropped, lost=c.lost,
+            detail={"skipped": float(c.skipped), "handler_errors": float(c.handler_errors), **self.detail()},
+            message=self.message,
+        )
+
+    def _serve_status(self, query: zenoh.Query) -> None:
+        query.reply(query.key_expr, self.status().encode())
+
+    def start(self) -> None:
+        """Set up, then announce health (the launcher waits for this token)."""
+        self.bus.serve(keys.service_query(self.name, "status"), self._serve_status)
+        self.setup()
+        self.state = "ready"
+        self.bus.declare_token(keys.health(self.name))
+        self.log.info("ready (pid %d)", os.getpid())
+
+    def execute(self) -> int:
+        try:
+            self.start()
+            self.run()
+            return 0
+        finally:
+            self.state = "stopping"
+            try:
+                self.teardown()
+            finally:
+                self.bus.close()
+
+
+S = TypeVar("S", bound=Service)  # type: ignore[type-arg]
+
+
+def build_parser(service_cls: type[Service]) -> argparse.ArgumentParser:  # type: ignore[type-arg]
+    parser = argparse.ArgumentParser(
+        prog=f"python -m services.{service_cls.kind}",
+        description=service_cls.description or (service_cls.__doc__ or "").strip().splitlines()[0],
+    )
+    add_config_arguments(parser, service_cls.Config)
+    add_bus_arguments(parser)
+    return parser
+
+
+def install_signal_handlers(stop: threading.Event) -> None:
+    """SIGINT and SIGTERM request a clean stop (background shells ignore SIGINT: reset it)."""
+
+    def handler(signum: int, _frame: object) -> None:
+        stop.set()
+
+    signal.signal(signal.SIGINT, handler)
+    signal.signal(signal.SIGTERM, handler)
+
+
+def setup_logging(level: str, name: str) -> None:
+    logging.basicConfig(
+        level=getattr(logging, level.upper()), stream=sys.stderr,
+        format=f"%(asctime)s %(levelname)s [{name}] %(message)s", datefmt="%H:%M:%S",
+    )
+
+
+def service_main(service_cls: type[Service], argv: Sequence[str] | None = None) -> int:  # type: ignore[type-arg]
+    """Entry point of ``python -m services.<name>``: parse, validate, run, exit code."""
+    args = build_parser(service_cls).parse_args(argv)
+    try:
+        config = config_from_args(service_cls.Config, args)
+        file_bus = load_file(args.config).get("bus", {}) if args.config else {}
+        base = bus_config_from_mapping(file_bus) if file_bus else bus_config_from_env()
+        bus_config: BusConfig = bus_config_from_args(args, base)
+    except (ConfigError, BusConfigError) as exc:
+        print(f"{service_cls.kind}: invalid configuration: {exc}", file=sys.stderr)
+        return EXIT_CONFIG
+    setup_logging(config.log_level, config.name or service_cls.kind)
+    try:
+        bus = Bus.open(bus_config)
+    except BusError as exc:
+        logging.getLogger("splc").error("%s", exc)
+        return EXIT_BUS
+    service = service_cls(config, bus)
+    install_signal_handlers(service.stopping)
+    try:
+        return service.execute()
+    except KeyboardInterrupt:
+        return 0
