@@ -208,10 +208,7 @@ class Bus:
                     raise BusError(f"cannot open Zenoh session: {exc}") from None
                 session = zenoh.open(_zenoh_config(config, claim_hub=False))
         else:
-            try:
-                session = zenoh.open(_zenoh_config(config, claim_hub=False))
-            except zenoh.ZError as exc:
-                raise BusError(f"cannot open Zenoh session: {exc}") from None
+            session = _open_with_retry(config)
         bus = cls(session, config)
         if config.require_peers_s > 0:
             bus.wait_for_peers(config.require_peers_s)
@@ -359,6 +356,18 @@ class _Undeclarer:
                 self.entity.undeclare()  # type: ignore[attr-defined]
             except Exception:
                 pass
+
+
+def _open_with_retry(config: BusConfig) -> zenoh.Session:
+    """A client cannot open before its router listens: retry for ``require_peers_s``."""
+    deadline = time.monotonic() + max(config.require_peers_s, 0.0)
+    while True:
+        try:
+            return zenoh.open(_zenoh_config(config, claim_hub=False))
+        except zenoh.ZError as exc:
+            if time.monotonic() >= deadline:
+                raise BusConnectError(f"cannot open Zenoh session ({config.mode}): {exc}") from None
+            time.sleep(0.2)
 
 
 def _zenoh_config(config: BusConfig, claim_hub: bool) -> zenoh.Config:

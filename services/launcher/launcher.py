@@ -97,15 +97,26 @@ class Launcher:
         return proc
 
     def start(self) -> None:
+        """Routers first (others connect through them), then the launcher's session, then the rest."""
         self.run_dir.mkdir(parents=True, exist_ok=True)
+        routers = [s for s in self.profile.services if self.profile.bus_for(s).mode == "router"]
+        for spec in routers:
+            self._start_child(spec)
+        bus_cfg = self.profile.bus_with(self.profile.launcher_bus)
+        if routers and bus_cfg.mode != "router":
+            bus_cfg = dataclasses.replace(bus_cfg, require_peers_s=max(bus_cfg.require_peers_s, 10.0))
         try:
-            self.bus = Bus.open(self.profile.bus_with(self.profile.launcher_bus))
+            self.bus = Bus.open(bus_cfg)
         except BusError as exc:
             raise BusError(f"launcher cannot join the bus: {exc}") from None
         self.bus.watch_tokens(keys.HEALTH_ALL, self._on_token)
         for spec in self.profile.services:
-            self.children[spec.name] = Child(spec, self._spawn(spec), time.monotonic())
-            self.say(f"started {spec.name} (python -m services.{spec.module}, pid {self.children[spec.name].proc.pid})")
+            if spec not in routers:
+                self._start_child(spec)
+
+    def _start_child(self, spec: ServiceSpec) -> None:
+        self.children[spec.name] = Child(spec, self._spawn(spec), time.monotonic())
+        self.say(f"started {spec.name} (python -m services.{spec.module}, pid {self.children[spec.name].proc.pid})")
 
     def wait_ready(self) -> bool:
         deadline = time.monotonic() + self.profile.policy.ready_timeout_s
@@ -191,7 +202,12 @@ class Launcher:
 
         previous = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
         try:
-            self.start()
+            try:
+                self.start()
+            except BusError as exc:
+                self.failure = str(exc)
+                self.say(self.failure)
+                return 1
             if not self.wait_ready():
                 return 1
             return self.supervise()

@@ -157,6 +157,9 @@ class RecorderService(Service[RecorderConfig]):
         if self._file is not None:
             self._file.close()
         report = self.report()
+        if not self.files:
+            self.log.info("stopped: nothing recorded")
+            return
         first = Path(self.files[0]) if self.files else Path(self.config.out_dir) / f"{self.config.prefix}_empty.mcap"
         out = first.with_suffix(".report.json")
         out.parent.mkdir(parents=True, exist_ok=True)

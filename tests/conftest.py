@@ -1,0 +1,67 @@
+"""Shared fixtures. Every bus in the tests is on loopback: explicit tcp/127.0.0.1
+endpoints on free ports, multicast scouting off (the BusConfig default)."""
+from __future__ import annotations
+
+import os
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+from typing import Callable, Iterator
+
+import pytest
+
+from adapters.bus import Bus, BusConfig
+from adapters.bus.config import bus_config_to_env
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+@pytest.fixture
+def bus_config() -> BusConfig:
+    """An embedded-mesh config with its own hub port, so tests never meet each other."""
+    return BusConfig(hub=f"tcp/127.0.0.1:{free_port()}")
+
+
+@pytest.fixture
+def open_bus(bus_config: BusConfig) -> Iterator[Callable[[], Bus]]:
+    opened: list[Bus] = []
+
+    def make() -> Bus:
+        bus = Bus.open(bus_config)
+        opened.append(bus)
+        return bus
+
+    yield make
+    for b in opened:
+        b.close()
+
+
+def service_env(cfg: BusConfig) -> dict[str, str]:
+    return {**os.environ, "SPLC_BUS": bus_config_to_env(cfg), "PYTHONUNBUFFERED": "1", "PYTHONPATH": str(REPO)}
+
+
+def start_service(module: str, cfg: BusConfig, *args: str, **kw: object) -> subprocess.Popen[bytes]:
+    return subprocess.Popen([sys.executable, "-m", f"services.{module}", *args], env=service_env(cfg),
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, cwd=kw.get("cwd", REPO))  # type: ignore[arg-type]
+
+
+def wait_for(predicate: Callable[[], bool], timeout_s: float, what: str) -> None:
+    deadline = time.monotonic() + timeout_s
+    while not predicate():
+        if time.monotonic() > deadline:
+            raise AssertionError(f"timed out after {timeout_s} s waiting for {what}")
+        time.sleep(0.02)
+
+
+def wait_healthy(bus: Bus, name: str, timeout_s: float = 30.0) -> None:
+    from contracts import keys
+
+    wait_for(lambda: keys.health(name) in bus.tokens(keys.HEALTH_ALL, 0.5), timeout_s, f"{name} health token")

@@ -1,0 +1,50 @@
+"""Every service answers ``--help``; a bad value fails at start naming the field."""
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from tests.conftest import REPO
+
+pytestmark = pytest.mark.e2e
+SERVICES = sorted(p.parent.name for p in (REPO / "services").glob("*/__main__.py") if p.parent.name != "cli")
+
+
+def test_services_are_found() -> None:
+    assert {"recorder", "router"} <= set(SERVICES)
+
+
+@pytest.mark.parametrize("service", SERVICES)
+def test_help(service: str) -> None:
+    out = subprocess.run([sys.executable, "-m", f"services.{service}", "--help"], capture_output=True, text=True, cwd=REPO, timeout=120)
+    assert out.returncode == 0, out.stderr
+    assert "--config" in out.stdout and "--connect" in out.stdout
+
+
+@pytest.mark.parametrize("service", SERVICES)
+def test_bad_value_fails_fast_naming_the_field(service: str) -> None:
+    out = subprocess.run([sys.executable, "-m", f"services.{service}", "--log-level", "shouty"], capture_output=True, text=True,
+                         cwd=REPO, timeout=120)
+    assert out.returncode == 2 and "log_level:" in out.stderr
+
+
+def test_splc_help_lists_the_commands() -> None:
+    out = subprocess.run([sys.executable, "-m", "services.cli.main", "--help"], capture_output=True, text=True, cwd=REPO, timeout=60)
+    assert out.returncode == 0
+    for cmd in ("up", "status", "recover", "replay", "bench"):
+        assert cmd in out.stdout
+
+
+def test_bench_bus_quick_prints_the_figures(tmp_path: Path) -> None:
+    import json
+
+    out = subprocess.run([sys.executable, "-m", "services.cli.main", "bench", "bus", "--json", "--quick"],
+                         capture_output=True, text=True, cwd=REPO, timeout=300)
+    assert out.returncode == 0, out.stderr
+    figures = json.loads(out.stdout.strip().splitlines()[-1])
+    for key in ("rtt_p50_us", "rtt_p99_us", "small_msgs_per_s", "large_msgs_per_s", "recorder_msgs_per_s", "recorder_lost"):
+        assert key in figures
+    assert figures["recorder_lost"] == 0 and figures["small_received"] == 20_000

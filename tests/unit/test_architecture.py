@@ -1,0 +1,49 @@
+"""Layering rules, checked on the source: the domain is pure, contracts stand alone,
+and importing the crowd world or a contract never imports torch."""
+from __future__ import annotations
+
+import ast
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+pytestmark = pytest.mark.unit
+REPO = Path(__file__).resolve().parents[2]
+FORBIDDEN_IN_DOMAIN = {"zenoh", "msgpack", "mcap", "torch", "pymunk", "rosbags", "adapters", "services", "contracts", "tqdm"}
+
+
+def imported_roots(path: Path) -> set[str]:
+    tree = ast.parse(path.read_text(), filename=str(path))
+    roots: set[str] = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            roots.update(a.name.split(".")[0] for a in node.names)
+        elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
+            roots.add(node.module.split(".")[0])
+    return roots
+
+
+def test_domain_imports_nothing_from_outer_layers_or_io() -> None:
+    offenders = {str(p.relative_to(REPO)): sorted(imported_roots(p) & FORBIDDEN_IN_DOMAIN)
+                 for p in (REPO / "splc_domain").rglob("*.py")}
+    assert not {k: v for k, v in offenders.items() if v}
+
+
+def test_contracts_import_nothing_of_ours() -> None:
+    ours = {"adapters", "services", "splc_domain"}
+    offenders = {str(p.relative_to(REPO)): sorted(imported_roots(p) & ours) for p in (REPO / "contracts").rglob("*.py")}
+    assert not {k: v for k, v in offenders.items() if v}
+
+
+def test_adapters_do_not_import_services() -> None:
+    offenders = {str(p.relative_to(REPO)) for p in (REPO / "adapters").rglob("*.py") if "services" in imported_roots(p)}
+    assert not offenders
+
+
+@pytest.mark.parametrize("module", ["contracts", "splc_domain", "splc_domain.crowd", "adapters.bus", "adapters.recording"])
+def test_light_imports_do_not_pull_torch(module: str) -> None:
+    code = f"import sys, {module}; print('torch' in sys.modules)"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=REPO, check=True)
+    assert out.stdout.strip() == "False"

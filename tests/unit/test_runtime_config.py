@@ -1,0 +1,71 @@
+"""Service configs: docstrings per field, coercion, fail-fast validation naming the field."""
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+from pathlib import Path
+
+import pytest
+
+from services.runtime.config import (ConfigError, ServiceConfig, add_config_arguments, build_config,
+                                     config_from_args, field_docs, opt)
+
+pytestmark = pytest.mark.unit
+
+
+@dataclasses.dataclass(frozen=True)
+class DemoConfig(ServiceConfig):
+    rate_hz: float = opt(10.0, gt=0, le=100)
+    """Publishing rate."""
+    worlds: int = opt(4, ge=1)
+    """How many worlds."""
+    keys: tuple[str, ...] = ("a", "b")
+    """Keys to use."""
+    verbose: bool = False
+    """Say more."""
+
+    def validate(self) -> None:
+        if self.worlds > 2 and not self.keys:
+            raise ConfigError("keys: needed when worlds > 2")
+
+
+def test_field_docs_come_from_the_source() -> None:
+    docs = field_docs(DemoConfig)
+    assert docs["rate_hz"] == "Publishing rate."
+    assert docs["robot"].startswith("Robot or world group")
+
+
+def test_coercion_from_strings() -> None:
+    cfg = build_config(DemoConfig, {"rate_hz": "20", "worlds": "3", "keys": "x,y", "verbose": "true"})
+    assert (cfg.rate_hz, cfg.worlds, cfg.keys, cfg.verbose) == (20.0, 3, ("x", "y"), True)
+
+
+@pytest.mark.parametrize("values, field", [
+    ({"rate_hz": 0}, "rate_hz"), ({"rate_hz": "fast"}, "rate_hz"), ({"worlds": 0}, "worlds"),
+    ({"worlds": 2.5}, "worlds"), ({"verbose": "maybe"}, "verbose"), ({"log_level": "loud"}, "log_level"),
+    ({"rate_hzz": 1}, "rate_hzz"), ({"keys": []}, "keys"),
+])
+def test_bad_values_fail_naming_the_field(values: dict[str, object], field: str) -> None:
+    with pytest.raises(ConfigError) as info:
+        build_config(DemoConfig, values)
+    assert str(info.value).startswith(f"{field}:")
+
+
+def test_file_then_cli_precedence(tmp_path: Path) -> None:
+    f = tmp_path / "p.json"
+    f.write_text(json.dumps({"rate_hz": 5, "worlds": 7, "bus": {"mode": "peer"}}))
+    parser = argparse.ArgumentParser()
+    add_config_arguments(parser, DemoConfig)
+    cfg = config_from_args(DemoConfig, parser.parse_args(["--config", str(f), "--worlds", "9"]))
+    assert cfg.rate_hz == 5 and cfg.worlds == 9
+
+
+def test_toml_profile_and_missing_file(tmp_path: Path) -> None:
+    f = tmp_path / "p.toml"
+    f.write_text('rate_hz = 2.5\nkeys = ["k"]\n')
+    parser = argparse.ArgumentParser()
+    add_config_arguments(parser, DemoConfig)
+    assert config_from_args(DemoConfig, parser.parse_args(["--config", str(f)])).keys == ("k",)
+    with pytest.raises(ConfigError, match="does not exist"):
+        config_from_args(DemoConfig, parser.parse_args(["--config", str(tmp_path / "nope.toml")]))
