@@ -290,8 +290,11 @@ def _check_array(contract: str, name: str, spec: Arr, value: Any) -> np.ndarray:
         arr = arr.astype(dtype)
     if arr.ndim != len(spec.shape) or any(s is not None and s != n for s, n in zip(spec.shape, arr.shape)):
         raise ContractError(contract, name, f"shape {arr.shape}, expected {_shape_text(spec.shape)}")
-    if spec.finite and dtype.kind == "f" and arr.size and not np.isfinite(arr).all():
-        raise ContractError(contract, name, "contains NaN or Inf")
+    if dtype.kind == "f" and arr.size:
+        if spec.finite and not np.isfinite(arr).all():
+            raise ContractError(contract, name, "contains NaN or Inf")
+        if not spec.finite and np.isnan(arr).any():
+            raise ContractError(contract, name, "contains NaN")
     if arr.size and spec.ge is not None and arr.min() < spec.ge:
         raise ContractError(contract, name, f"value {arr.min()} < minimum {spec.ge}")
     if arr.size and spec.le is not None and arr.max() > spec.le:

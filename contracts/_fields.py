@@ -34,7 +34,8 @@ class Arr:
     """A numeric array field, sent as packed little-endian bytes with dtype and shape.
 
     ``shape`` entries of ``None`` accept any length on that axis. ``finite``
-    rejects NaN and Inf for float dtypes.
+    rejects NaN and Inf for float dtypes; with ``finite=False`` Inf is allowed
+    (a LiDAR beam with no return) but NaN is still rejected.
     """
 
     dtype: str
