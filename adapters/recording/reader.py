@@ -32,22 +32,34 @@ def expand(paths: Iterable[str | Path]) -> list[Path]:
     return out
 
 
-def _iter_file(path: Path, keys: set[str] | None) -> Iterator[tuple[int, int, Record]]:
+def _iter_file(path: Path, keys: set[str] | None, contract: str | None = None) -> Iterator[tuple[int, int, Record]]:
     with open(path, "rb") as f:
         reader = make_reader(f)
-        for n, (_schema, channel, message) in enumerate(reader.iter_messages(log_time_order=True)):
+        topics = None
+        if contract is not None:  # read only the chunks of channels that carry this contract
+            summary = reader.get_summary()
+            if summary is not None:
+                topics = sorted({c.topic for c in summary.channels.values() if c.metadata.get("contract") == contract})
+                if not topics:
+                    return
+        for n, (_schema, channel, message) in enumerate(reader.iter_messages(topics=topics, log_time_order=True)):
             if keys is not None and channel.topic not in keys:
+                continue
+            if contract is not None and channel.metadata.get("contract") != contract:
                 continue
             rec = Record(channel.topic, message.log_time, message.publish_time, message.sequence,
                          channel.metadata.get("publisher", ""), bytes(message.data))
             yield message.log_time, n, rec
 
 
-def iter_records(paths: Iterable[str | Path], keys: Iterable[str] | None = None) -> Iterator[Record]:
-    """Every message of every file, merged by log time (ties keep file order)."""
+def iter_records(paths: Iterable[str | Path], keys: Iterable[str] | None = None, contract: str | None = None) -> Iterator[Record]:
+    """Every message of every file, merged by log time (ties keep file order).
+
+    ``contract`` keeps only channels recorded with that contract name.
+    """
     wanted = set(keys) if keys is not None else None
     streams = [
-        ((t, i, n, r) for t, n, r in _iter_file(p, wanted)) for i, p in enumerate(expand(paths))
+        ((t, i, n, r) for t, n, r in _iter_file(p, wanted, contract)) for i, p in enumerate(expand(paths))
     ]
     for _t, _i, _n, rec in heapq.merge(*streams):
         yield rec
@@ -58,7 +70,7 @@ def iter_contracts(paths: Iterable[str | Path], contract: type[C] | None = None,
     """Decoded messages; undecodable ones are skipped and appended to ``errors`` if given."""
     import msgpack
 
-    for rec in iter_records(paths, keys):
+    for rec in iter_records(paths, keys, contract.NAME if contract is not None else None):
         try:
             if contract is not None:
                 yield rec, contract.decode(rec.data)

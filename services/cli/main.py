@@ -16,7 +16,9 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "status": ("services.cli.cmd_status", "list running services and their health"),
     "recover": ("services.cli.cmd_recordings", "salvage an MCAP file left by a killed recorder"),
     "replay": ("services.cli.cmd_replay", "republish a recording onto the bus"),
-    "bench": ("services.cli.cmd_bench", "benchmarks that print figures (bus, ...)"),
+    "collect": ("services.cli.cmd_collect", "collect an offline dataset: simulator, behaviour policy and recorder over the bus"),
+    "dataset": ("services.cli.cmd_dataset", "build an offline dataset from recordings, or print its statistics"),
+    "bench": ("services.cli.cmd_bench", "benchmarks that print figures (bus, sim, ...)"),
 }
 
 

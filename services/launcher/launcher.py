@@ -142,39 +142,44 @@ class Launcher:
 
     def supervise(self) -> int:
         """Run until stopped, a stop-all exit, or a failure the policy does not absorb."""
-        policy = self.profile.policy
         while not self.stop_requested.is_set():
-            active = 0
-            for name, child in self.children.items():
-                if child.done:
-                    continue
-                code = child.proc.poll()
-                if code is None:
-                    active += 1
-                    continue
-                child.exit_code = code
-                wants_restart = child.spec.restart == "always" or (child.spec.restart == "on-failure" and code != 0)
-                if wants_restart and child.restarts < policy.max_restarts:
-                    delay = policy.restart_backoff_s * 2 ** child.restarts
-                    self.say(f"{name} exited with {code}; restart {child.restarts + 1}/{policy.max_restarts} in {delay:.1f} s")
-                    time.sleep(delay)
-                    child.restarts += 1
-                    child.proc, child.started, child.healthy = self._spawn(child.spec), time.monotonic(), False
-                    active += 1
-                    continue
-                child.done = True
-                if code != 0:
-                    self.failure = f"{name} failed with exit code {code}" + (f" ({EXIT_MEANING[code]})" if code in EXIT_MEANING else "")
-                    self.say(self.failure + "; stopping all")
-                    return 1
-                self.say(f"{name} finished")
-                if child.spec.exit == "stop-all":
-                    self.say(f"{name} is the profile's job: stopping the others")
-                    return 0
-            if active == 0:
-                return 0
+            result = self.check_children()
+            if result is not None:
+                return result
             time.sleep(0.1)
         return 0
+
+    def check_children(self) -> int | None:
+        """One supervision round: restarts per policy; an exit code once the profile is over."""
+        policy = self.profile.policy
+        active = 0
+        for name, child in self.children.items():
+            if child.done:
+                continue
+            code = child.proc.poll()
+            if code is None:
+                active += 1
+                continue
+            child.exit_code = code
+            wants_restart = child.spec.restart == "always" or (child.spec.restart == "on-failure" and code != 0)
+            if wants_restart and child.restarts < policy.max_restarts:
+                delay = policy.restart_backoff_s * 2 ** child.restarts
+                self.say(f"{name} exited with {code}; restart {child.restarts + 1}/{policy.max_restarts} in {delay:.1f} s")
+                time.sleep(delay)
+                child.restarts += 1
+                child.proc, child.started, child.healthy = self._spawn(child.spec), time.monotonic(), False
+                active += 1
+                continue
+            child.done = True
+            if code != 0:
+                self.failure = f"{name} failed with exit code {code}" + (f" ({EXIT_MEANING[code]})" if code in EXIT_MEANING else "")
+                self.say(self.failure + "; stopping all")
+                return 1
+            self.say(f"{name} finished")
+            if child.spec.exit == "stop-all":
+                self.say(f"{name} is the profile's job: stopping the others")
+                return 0
+        return 0 if active == 0 else None
 
     def stop_all(self) -> None:
         running = [c for c in self.children.values() if c.proc.poll() is None]

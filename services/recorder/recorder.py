@@ -137,7 +137,8 @@ class RecorderService(Service[RecorderConfig]):
             self._file = self._open_file()
 
     def detail(self) -> dict[str, float]:
-        return {"written": float(self.written), "flushed": float(self.flushed), "files": float(len(self.files)),
+        per_key = {f"count/{k}": float(n) for k, n in list(self.counts.items())}
+        return {**per_key, "written": float(self.written), "flushed": float(self.flushed), "files": float(len(self.files)),
                 "gaps": float(sum(g.gaps for g in self.gaps.values())), "pending": float(len(self._pending))}
 
     def report(self) -> dict[str, object]:

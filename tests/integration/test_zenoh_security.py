@@ -19,11 +19,9 @@ from pathlib import Path
 from typing import Any
 
 import pytest
+import zenoh
 
-zenoh = pytest.importorskip("zenoh")
-pytest.importorskip("cryptography")
-
-from adapters import zenoh_security as zs  # noqa: E402
+from adapters import zenoh_security as zs
 
 pytestmark = pytest.mark.integration
 
