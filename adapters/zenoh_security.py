@@ -26,6 +26,7 @@ Facts checked against eclipse-zenoh 1.10.2 (Python) and relied on below:
 
 from __future__ import annotations
 
+from contracts import keys
 import datetime as _dt
 import ipaddress
 import json
@@ -391,9 +392,9 @@ def splc_service_grant(
     return ServiceGrant(
         publish=tuple(publish),
         subscribe=tuple(subscribe),
-        tokens=(f"splc/health/{service}",),
-        watch=("splc/health/**",) if watch_health else (),
-        serve=(f"splc/svc/{service}/**",) if serves else (),
+        tokens=(keys.health(service),),
+        watch=(keys.HEALTH_ALL,) if watch_health else (),
+        serve=(keys.service_queries(service),) if serves else (),
         query=tuple(query),
     )
 

@@ -38,7 +38,7 @@ def health(service: str) -> str:
     return f"{ROOT}/health/{_chunk(service, 'service')}"
 
 
-HEALTH_ALL = f"{ROOT}/health/*"
+HEALTH_ALL = f"{ROOT}/health/**"
 
 
 def service_of_health_key(key: str) -> str:
