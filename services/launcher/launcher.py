@@ -96,9 +96,22 @@ class Launcher:
         threading.Thread(target=self._pump, args=(spec.name, proc.stdout, logdir / f"{spec.name}.log"), daemon=True).start()
         return proc
 
+    def _apply_security(self) -> None:
+        """Generate TLS, credentials and ACL configs; every process's bus then points at its own file."""
+        from services.launcher.security import SecuritySpec, prepare
+
+        spec = SecuritySpec.from_table(self.profile.security, str(self.profile.path))
+        buses = prepare(spec, [s.name for s in self.profile.services])
+        specs = tuple(dataclasses.replace(s, bus={**buses.get(s.name, {}), **s.bus}) for s in self.profile.services)
+        self.profile = dataclasses.replace(self.profile, services=specs,
+                                           launcher_bus={**buses["launcher"], **self.profile.launcher_bus})
+        self.say(f"secured: TLS on {spec.endpoint}, per-service credentials and ACL in {spec.dir}")
+
     def start(self) -> None:
         """Routers first (others connect through them), then the launcher's session, then the rest."""
         self.run_dir.mkdir(parents=True, exist_ok=True)
+        if self.profile.security:
+            self._apply_security()
         routers = [s for s in self.profile.services if self.profile.bus_for(s).mode == "router"]
         for spec in routers:
             self._start_child(spec)

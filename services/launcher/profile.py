@@ -63,6 +63,7 @@ class Profile:
     policy: LauncherPolicy
     services: tuple[ServiceSpec, ...]
     launcher_bus: dict[str, Any] = dataclasses.field(default_factory=dict)
+    security: dict[str, Any] = dataclasses.field(default_factory=dict)
 
     def bus_for(self, spec: ServiceSpec) -> BusConfig:
         return self.bus_with(spec.bus, f"service {spec.name}.bus")
@@ -104,10 +105,11 @@ def _raw(path: Path, seen: tuple[Path, ...] = ()) -> dict[str, Any]:
     if parent is None:
         return data
     base = _raw(profile_path(parent), seen + (path,))
-    merged = {**base, **{k: v for k, v in data.items() if k not in ("service", "bus", "launcher", "launcher_bus")}}
+    merged = {**base, **{k: v for k, v in data.items() if k not in ("service", "bus", "launcher", "launcher_bus", "security")}}
     merged["bus"] = {**base.get("bus", {}), **data.get("bus", {})}
     merged["launcher"] = {**base.get("launcher", {}), **data.get("launcher", {})}
     merged["launcher_bus"] = {**base.get("launcher_bus", {}), **data.get("launcher_bus", {})}
+    merged["security"] = {**base.get("security", {}), **data.get("security", {})}
     services = {s.get("name", s.get("module")): s for s in base.get("service", [])}
     for s in data.get("service", []):
         services[s.get("name", s.get("module"))] = s
@@ -118,7 +120,7 @@ def _raw(path: Path, seen: tuple[Path, ...] = ()) -> dict[str, Any]:
 def load_profile(name_or_path: str) -> Profile:
     path = profile_path(name_or_path)
     data = _raw(path)
-    allowed = {"description", "bus", "launcher", "launcher_bus", "service"}
+    allowed = {"description", "bus", "launcher", "launcher_bus", "service", "security"}
     for k in data:
         if k not in allowed:
             raise ProfileError(f"{path}: unknown top-level key {k!r}")
@@ -135,7 +137,16 @@ def load_profile(name_or_path: str) -> Profile:
     dupes = {n for n in names if names.count(n) > 1}
     if dupes:
         raise ProfileError(f"{path}: service names must be unique, repeated: {sorted(dupes)}")
-    profile = Profile(path.stem, path, data.get("description", ""), bus, policy, specs, dict(data.get("launcher_bus", {})))
+    security = dict(data.get("security", {}))
+    if security:
+        from services.launcher.security import SecuritySpec
+
+        try:
+            SecuritySpec.from_table(security, str(path))
+        except ValueError as exc:
+            raise ProfileError(str(exc)) from None
+    profile = Profile(path.stem, path, data.get("description", ""), bus, policy, specs,
+                      dict(data.get("launcher_bus", {})), security)
     profile.bus_with(profile.launcher_bus)  # validate now, not at start
     for spec in specs:
         profile.bus_for(spec)

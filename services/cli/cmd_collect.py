@@ -1,0 +1,43 @@
+"""``splc collect --profile {paper,reference} --transitions N --out DIR``."""
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+from services.cli.common import add_json_flag, print_json
+
+
+def add_collect_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--profile", choices=("reference", "paper"), default="reference", help="world profile")
+    p.add_argument("--transitions", type=int, default=20_000, help="dataset size (the paper: 500000)")
+    p.add_argument("--out", type=Path, help="directory for recordings/ and dataset/ (default runs/collect/<profile>__<time>)")
+    p.add_argument("--worlds", type=int, default=64, help="worlds stepped together")
+    p.add_argument("--noise", type=float, help="behaviour policy action noise std (default 0.1)")
+    p.add_argument("--safety-space", type=float, help="behaviour policy ORCA safety space, m (default 0.05)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    add_json_flag(p)
+
+
+def run_collect(args: argparse.Namespace) -> int:
+    from services.cli.common import default_run_dir
+    from services.cli.cmd_dataset import dataset_stats
+    from services.collect import CollectError, collect
+
+    if args.transitions < 1:
+        print("splc collect: --transitions must be >= 1")
+        return 2
+    out = args.out or default_run_dir("collect", args.profile)
+    knobs = {k: v for k, v in (("noise_std", args.noise), ("safety_space", args.safety_space)) if v is not None}
+    try:
+        info = collect(args.profile, args.transitions, out, args.worlds, knobs, progress=not args.no_progress)
+    except CollectError as exc:
+        print(f"splc collect: {exc} (logs in {out / 'run' / 'logs'})")
+        return 1
+    stats = dataset_stats(out)
+    result = {**stats, "collect_wall_s": info["collect_wall_s"], "collect_lost": info["collect_lost"], "out": str(out)}
+    if args.json:
+        print_json(result)
+    else:
+        print(json.dumps(result, indent=2))
+    return 0

@@ -1,0 +1,55 @@
+"""``splc dataset build RECORDINGS -o DATASET`` and ``splc dataset stats DATASET``."""
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from services.cli.common import add_json_flag, print_json
+
+
+def add_dataset_arguments(p: argparse.ArgumentParser) -> None:
+    sub = p.add_subparsers(dest="action", metavar="ACTION")
+    sub.required = True
+    b = sub.add_parser("build", help="turn recorded MCAP into an offline dataset")
+    b.add_argument("recordings", type=Path, nargs="+", help="MCAP files or directories")
+    b.add_argument("-o", "--out", type=Path, required=True, help="dataset directory to write")
+    b.add_argument("--transitions", type=int, help="keep the first N transitions in episode order (default: all)")
+    b.add_argument("--dt", type=float, default=0.25, help="time step of the recorded world, s")
+    add_json_flag(b)
+    s = sub.add_parser("stats", help="Table I figures of a dataset (or of a collection directory)")
+    s.add_argument("dataset", type=Path, help="dataset directory, or a collect --out directory holding dataset/")
+    add_json_flag(s)
+
+
+def resolve_dataset(path: Path) -> Path:
+    return path / "dataset" if (path / "dataset" / "meta.json").exists() else path
+
+
+def dataset_stats(path: Path) -> dict[str, object]:
+    from adapters.dataset_store import load
+    from splc_domain.dataset import table_one
+
+    arrays, meta = load(resolve_dataset(path))
+    t1 = table_one(arrays["outcome"], arrays["episode"], arrays["step"], float(meta.get("dt", 0.25)))
+    return {**t1.as_dict(), "capacity": t1.transitions, "profile": meta.get("profile", ""),
+            "lost_messages": meta.get("lost_messages", 0)}
+
+
+def run_dataset(args: argparse.Namespace) -> int:
+    if args.action == "stats":
+        stats = dataset_stats(args.dataset)
+        if args.json:
+            print_json(stats)
+        else:
+            print(f"transitions {stats['transitions']:,}  episodes {stats['episodes']:,} ({stats['finished']:,} finished)")
+            print(f"success {stats['success']:.1%}  collision {stats['collision']:.1%}  timeout {stats['timeout']:.1%}  "
+                  f"time {stats['nav_time_s']:.2f} s")
+        return 0
+    from adapters.dataset_store import build
+
+    info = build(args.recordings, args.out, args.transitions, {"dt": args.dt, "sources": [str(p) for p in args.recordings]})
+    if args.json:
+        print_json(info)
+    else:
+        print(f"wrote {args.out}: {args.transitions or info['recorded_transitions']} transitions from {info['messages']} messages")
+    return 0

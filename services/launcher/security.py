@@ -1,0 +1,89 @@
+"""Secured deployments: TLS, a password per service and an ACL, generated for a profile.
+
+A profile's ``[security]`` table names the router endpoint and, per service, the
+keys it may publish, subscribe to and query. Before starting anything the
+launcher creates (or reuses) the PKI, the password file and one Zenoh config
+per process in ``dir``; the router gets the ACL, every other process becomes a
+TLS client with its own credentials. A process with no or wrong credentials
+cannot open its session and exits with the bus error code, which the launcher
+reports; a key outside a service's grant is delivered to nobody.
+"""
+from __future__ import annotations
+
+import json
+import secrets
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from adapters import zenoh_security as zs
+from contracts import keys
+
+LAUNCHER_USER = "launcher"
+
+
+@dataclass(frozen=True)
+class SecuritySpec:
+    dir: Path
+    router: str
+    endpoint: str
+    grants: dict[str, dict[str, list[str]]] = field(default_factory=dict)
+
+    @staticmethod
+    def from_table(table: dict[str, Any], where: str) -> "SecuritySpec":
+        known = {"dir", "router", "endpoint", "grants"}
+        for k in table:
+            if k not in known:
+                raise ValueError(f"{where}.security.{k}: unknown key (known: {', '.join(sorted(known))})")
+        endpoint = table.get("endpoint", "tls/127.0.0.1:7448")
+        if not str(endpoint).startswith("tls/"):
+            raise ValueError(f"{where}.security.endpoint: {endpoint!r} must be a tls/ endpoint")
+        grants = table.get("grants", {})
+        for name, g in grants.items():
+            for cap in g:
+                if cap not in ("publish", "subscribe", "query"):
+                    raise ValueError(f"{where}.security.grants.{name}.{cap}: use publish, subscribe or query")
+        return SecuritySpec(Path(table.get("dir", "runs/secure")), table.get("router", "router"), endpoint, grants)
+
+
+def _passwords(path: Path, users: list[str]) -> dict[str, str]:
+    """Keep existing passwords (so restarts work), create the missing ones."""
+    known: dict[str, str] = {}
+    if path.exists():
+        for line in path.read_text().splitlines():
+            if ":" in line:
+                user, pw = line.split(":", 1)
+                known[user] = pw
+    for user in users:
+        known.setdefault(user, secrets.token_urlsafe(18))
+    return known
+
+
+def prepare(spec: SecuritySpec, services: list[str]) -> dict[str, dict[str, Any]]:
+    """Write PKI, credentials and configs; returns bus overrides per process (and 'launcher')."""
+    d = spec.dir
+    d.mkdir(parents=True, exist_ok=True)
+    pki = zs.generate_pki(d / "pki")
+    clients = [s for s in services if s != spec.router] + [LAUNCHER_USER]
+    passwords = _passwords(d / "credentials.txt", clients)
+    cred_file = zs.write_credentials(d / "credentials.txt", {u: passwords[u] for u in clients})
+    grants = {
+        name: zs.splc_service_grant(name, publish=g.get("publish", ()), subscribe=g.get("subscribe", ()),
+                                    query=g.get("query", ()))
+        for name, g in spec.grants.items() if name in clients
+    }
+    for name in clients:
+        grants.setdefault(name, zs.splc_service_grant(name))
+    grants[LAUNCHER_USER] = zs.splc_service_grant(LAUNCHER_USER, subscribe=(keys.EVERYTHING,),
+                                                  query=(keys.EVERYTHING,), watch_health=True, serves=False)
+    router_cfg = zs.secure_router_config([spec.endpoint], pki, cred_file, zs.acl_config(grants))
+    out: dict[str, dict[str, Any]] = {}
+    path = d / "router.json5"
+    path.write_text(json.dumps(router_cfg, indent=2))
+    out[spec.router] = {"mode": "router", "config_file": str(path), "connect": [], "listen": [], "require_peers_s": 0.0}
+    for name in clients:
+        cfg = zs.secure_client_config([spec.endpoint], pki, name, passwords[name], connect_timeout_ms=10_000)
+        path = d / f"{name}.json5"
+        path.write_text(json.dumps(cfg, indent=2))
+        out[name] = {"mode": "client", "config_file": str(path), "connect": [], "listen": [], "require_peers_s": 10.0}
+    return out

@@ -1,0 +1,90 @@
+"""The simulator service (``python -m services.sim``)."""
+from __future__ import annotations
+
+import dataclasses
+import time
+
+from contracts import TransitionBatch, WorldsState, keys
+from services.runtime import ConfigError, Service, opt
+from services.sim.lockstep import LockstepRunner
+from services.sim.world_options import WorldOptions
+from splc_domain.episodes import EpisodeScheduler
+
+
+@dataclasses.dataclass(frozen=True)
+class SimConfig(WorldOptions):
+    stepping: str = opt("lockstep", choices=("lockstep", "realtime"))
+    """lockstep: step as soon as the commander answers (collection, evaluation); realtime: paced at the time step."""
+    worlds: int = opt(64, ge=1, le=4096)
+    """Worlds stepped together in lockstep mode."""
+    seed_plan: str = opt("train", choices=("train", "test", "val", "custom"))
+    """Episode seeds: train 2000+k, test 1000-1499, val 0-99, custom seed_start+k."""
+    seed_start: int | None = None
+    """First seed of a custom seed plan."""
+    episodes: int = opt(0, ge=0)
+    """Stop after this many episodes (0: no limit; test and val plans stop at their size)."""
+    transitions: int = opt(0, ge=0)
+    """Stop starting episodes once this many transitions are covered (0: no limit)."""
+    require_recorder: bool = False
+    """Wait until a recorder subscribes to the transition stream before the first tick (no startup loss)."""
+    start_timeout_s: float = opt(120.0, gt=0)
+    """How long to wait for the commander (and recorder) to subscribe."""
+    answer_timeout_s: float = opt(5.0, gt=0)
+    """Republish the state if no actions arrive within this time."""
+    exit_when_done: bool = False
+    """Exit once the budget is spent (otherwise stay up, idle, until stopped)."""
+
+    def validate(self) -> None:
+        super().validate()
+        if self.seed_plan == "custom" and self.seed_start is None:
+            raise ConfigError("seed_start: needed with seed_plan = custom")
+        if self.stepping == "realtime":
+            raise ConfigError("stepping: realtime runs through the sim robot adapter (python -m services.robot); use lockstep here")
+
+
+class SimService(Service[SimConfig]):
+    """Crowd simulator: ORCA pedestrians, one robot per world, many worlds per process."""
+
+    kind = "sim"
+    Config = SimConfig
+
+    def setup(self) -> None:
+        cfg = self.config
+        self.scheduler = EpisodeScheduler(cfg.seed_plan, cfg.seed_start, cfg.episodes, cfg.transitions)
+        self.runner = LockstepRunner(self.bus, cfg.robot, cfg.crowd_config(), cfg.worlds, self.scheduler, self.log,
+                                     cfg.answer_timeout_s)
+
+    def _wait_subscribers(self) -> bool:
+        r, cfg = self.runner, self.config
+        if not r.state_pub.wait_for_subscribers(cfg.start_timeout_s):
+            self.log.error("nobody subscribed to %s within %.0f s", keys.stream(cfg.robot, WorldsState.STREAM), cfg.start_timeout_s)
+            return False
+        if cfg.require_recorder and not r.trans_pub.wait_for_subscribers(cfg.start_timeout_s):
+            self.log.error("no recorder on %s within %.0f s", keys.stream(cfg.robot, TransitionBatch.STREAM), cfg.start_timeout_s)
+            return False
+        return True
+
+    def run(self) -> None:
+        if not self._wait_subscribers():
+            self.message = "no commander"
+            self.stopping.wait()
+            return
+        r = self.runner
+        r.start_all()
+        t0 = time.perf_counter()
+        while not self.stopping.is_set() and r.step(self.stopping):
+            pass
+        wall = time.perf_counter() - t0
+        if not self.stopping.is_set():
+            r.finish("budget reached")
+            self.message = f"finished: {r.finished_episodes} episodes, {r.transitions} transitions in {wall:.1f} s"
+            self.log.info("%s (%.0f transitions/s)", self.message, r.transitions / max(wall, 1e-9))
+            if not self.config.exit_when_done:
+                self.stopping.wait()
+
+    def detail(self) -> dict[str, float]:
+        r = getattr(self, "runner", None)
+        if r is None:
+            return {}
+        return {"tick": float(r.tick), "transitions": float(r.transitions), "episodes": float(r.finished_episodes),
+                "active_worlds": float(r.active.sum()), "retries": float(r.retries), "stale_answers": float(r.stale_answers)}

@@ -1,0 +1,63 @@
+"""The secured profile end to end: TLS router, per-service credentials, ACL."""
+from __future__ import annotations
+
+import signal
+import time
+from pathlib import Path
+
+import pytest
+
+from adapters.bus import Bus, BusConfig
+from contracts import Blob
+from tests.conftest import free_port, wait_for
+from tests.e2e.test_launcher import Up
+
+pytestmark = pytest.mark.e2e
+
+
+def secure_profile(tmp: Path, extra: str) -> Path:
+    p = tmp / "sec.toml"
+    p.write_text(f'extends = "secure"\n[security]\ndir = "{tmp / "secure"}"\nendpoint = "tls/127.0.0.1:{free_port()}"\n'
+                 f'[security.grants.talker]\npublish = ["splc/x/**"]\n{extra}')
+    return p
+
+
+TALKER = '[[service]]\nmodule = "recorder"\nname = "talker"\n[service.config]\nkeys = ["splc/none/**"]\nout_dir = "rec"\n'
+
+
+def client(tmp: Path, user: str) -> Bus:
+    return Bus.open(BusConfig(mode="client", config_file=str(tmp / "secure" / f"{user}.json5"), require_peers_s=10))
+
+
+def test_denied_key_delivers_nothing_while_the_granted_key_works(tmp_path: Path) -> None:
+    up = Up(secure_profile(tmp_path, TALKER), tmp_path)
+    up.wait_line("all 3 services healthy")
+    watcher, talker, recorder_creds = client(tmp_path, "launcher"), client(tmp_path, "talker"), client(tmp_path, "recorder")
+    try:
+        got: dict[str, list[int]] = {"ok": [], "bad": []}
+        watcher.subscribe(Blob, "splc/x/ok", lambda r: got["ok"].append(r.msg.index))
+        watcher.subscribe(Blob, "splc/y/bad", lambda r: got["bad"].append(r.msg.index))
+        ok = talker.publisher(Blob, "splc/x/ok")
+        bad = recorder_creds.publisher(Blob, "splc/y/bad")  # the recorder may subscribe, not publish
+        assert ok.wait_for_subscribers(10)
+        assert not bad.wait_for_subscribers(1.0)  # the ACL hides the subscriber from a denied publisher
+        for i in range(100):
+            bad.publish(Blob(index=i, stamp_ns=0, data=b""))
+            ok.publish(Blob(index=i, stamp_ns=0, data=b""))
+        wait_for(lambda: len(got["ok"]) == 100, 10, "the granted key")
+        time.sleep(0.5)
+        assert got["bad"] == []
+    finally:
+        for b in (watcher, talker, recorder_creds):
+            b.close()
+        up.proc.send_signal(signal.SIGINT)
+        assert up.proc.wait(timeout=60) == 0
+
+
+@pytest.mark.parametrize("password_override", ['"wrong-password"', '""'])
+def test_a_service_with_bad_credentials_is_reported(tmp_path: Path, password_override: str) -> None:
+    rogue = TALKER.replace('name = "talker"', 'name = "talker"\n[service.bus]\noverrides = '
+                           f"['transport/auth/usrpwd/password:{password_override}']")
+    up = Up(secure_profile(tmp_path, rogue), tmp_path)
+    assert up.proc.wait(timeout=90) == 1
+    assert up.saw("talker exited with 3 before it was ready (could not join the bus (endpoint or credentials))")
