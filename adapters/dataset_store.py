@@ -1,0 +1,90 @@
+"""On-disk offline datasets: a directory of .npy arrays plus meta.json.
+
+    DATASET/meta.json            format, size, fields (dtype, shape, meaning), sources, world config
+    DATASET/<field>.npy          one array per field, N rows, loadable memory-mapped
+
+``load(path)`` memory-maps every array, so a 500k-transition dataset opens in
+milliseconds and only the rows touched are read.
+"""
+from __future__ import annotations
+
+import json
+from collections.abc import Iterable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from adapters.recording import iter_contracts
+from contracts import ContractError, TransitionBatch
+from splc_domain.dataset import FIELDS, order_and_cut
+
+FORMAT = "splc-dataset/1"
+
+
+def transitions_from_recordings(paths: Iterable[str | Path]) -> tuple[dict[str, np.ndarray], int, int]:
+    """Concatenate every TransitionBatch in the recordings; returns (arrays, messages, rejected)."""
+    parts: dict[str, list[np.ndarray]] = {k: [] for k in FIELDS}
+    errors: list[ContractError] = []
+    messages = 0
+    for _rec, msg in iter_contracts(paths, TransitionBatch, errors=errors):
+        if not isinstance(msg, TransitionBatch):
+            continue
+        messages += 1
+        out = msg.outcome
+        parts["observations"].append(msg.obs)
+        parts["next_observations"].append(msg.next_obs)
+        parts["actions"].append(msg.action)
+        parts["rewards"].append(msg.reward)
+        parts["terminals"].append(out != 0)
+        parts["timeouts"].append(out == 3)
+        parts["outcome"].append(out)
+        parts["episode"].append(msg.episode)
+        parts["step"].append(msg.step)
+        parts["danger"].append(msg.danger)
+        parts["dmin"].append(msg.dmin)
+        parts["goal_dist"].append(msg.goal_dist)
+        parts["robot_pos"].append(msg.robot_pos)
+        parts["next_robot_pos"].append(msg.next_robot_pos)
+        parts["robot_goal"].append(msg.robot_goal)
+    if messages == 0:
+        raise ValueError("no TransitionBatch messages in the recordings")
+    arrays = {k: np.concatenate(v).astype(FIELDS[k][0], copy=False) for k, v in parts.items()}
+    return arrays, messages, len(errors)
+
+
+def save(path: str | Path, arrays: dict[str, np.ndarray], meta: dict[str, Any]) -> Path:
+    out = Path(path)
+    out.mkdir(parents=True, exist_ok=True)
+    n = {v.shape[0] for v in arrays.values()}
+    if len(n) != 1:
+        raise ValueError(f"fields have different lengths: {sorted(n)}")
+    fields = {}
+    for name, arr in arrays.items():
+        np.save(out / f"{name}.npy", arr, allow_pickle=False)
+        fields[name] = {"dtype": str(arr.dtype), "shape": list(arr.shape), "meaning": FIELDS.get(name, ("", (), ""))[2]}
+    full = {"format": FORMAT, "transitions": int(n.pop()), "fields": fields, **meta}
+    (out / "meta.json").write_text(json.dumps(full, indent=2, sort_keys=True))
+    return out
+
+
+def load(path: str | Path, mmap: bool = True) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+    root = Path(path)
+    meta_path = root / "meta.json"
+    if not meta_path.exists():
+        raise FileNotFoundError(f"{root} is not a dataset (no meta.json)")
+    meta = json.loads(meta_path.read_text())
+    if meta.get("format") != FORMAT:
+        raise ValueError(f"{root}: format {meta.get('format')!r}, expected {FORMAT!r}")
+    arrays = {name: np.load(root / f"{name}.npy", mmap_mode="r" if mmap else None, allow_pickle=False)
+              for name in meta["fields"]}
+    return arrays, meta
+
+
+def build(recordings: Iterable[str | Path], out: str | Path, capacity: int | None, meta: dict[str, Any]) -> dict[str, Any]:
+    arrays, messages, rejected = transitions_from_recordings(recordings)
+    recorded = int(arrays["episode"].size)
+    arrays = order_and_cut(arrays, capacity)
+    info = {"recorded_transitions": recorded, "messages": messages, "rejected_messages": rejected, **meta}
+    save(out, arrays, info)
+    return info
