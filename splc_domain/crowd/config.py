@@ -1,0 +1,169 @@
+"""Settings of the crowd world, with the SPLC reference values as defaults."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, replace
+from typing import Any
+
+from .orca import PRECISIONS, OrcaParams
+
+GOAL_MODES = ("static", "dynamic")
+KINEMATICS = ("holonomic", "unicycle")
+
+# Action bounds. Holonomic (vx, vy) are clamped per axis, so the speed can
+# reach sqrt(2) as in the reference; unicycle (v, omega) follows the paper.
+HOLONOMIC_MAX = 1.0
+UNICYCLE_V_MAX = 1.0
+UNICYCLE_OMEGA_MAX = 1.0
+
+
+def _is_number(value: object) -> bool:
+    return not isinstance(value, bool) and isinstance(value, int | float) and math.isfinite(value)
+
+
+def _positive(name: str, value: float) -> None:
+    if not _is_number(value) or value <= 0:
+        raise ValueError(f"{name} must be a finite number > 0, got {value!r}")
+
+
+def _non_negative(name: str, value: float) -> None:
+    if not _is_number(value) or value < 0:
+        raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
+
+
+def _finite(name: str, value: float) -> None:
+    if not _is_number(value):
+        raise ValueError(f"{name} must be a finite number, got {value!r}")
+
+
+@dataclass(frozen=True, slots=True)
+class CrowdConfig:
+    """One crowd-world setting (circle crossing, ORCA pedestrians, one robot).
+
+    Defaults are the reference code's (CrowdNav ``env.config`` as used by
+    SPLC): 6 pedestrians on a 4 m circle, dt 0.25 s, time limit 25 s (the 97th
+    step times out), holonomic robot invisible to pedestrians, static goals.
+    ``orca_radius_margin`` is what CrowdNav adds to every ORCA radius (0.01 m;
+    its pedestrians use safety_space 0). ``robot_start``/``robot_goal`` of
+    None mean (0, -circle_radius) / (0, circle_radius) as in CrowdNav.
+    ``orca_precision`` "float32" runs ORCA in single precision like
+    Python-RVO2 (the reference's pedestrians); "float64" is more accurate.
+    """
+
+    num_peds: int = 6
+    circle_radius: float = 4.0
+    ped_radius: float = 0.3
+    robot_radius: float = 0.3
+    ped_v_pref: float = 1.0
+    robot_v_pref: float = 1.0
+    dt: float = 0.25
+    time_limit: float = 25.0
+    goal_mode: str = "static"
+    robot_visible: bool = False
+    kinematics: str = "holonomic"
+    discomfort_dist: float = 0.2
+    success_reward: float = 1.0
+    collision_penalty: float = -0.25
+    discomfort_factor: float = 0.5
+    orca_neighbor_dist: float = 10.0
+    orca_max_neighbors: int = 10
+    orca_time_horizon: float = 5.0
+    orca_radius_margin: float = 0.01
+    orca_precision: str = "float32"
+    robot_start: tuple[float, float] | None = None
+    robot_goal: tuple[float, float] | None = None
+    robot_heading: float = math.pi / 2
+
+    def __post_init__(self) -> None:
+        if isinstance(self.num_peds, bool) or not isinstance(self.num_peds, int) or self.num_peds < 1:
+            raise ValueError(f"num_peds must be an int >= 1, got {self.num_peds!r}")
+        for name in ("circle_radius", "ped_radius", "robot_radius", "ped_v_pref",
+                     "robot_v_pref", "dt", "time_limit", "orca_time_horizon"):
+            _positive(name, getattr(self, name))
+        for name in ("discomfort_dist", "discomfort_factor", "orca_neighbor_dist",
+                     "orca_radius_margin"):
+            _non_negative(name, getattr(self, name))
+        for name in ("success_reward", "collision_penalty", "robot_heading"):
+            _finite(name, getattr(self, name))
+        if self.time_limit - 1.0 <= 0.0:
+            raise ValueError("time_limit must be > 1 (the timeout test is t >= time_limit - 1), "
+                             f"got {self.time_limit!r}")
+        mn = self.orca_max_neighbors
+        if isinstance(mn, bool) or not isinstance(mn, int) or mn < 0:
+            raise ValueError(f"orca_max_neighbors must be an int >= 0, got {mn!r}")
+        if self.orca_precision not in PRECISIONS:
+            raise ValueError(f"orca_precision must be one of {PRECISIONS}, got {self.orca_precision!r}")
+        if self.goal_mode not in GOAL_MODES:
+            raise ValueError(f"goal_mode must be one of {GOAL_MODES}, got {self.goal_mode!r}")
+        if self.kinematics not in KINEMATICS:
+            raise ValueError(f"kinematics must be one of {KINEMATICS}, got {self.kinematics!r}")
+        if not isinstance(self.robot_visible, bool):
+            raise ValueError(f"robot_visible must be a bool, got {self.robot_visible!r}")
+        for name in ("robot_start", "robot_goal"):
+            value = getattr(self, name)
+            if value is None:
+                continue
+            if not isinstance(value, tuple) or len(value) != 2:
+                raise ValueError(f"{name} must be a tuple (x, y), got {value!r}")
+            for v in value:
+                _finite(name, v)
+
+    @property
+    def robot_start_xy(self) -> tuple[float, float]:
+        """Robot start position (m)."""
+        if self.robot_start is None:
+            return (0.0, -float(self.circle_radius))
+        return (float(self.robot_start[0]), float(self.robot_start[1]))
+
+    @property
+    def robot_goal_xy(self) -> tuple[float, float]:
+        """Robot goal position (m)."""
+        if self.robot_goal is None:
+            return (0.0, float(self.circle_radius))
+        return (float(self.robot_goal[0]), float(self.robot_goal[1]))
+
+    @property
+    def orca_params(self) -> OrcaParams:
+        """ORCA settings of the pedestrians (and of the behaviour policy)."""
+        return OrcaParams(
+            neighbor_dist=float(self.orca_neighbor_dist),
+            max_neighbors=int(self.orca_max_neighbors),
+            time_horizon=float(self.orca_time_horizon),
+            time_step=float(self.dt),
+            precision=self.orca_precision,
+        )
+
+    @property
+    def obs_dim(self) -> int:
+        """Length of the flat observation: 13 features per pedestrian."""
+        return 13 * self.num_peds
+
+    @property
+    def max_episode_steps(self) -> int:
+        """Steps until the timeout step inclusive (97 for the defaults)."""
+        t, k = 0.0, 0
+        while not t >= self.time_limit - 1.0:  # same float accumulation as the world
+            t += self.dt
+            k += 1
+        return k + 1
+
+    def with_overrides(self, **changes: Any) -> CrowdConfig:
+        """A copy with some fields replaced (validated again)."""
+        return replace(self, **changes)
+
+
+PROFILES: dict[str, CrowdConfig] = {
+    # What the paper describes: unicycle robot, pedestrians re-goaled on arrival.
+    "paper": CrowdConfig(kinematics="unicycle", goal_mode="dynamic"),
+    # What the reference code actually runs: holonomic robot, antipodal fixed goals.
+    "reference": CrowdConfig(kinematics="holonomic", goal_mode="static"),
+}
+
+
+def get_profile(name: str, **overrides: Any) -> CrowdConfig:
+    """The named profile from :data:`PROFILES`, optionally with fields replaced."""
+    if name not in PROFILES:
+        raise ValueError(f"profile must be one of {sorted(PROFILES)}, got {name!r}")
+    cfg = PROFILES[name]
+    return cfg.with_overrides(**overrides) if overrides else cfg
