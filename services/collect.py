@@ -14,13 +14,23 @@ from pathlib import Path
 from typing import Any, TextIO
 
 from adapters.bus import Bus
-from contracts import ContractError, RunFinished, ServiceStatus, TransitionBatch, keys
+from contracts import ContractError, EpisodeEvent, RunFinished, ServiceStatus, TransitionBatch, keys
 from services.launcher.launcher import Launcher
 from services.launcher.profile import load_profile
 
 
 class CollectError(RuntimeError):
     pass
+
+
+# Behaviour knobs per world profile, tuned so the dataset is of the paper's medium quality
+# (Table I: 76.2% success, 23.6% collision, 0.2% timeout, 11.7 s). The reference profile uses
+# the reference code's own values; the unicycle robot of the paper profile needs a wider
+# safety space to get there (measured sweep in the collect notes).
+BEHAVIOUR_PRESETS: dict[str, dict[str, float]] = {
+    "reference": {"noise_std": 0.1, "safety_space": 0.05},
+    "paper": {"noise_std": 0.1, "safety_space": 0.2},
+}
 
 
 def _status(bus: Bus, name: str) -> ServiceStatus | None:
@@ -39,8 +49,8 @@ def collect(world_profile: str, transitions: int, out: Path, worlds: int = 64, r
     profile = load_profile(deploy_profile)
     overrides = {
         "sim": {"profile": world_profile, "transitions": transitions, "worlds": worlds, "require_recorder": True, "robot": robot},
-        "behaviour": {"profile": world_profile, "robot": robot, **(behaviour or {})},
-        "recorder": {"out_dir": str(out / "recordings"), "keys": [keys.stream(robot, s) for s in ("worlds/transitions", "episodes", "run")]},
+        "behaviour": {"profile": world_profile, "robot": robot, **BEHAVIOUR_PRESETS.get(world_profile, {}), **(behaviour or {})},
+        "recorder": {"out_dir": str(out / "recordings"), "keys": [keys.stream(robot, c.STREAM) for c in (TransitionBatch, EpisodeEvent, RunFinished)]},
     }
     logfile = log or open(out / "collect.log", "w")
     launcher = Launcher(profile, out / "run", overrides, out=logfile)
@@ -64,7 +74,8 @@ def collect(world_profile: str, transitions: int, out: Path, worlds: int = 64, r
     from adapters.dataset_store import build
 
     meta = {"profile": world_profile, "dt": 0.25, "collect_wall_s": wall, "lost_messages": report["lost"],
-            "episodes_run": done.episodes, "behaviour": behaviour or {}, "sources": report["files"]}
+            "episodes_run": done.episodes, "sources": report["files"],
+            "behaviour": {**BEHAVIOUR_PRESETS.get(world_profile, {}), **(behaviour or {})}}
     info = build([out / "recordings"], out / "dataset", transitions, meta)
     return {**info, "collect_wall_s": wall, "collect_lost": report["lost"], "dataset": str(out / "dataset")}
 

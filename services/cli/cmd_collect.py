@@ -13,8 +13,8 @@ def add_collect_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--transitions", type=int, default=20_000, help="dataset size (the paper: 500000)")
     p.add_argument("--out", type=Path, help="directory for recordings/ and dataset/ (default runs/collect/<profile>__<time>)")
     p.add_argument("--worlds", type=int, default=64, help="worlds stepped together")
-    p.add_argument("--noise", type=float, help="behaviour policy action noise std (default 0.1)")
-    p.add_argument("--safety-space", type=float, help="behaviour policy ORCA safety space, m (default 0.05)")
+    p.add_argument("--noise", type=float, help="behaviour policy action noise std (default: the profile preset, 0.1)")
+    p.add_argument("--safety-space", type=float, help="behaviour policy ORCA safety space, m (default: reference 0.05, paper 0.2)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     add_json_flag(p)
 
@@ -30,7 +30,7 @@ def run_collect(args: argparse.Namespace) -> int:
     out = args.out or default_run_dir("collect", args.profile)
     knobs = {k: v for k, v in (("noise_std", args.noise), ("safety_space", args.safety_space)) if v is not None}
     try:
-        info = collect(args.profile, args.transitions, out, args.worlds, knobs, progress=not args.no_progress)
+        info = collect(args.profile, args.transitions, out, args.worlds, behaviour=knobs, progress=not args.no_progress)
     except CollectError as exc:
         print(f"splc collect: {exc} (logs in {out / 'run' / 'logs'})")
         return 1

@@ -188,3 +188,51 @@ class BehaviourPolicy:
             batch.robot_theta, batch.robot_goal, batch.ped_positions, batch.ped_velocities,
             noise, out)
         return out
+
+
+class EpisodeNoise:
+    """The behaviour noise of episodes identified by id, for a policy in another process.
+
+    Same stream as :class:`BehaviourPolicy` (``RandomState(seed)`` after the
+    scenario's ``reset_draws``, two normals per step), keyed by episode id so a
+    service that only sees state messages reproduces it exactly.
+    """
+
+    def __init__(self, noise_std: float) -> None:
+        self.noise_std = float(noise_std)
+        self._streams: dict[int, tuple[np.random.RandomState, int, np.ndarray]] = {}
+
+    def _block(self, episode: int, seed: int, draws: int, step: int) -> np.ndarray:
+        entry = self._streams.get(episode)
+        if entry is None or step < entry[1]:
+            rng = episode_rng(seed)
+            rng.random_sample(draws)
+            entry = (rng, -NOISE_BLOCK, np.zeros((NOISE_BLOCK, 2)))
+        rng, start, block = entry
+        while step >= start + NOISE_BLOCK:
+            start += NOISE_BLOCK
+            block = rng.normal(0.0, self.noise_std, size=(NOISE_BLOCK, 2)) if self.noise_std > 0 else np.zeros((NOISE_BLOCK, 2))
+        self._streams[episode] = (rng, start, block)
+        return block[step - start]
+
+    def draw(self, episode: np.ndarray, seed: np.ndarray, reset_draws: np.ndarray, step: np.ndarray) -> np.ndarray:
+        """(B, 2) noise for each row; episodes absent from this call are forgotten."""
+        out = np.empty((episode.shape[0], 2))
+        for i, (e, s, d, k) in enumerate(zip(episode.tolist(), seed.tolist(), reset_draws.tolist(), step.tolist())):
+            out[i] = self._block(e, s, d, k)
+        alive = set(episode.tolist())
+        for e in [e for e in self._streams if e not in alive]:
+            del self._streams[e]
+        return out
+
+
+def behaviour_from_state(policy: BehaviourPolicy, noise: EpisodeNoise, robot_pos: np.ndarray, robot_vel: np.ndarray,
+                         robot_theta: np.ndarray, robot_goal: np.ndarray, ped_pos: np.ndarray, ped_vel: np.ndarray,
+                         episode: np.ndarray, seed: np.ndarray, reset_draws: np.ndarray, step: np.ndarray) -> np.ndarray:
+    """(B, 2) behaviour actions from plain state arrays (what a lockstep message carries)."""
+    n = noise.draw(episode, seed, reset_draws, step)
+    out = np.empty((robot_pos.shape[0], 2))
+    behaviour_actions(policy._prm, policy.safety_space, np.ascontiguousarray(robot_pos), np.ascontiguousarray(robot_vel),
+                      np.ascontiguousarray(robot_theta), np.ascontiguousarray(robot_goal), np.ascontiguousarray(ped_pos),
+                      np.ascontiguousarray(ped_vel), n, out)
+    return out

@@ -1,0 +1,54 @@
+"""Answers every WorldsState with the behaviour policy's ActionBatch (lockstep)."""
+from __future__ import annotations
+
+import dataclasses
+import time
+
+from adapters.bus import Received
+from contracts import ActionBatch, WorldsState, keys
+from services.runtime import Service, opt
+from services.sim.world_options import WorldOptions, config_id
+from splc_domain.crowd import BehaviourPolicy
+from splc_domain.crowd.behaviour import EpisodeNoise, behaviour_from_state
+
+
+@dataclasses.dataclass(frozen=True)
+class BehaviourConfig(WorldOptions):
+    noise_std: float = opt(0.1, ge=0)
+    """Std of the Gaussian noise added to each action component before clamping (the reference: 0.1)."""
+    safety_space: float = opt(0.05, ge=0)
+    """Extra radius in the robot's ORCA, m (the reference dataset: 0.05)."""
+
+
+class BehaviourService(Service[BehaviourConfig]):
+    """ORCA robot with Gaussian action noise, as the reference dataset was made."""
+
+    kind = "behaviour"
+    Config = BehaviourConfig
+
+    def setup(self) -> None:
+        cfg = self.config
+        world = cfg.crowd_config()
+        self.expected_id = config_id(world)
+        self.policy = BehaviourPolicy(world, cfg.noise_std, cfg.safety_space)
+        self.noise = EpisodeNoise(cfg.noise_std)
+        self.answered = 0
+        self.mismatched = 0
+        self.pub = self.bus.publisher(ActionBatch, keys.stream(cfg.robot, ActionBatch.STREAM))
+        self.bus.subscribe(WorldsState, keys.stream(cfg.robot, WorldsState.STREAM), self.on_state)
+
+    def on_state(self, r: Received[WorldsState]) -> None:
+        s = r.msg
+        if s.config_id != self.expected_id:
+            self.mismatched += 1
+            self.bus.ratelog.warning("config", "world config %s differs from mine (%s): check both use the same profile",
+                                     s.config_id, self.expected_id)
+            return
+        actions = behaviour_from_state(self.policy, self.noise, s.robot_pos, s.robot_vel, s.robot_theta, s.robot_goal,
+                                       s.ped_pos, s.ped_vel, s.episode, s.seed, s.reset_draws, s.step)
+        self.pub.publish(ActionBatch(tick=s.tick, stamp_ns=time.time_ns(), slots=s.slots, actions=actions,
+                                     source=f"behaviour-orca(noise={self.config.noise_std},safety={self.config.safety_space})"))
+        self.answered += 1
+
+    def detail(self) -> dict[str, float]:
+        return {"answered": float(getattr(self, "answered", 0)), "config_mismatch": float(getattr(self, "mismatched", 0))}
