@@ -5,12 +5,14 @@ import argparse
 
 from services.cli.common import add_json_flag, print_json
 
-TARGETS = ("bus",)
+TARGETS = ("bus", "sim")
 
 
 def add_bench_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("target", choices=TARGETS, help="what to measure")
-    p.add_argument("--quick", action="store_true", help="a fifth of the message counts (CI smoke)")
+    p.add_argument("--quick", action="store_true", help="smaller counts (CI smoke)")
+    p.add_argument("--batch-size", type=int, default=256, help="sim: worlds per batch")
+    p.add_argument("--collect", type=int, default=0, metavar="N", help="sim: also time collecting N transitions through bus and recorder")
     add_json_flag(p)
 
 
@@ -19,6 +21,10 @@ def run_bench(args: argparse.Namespace) -> int:
         from services.bench.bus_bench import run
 
         result = run(quick=args.quick)
+    elif args.target == "sim":
+        from services.bench.sim_bench import run as run_sim
+
+        result = run_sim(quick=args.quick, batch_size=args.batch_size, collect=args.collect)
     if args.json:
         print_json(result)
     else:

@@ -1,0 +1,69 @@
+"""``splc collect`` end to end: simulator, behaviour policy and recorder as processes."""
+from __future__ import annotations
+
+import hashlib
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from adapters.dataset_store import load
+from tests.conftest import REPO
+
+pytestmark = pytest.mark.e2e
+
+
+def splc(*args: str, cwd: Path) -> str:
+    out = subprocess.run([sys.executable, "-m", "services.cli.main", *args], capture_output=True, text=True, cwd=cwd,
+                         timeout=600, env={**__import__("os").environ, "PYTHONPATH": str(REPO)})
+    assert out.returncode == 0, out.stdout + out.stderr
+    return out.stdout
+
+
+def digest(dataset: Path) -> str:
+    arrays, _meta = load(dataset)
+    h = hashlib.sha256()
+    for name in sorted(arrays):
+        h.update(name.encode())
+        h.update(np.ascontiguousarray(arrays[name]).tobytes())
+    return h.hexdigest()
+
+
+@pytest.fixture(scope="module")
+def two_collections(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path, dict[str, object]]:
+    tmp = tmp_path_factory.mktemp("collect")
+    a, b = tmp / "a", tmp / "b"
+    stats = json.loads(splc("collect", "--transitions", "3000", "--worlds", "8", "--out", str(a), "--json", "--no-progress", cwd=tmp).strip().splitlines()[-1])
+    splc("collect", "--transitions", "3000", "--worlds", "32", "--out", str(b), "--json", "--no-progress", cwd=tmp)
+    return a, b, stats
+
+
+def test_collection_is_complete_and_lossless(two_collections: tuple[Path, Path, dict[str, object]]) -> None:
+    a, _b, stats = two_collections
+    assert stats["transitions"] == 3000 and stats["collect_lost"] == 0
+    for key in ("episodes", "success", "collision", "timeout", "nav_time_s"):
+        assert key in stats
+    assert 0.4 < float(stats["success"]) < 1.0  # type: ignore[arg-type]
+    assert list((a / "recordings").glob("*.mcap"))
+
+
+def test_dataset_does_not_depend_on_how_many_worlds_ran(two_collections: tuple[Path, Path, dict[str, object]]) -> None:
+    a, b, _ = two_collections
+    assert digest(a / "dataset") == digest(b / "dataset")
+
+
+def test_dataset_build_and_stats_commands(two_collections: tuple[Path, Path, dict[str, object]], tmp_path: Path) -> None:
+    a, _b, stats = two_collections
+    splc("dataset", "build", str(a / "recordings"), "-o", str(tmp_path / "d"), "--transitions", "3000", cwd=tmp_path)
+    assert digest(tmp_path / "d") == digest(a / "dataset")
+    again = json.loads(splc("dataset", "stats", str(tmp_path / "d"), "--json", cwd=tmp_path))
+    assert again["success"] == stats["success"] and again["transitions"] == 3000
+    arrays, meta = load(tmp_path / "d")
+    assert arrays["observations"].shape == (3000, 78) and arrays["observations"].dtype == np.float32
+    assert meta["fields"]["actions"]["shape"] == [3000, 2]
+    # terminals mark every episode end, timeouts only the time limit (the reference's convention)
+    assert np.array_equal(arrays["terminals"], arrays["outcome"] != 0)
+    assert np.array_equal(arrays["timeouts"], arrays["outcome"] == 3)
