@@ -74,3 +74,15 @@ class StopCommand(Contract):
     stamp_ns: Annotated[int, F(unit="ns", ge=0)]
     stop: Annotated[bool, F()]
     reason: Annotated[str, F()] = ""
+
+
+@contract("splc.NavGoal", version=1, stream="goal", qos=Qos.LATEST)
+class NavGoal(Contract):
+    """Where the robot should go, in the odom frame; republished periodically so late joiners get it."""
+
+    stamp_ns: Annotated[int, F(unit="ns", ge=0)]
+    frame_id: Annotated[str, F()]
+    x: Annotated[float, F(unit="m")]
+    y: Annotated[float, F(unit="m")]
+    tolerance: Annotated[float, F(unit="m", ge=0, doc="reached when closer than this")]
+    episode: Annotated[int, F(ge=0, doc="episode counter of the source, changes with every new goal")]

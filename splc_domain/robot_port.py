@@ -87,3 +87,7 @@ class RobotPort(ABC):
     @abstractmethod
     def command(self, twist: Twist2D) -> None:
         """Send a velocity command; the base keeps it until the next one or its own timeout."""
+
+    def goal(self) -> tuple[float, float, float] | None:
+        """The navigation goal (x, y, tolerance) in odom where the port knows it (simulation); else None."""
+        return None

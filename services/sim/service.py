@@ -33,13 +33,17 @@ class SimConfig(WorldOptions):
     """Republish the state if no actions arrive within this time."""
     exit_when_done: bool = False
     """Exit once the budget is spent (otherwise stay up, idle, until stopped)."""
+    realtime_speed: float = opt(1.0, gt=0, le=100)
+    """Realtime mode: simulated seconds per wall second (1 = real time)."""
+    lidar_noise_m: float = opt(0.01, ge=0)
+    """Realtime mode: LiDAR range noise std, m."""
+    lidar_hz: float = opt(5.5, ge=1, le=10)
+    """Realtime mode: LiDAR scan rate (RPLIDAR A1: 5.5 Hz)."""
 
     def validate(self) -> None:
         super().validate()
         if self.seed_plan == "custom" and self.seed_start is None:
             raise ConfigError("seed_start: needed with seed_plan = custom")
-        if self.stepping == "realtime":
-            raise ConfigError("stepping: realtime runs through the sim robot adapter (python -m services.robot); use lockstep here")
 
 
 class SimService(Service[SimConfig]):
@@ -51,6 +55,9 @@ class SimService(Service[SimConfig]):
     def setup(self) -> None:
         cfg = self.config
         self.scheduler = EpisodeScheduler(cfg.seed_plan, cfg.seed_start, cfg.episodes, cfg.transitions)
+        if cfg.stepping == "realtime":
+            self._setup_realtime()
+            return
         self.runner = LockstepRunner(self.bus, cfg.robot, cfg.crowd_config(), cfg.worlds, self.scheduler, self.log,
                                      cfg.answer_timeout_s)
 
@@ -64,7 +71,32 @@ class SimService(Service[SimConfig]):
             return False
         return True
 
+    def _setup_realtime(self) -> None:
+        from adapters.sim.lidar import LidarConfig
+        from adapters.sim.robot import SimRobot
+        from contracts import EpisodeEvent
+        from services.robot_bridge import BridgeRates, RobotBridge
+
+        cfg = self.config
+        events = self.bus.publisher(EpisodeEvent, keys.stream(cfg.robot, EpisodeEvent.STREAM))
+
+        def on_episode(event: str, episode: int, seed: int, outcome: str, t: float) -> None:
+            self.bridge.set_episode(episode)
+            events.publish(EpisodeEvent(stamp_ns=time.time_ns(), event=event, slot=0, episode=episode, seed=seed,
+                                        outcome=outcome, steps=int(round(t / self.robot.cfg.dt)), time_s=t, metrics={}))
+
+        self.robot = SimRobot(cfg.crowd_config(), self.scheduler.seed_of, LidarConfig(noise_std=cfg.lidar_noise_m, rate_hz=cfg.lidar_hz),
+                              on_episode=on_episode, speed=cfg.realtime_speed)
+        self.bridge = RobotBridge(self.bus, self.robot, cfg.robot, BridgeRates(scan_hz=cfg.lidar_hz * cfg.realtime_speed))
+
     def run(self) -> None:
+        if self.config.stepping == "realtime":
+            self.robot.start()
+            try:
+                self.bridge.run(self.stopping)
+            finally:
+                self.robot.stop()
+            return
         if not self._wait_subscribers():
             self.message = "no commander"
             self.stopping.wait()
@@ -83,6 +115,10 @@ class SimService(Service[SimConfig]):
                 self.stopping.wait()
 
     def detail(self) -> dict[str, float]:
+        if self.config.stepping == "realtime" and hasattr(self, "robot"):
+            return {"steps": float(self.robot.steps), "episode": float(self.robot.episode),
+                    "commands": float(self.bridge.commands), **{f"published/{k}": float(v) for k, v in self.bridge.published.items()},
+                    **{f"outcome/{k}": float(v) for k, v in self.robot.outcomes.items()}}
         r = getattr(self, "runner", None)
         if r is None:
             return {}

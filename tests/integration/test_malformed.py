@@ -3,29 +3,19 @@ from __future__ import annotations
 
 from typing import Callable
 
-import msgpack
-import numpy as np
 import pytest
 
 from adapters.bus import Bus
 from contracts import ServiceStatus
 from tests.conftest import wait_for
+from tests.malformed import malformed_variants
 from tests.unit.contract_examples import EXAMPLES
 
 pytestmark = pytest.mark.integration
 
 
 def malformed_payloads() -> list[bytes]:
-    good = EXAMPLES["splc.ServiceStatus"]().encode()
-    wire = EXAMPLES["splc.ServiceStatus"]().to_wire()
-    out = [good[:n] for n in (0, 1, 5, len(good) // 2, len(good) - 1)]  # truncated
-    out.append(good + b"\x00\x01")  # trailing bytes
-    out += [msgpack.packb({**wire, "pid": "x"}), msgpack.packb({**wire, "uptime_s": float("nan")}),
-            msgpack.packb({**wire, "received": -5}), msgpack.packb({**wire, "_v": 99}),
-            msgpack.packb({**wire, "state": "sleepy"}), msgpack.packb({**wire, "detail": {"a": "b"}}),
-            msgpack.packb([1, 2]), msgpack.packb("text"), b"\x91" * 5000, b"\xdd\xff\xff\xff\xff",
-            b"\xc6\x7f\xff\xff\xff" + b"x" * 10, b"\xc1", np.random.default_rng(0).bytes(300)]
-    return out
+    return malformed_variants(EXAMPLES["splc.ServiceStatus"]())
 
 
 def test_every_malformed_payload_is_counted_and_dropped(open_bus: Callable[[], Bus]) -> None:

@@ -55,3 +55,4 @@ EXAMPLES.update({
         metrics={"return": 0.9, "path_length_m": 8.4}),
     "splc.RunFinished": lambda: c.RunFinished(stamp_ns=19, episodes=10, transitions=500, reason="transition budget"),
 })
+EXAMPLES["splc.NavGoal"] = lambda: c.NavGoal(stamp_ns=20, frame_id="odom", x=0.0, y=4.0, tolerance=0.3, episode=2)

@@ -1,0 +1,91 @@
+"""Any robot port onto the bus: odometry, scans, pedestrians and goal out, velocity commands in.
+
+The same loop serves the simulated robot (``services.sim --stepping realtime``)
+and the TurtleBot adapter, so the rest of the system cannot tell them apart.
+"""
+from __future__ import annotations
+
+import threading
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from adapters.bus import Bus, Received
+from contracts import LaserScan, NavGoal, Odometry, Pedestrians, VelocityCommand, keys
+from splc_domain.robot_port import RobotPort, Twist2D
+
+
+@dataclass(frozen=True)
+class BridgeRates:
+    odom_hz: float = 20.0
+    scan_hz: float = 5.5
+    peds_hz: float = 10.0
+    goal_hz: float = 1.0
+
+
+class RobotBridge:
+    def __init__(self, bus: Bus, port: RobotPort, robot: str, rates: BridgeRates = BridgeRates(),
+                 odom_frame: str = "odom", laser_frame: str = "laser") -> None:
+        self.bus, self.port, self.rates = bus, port, rates
+        self.odom_frame, self.laser_frame = odom_frame, laser_frame
+        self.odom_pub = bus.publisher(Odometry, keys.stream(robot, Odometry.STREAM))
+        self.scan_pub = bus.publisher(LaserScan, keys.stream(robot, LaserScan.STREAM))
+        self.peds_pub = bus.publisher(Pedestrians, keys.stream(robot, "peds/truth"))
+        self.goal_pub = bus.publisher(NavGoal, keys.stream(robot, NavGoal.STREAM))
+        bus.subscribe(VelocityCommand, keys.stream(robot, VelocityCommand.STREAM), self._on_cmd)
+        self.commands = 0
+        self.published = {"odom": 0, "scan": 0, "peds": 0, "goal": 0}
+        self._episode = 0
+
+    def _on_cmd(self, r: Received[VelocityCommand]) -> None:
+        c = r.msg
+        self.port.command(Twist2D(c.linear_x, c.linear_y, c.angular_z))
+        self.commands += 1
+
+    def set_episode(self, episode: int) -> None:
+        self._episode = episode
+
+    def _publish(self, what: str) -> None:
+        ns = time.time_ns()
+        if what == "odom":
+            o = self.port.odometry()
+            if o is None:
+                return
+            self.odom_pub.publish(Odometry(stamp_ns=int(o.stamp_s * 1e9), frame_id=self.odom_frame, x=o.x, y=o.y,
+                                           yaw=o.yaw, vx=o.vx, vy=o.vy, wz=o.wz))
+        elif what == "scan":
+            s = self.port.scan()
+            if s is None:
+                return
+            self.scan_pub.publish(LaserScan(stamp_ns=int(s.stamp_s * 1e9), frame_id=self.laser_frame, angle_min=s.angle_min,
+                                            angle_increment=s.angle_increment, range_min=s.range_min, range_max=s.range_max,
+                                            scan_time=s.scan_time, ranges=np.asarray(s.ranges, dtype=np.float32)))
+        elif what == "peds":
+            p = self.port.pedestrians()
+            if p is None:
+                return
+            n = len(p.ids)
+            self.peds_pub.publish(Pedestrians(stamp_ns=int(p.stamp_s * 1e9), frame_id=self.odom_frame, source="truth",
+                                              ids=p.ids, position=p.position, velocity=p.velocity,
+                                              covariance=np.zeros((n, 4, 4), dtype=np.float32), radius=p.radius))
+        elif what == "goal":
+            g = self.port.goal()
+            if g is None:
+                return
+            self.goal_pub.publish(NavGoal(stamp_ns=ns, frame_id=self.odom_frame, x=g[0], y=g[1], tolerance=g[2],
+                                          episode=self._episode))
+        self.published[what] += 1
+
+    def run(self, stopping: threading.Event) -> None:
+        """Publish each stream at its rate until ``stopping`` is set."""
+        periods = {"odom": 1 / self.rates.odom_hz, "scan": 1 / self.rates.scan_hz,
+                   "peds": 1 / self.rates.peds_hz, "goal": 1 / self.rates.goal_hz}
+        due = {k: time.monotonic() for k in periods}
+        while not stopping.is_set():
+            now = time.monotonic()
+            for what, t in due.items():
+                if now >= t:
+                    self._publish(what)
+                    due[what] = max(t + periods[what], now)  # never burst to catch up
+            stopping.wait(max(0.0, min(due.values()) - time.monotonic()))
