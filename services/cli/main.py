@@ -19,6 +19,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "collect": ("services.cli.cmd_collect", "collect an offline dataset: simulator, behaviour policy and recorder over the bus"),
     "dataset": ("services.cli.cmd_dataset", "build an offline dataset from recordings, or print its statistics"),
     "bench": ("services.cli.cmd_bench", "benchmarks that print figures (bus, sim, ...)"),
+    "render": ("services.cli.cmd_render", "draw an episode of a dataset (PNG) or animate it (GIF)"),
 }
 
 
