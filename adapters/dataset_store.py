@@ -8,6 +8,7 @@ milliseconds and only the rows touched are read.
 """
 from __future__ import annotations
 
+import hashlib
 import json
 from collections.abc import Iterable
 from pathlib import Path
@@ -60,12 +61,21 @@ def save(path: str | Path, arrays: dict[str, np.ndarray], meta: dict[str, Any]) 
     if len(n) != 1:
         raise ValueError(f"fields have different lengths: {sorted(n)}")
     fields = {}
-    for name, arr in arrays.items():
+    content = hashlib.sha256()
+    for name in sorted(arrays):
+        arr = np.ascontiguousarray(arrays[name])
         np.save(out / f"{name}.npy", arr, allow_pickle=False)
+        content.update(name.encode() + str(arr.dtype).encode() + str(arr.shape).encode() + arr.tobytes())
         fields[name] = {"dtype": str(arr.dtype), "shape": list(arr.shape), "meaning": FIELDS.get(name, ("", (), ""))[2]}
-    full = {"format": FORMAT, "transitions": int(n.pop()), "fields": fields, **meta}
+    full = {"format": FORMAT, "transitions": int(n.pop()), "fields": fields, **meta,
+            "content_sha256": content.hexdigest()}
     (out / "meta.json").write_text(json.dumps(full, indent=2, sort_keys=True))
     return out
+
+
+def dataset_id(meta: dict[str, Any]) -> str:
+    """Short content id of a dataset (its arrays, not where it lives)."""
+    return str(meta["content_sha256"])[:16]
 
 
 def load(path: str | Path, mmap: bool = True) -> tuple[dict[str, np.ndarray], dict[str, Any]]:

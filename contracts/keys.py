@@ -29,6 +29,11 @@ def stream(robot: str, name: str) -> str:
     return f"{ROOT}/{_chunk(robot, 'robot')}/{name}"
 
 
+def streams_under(robot: str, prefix: str) -> str:
+    """Every stream of ``robot`` below ``prefix``, e.g. ``splc/sim0/preferences/**``."""
+    return stream(robot, prefix) + "/**"
+
+
 def robot_streams(robot: str) -> str:
     """Every stream of one robot."""
     return f"{ROOT}/{_chunk(robot, 'robot')}/**"

@@ -56,3 +56,9 @@ EXAMPLES.update({
     "splc.RunFinished": lambda: c.RunFinished(stamp_ns=19, episodes=10, transitions=500, reason="transition budget"),
 })
 EXAMPLES["splc.NavGoal"] = lambda: c.NavGoal(stamp_ns=20, frame_id="odom", x=0.0, y=4.0, tolerance=0.3, episode=2)
+EXAMPLES["splc.PreferenceQuery"] = lambda: c.PreferenceQuery(
+    index=0, label_set="splc-abc", method="splc", dataset="d0", start0=10, start1=120, episode0=0, episode1=1,
+    obs0=_a((3, 4), "float32"), act0=_a((3, 2), "float32"), obs1=_a((3, 4), "float32", 2.0), act1=_a((3, 2), "float32", 1.0),
+    y0=0.7, y1=0.3, branch="progress", alpha=0.0, features={"progress0": 1.5, "progress1": 0.5})
+EXAMPLES["splc.LabelSetFinished"] = lambda: c.LabelSetFinished(
+    label_set="splc-abc", method="splc", dataset="d0", queries=2000, stats={"branch/collision": 634.0})

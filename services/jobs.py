@@ -1,0 +1,89 @@
+"""Run a deploy profile as a job: start it, wait for its finish message, make sure the
+recorder holds everything, stop it. ``splc collect``, ``splc label`` and the pipeline
+steps are all such jobs, so every step is separate processes over the bus.
+"""
+from __future__ import annotations
+
+import queue
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any, TextIO, TypeVar
+
+from adapters.bus import Bus
+from contracts import Contract, ContractError, ServiceStatus, keys
+from services.launcher.launcher import Launcher
+from services.launcher.profile import load_profile
+
+F = TypeVar("F", bound=Contract)
+
+
+class JobError(RuntimeError):
+    pass
+
+
+def service_status(bus: Bus, name: str) -> ServiceStatus | None:
+    for _k, payload in bus.query(keys.service_query(name, "status"), timeout_s=2.0):
+        try:
+            return ServiceStatus.decode(payload)
+        except ContractError:
+            return None
+    return None
+
+
+def run_job(profile: str, overrides: dict[str, dict[str, Any]], out: Path, finished: type[F], finished_key: str,
+            expected: Callable[[F, Bus], dict[str, int]], tick: Callable[[Bus], None] | None = None,
+            log: TextIO | None = None, timeout_s: float = 24 * 3600) -> F:
+    """Returns the finish message once the recorder holds ``expected(msg, bus)`` messages per key."""
+    out.mkdir(parents=True, exist_ok=True)
+    logfile = log or open(out / f"{profile}.log", "a")
+    launcher = Launcher(load_profile(profile), out / "run", overrides, out=logfile)
+    done: queue.SimpleQueue[F] = queue.SimpleQueue()
+    try:
+        launcher.start()
+        assert launcher.bus is not None
+        bus = launcher.bus
+        bus.subscribe(finished, finished_key, lambda r: done.put(r.msg))
+        if not launcher.wait_ready():
+            raise JobError(launcher.failure)
+        deadline = time.monotonic() + timeout_s
+        while True:
+            try:
+                msg = done.get(timeout=0.5)
+                break
+            except queue.Empty:
+                pass
+            if launcher.check_children() is not None:
+                raise JobError(launcher.failure or f"a service of {profile} stopped before the job finished")
+            if tick is not None:
+                tick(bus)
+            if time.monotonic() > deadline:
+                raise JobError(f"{profile} did not finish within {timeout_s:.0f} s")
+        _wait_recorded(bus, expected(msg, bus))
+        return msg
+    finally:
+        launcher.stop_all()
+        if log is None:
+            logfile.close()
+
+
+def _wait_recorded(bus: Bus, expected: dict[str, int], timeout_s: float = 120.0) -> None:
+    deadline = time.monotonic() + timeout_s
+    rec = None
+    while time.monotonic() < deadline:
+        rec = service_status(bus, "recorder")
+        if rec is not None and rec.detail.get("pending", 1) == 0 and all(
+                rec.detail.get(f"count/{k}", 0) >= n for k, n in expected.items()):
+            return
+        time.sleep(0.1)
+    have = {k: rec.detail.get(f"count/{k}", 0) for k in expected} if rec else {}
+    raise JobError(f"the recorder did not receive everything within {timeout_s:.0f} s: expected {expected}, has {have}")
+
+
+def recorder_report(directory: Path) -> dict[str, Any]:
+    import json
+
+    reports = sorted(directory.glob("*.report.json"))
+    if not reports:
+        raise JobError(f"no recorder report in {directory}")
+    return json.loads(reports[-1].read_text())
