@@ -9,11 +9,11 @@ from contracts import keys
 from contracts.system import ArtifactAnnounced, ArtifactChunk, Blob, ServiceStatus
 from contracts.robot import LaserScan, NavGoal, Odometry, Pedestrians, StopCommand, VelocityCommand
 from contracts.preferences import LabelSetFinished, PreferenceQuery
-from contracts.sim import ActionBatch, EpisodeEvent, RunFinished, TransitionBatch, WorldsState
+from contracts.sim import ActionBatch, EpisodeEvent, EvaluationFinished, RunFinished, RunRequest, TransitionBatch, WorldsState
 
 __all__ = [
     "REGISTRY", "Contract", "ContractError", "contract", "peek_header", "Arr", "F", "Qos",
     "json_schema", "keys", "ArtifactAnnounced", "ArtifactChunk", "Blob", "ServiceStatus",
     "LaserScan", "NavGoal", "Odometry", "Pedestrians", "StopCommand", "VelocityCommand",
-    "LabelSetFinished", "PreferenceQuery", "ActionBatch", "EpisodeEvent", "RunFinished", "TransitionBatch", "WorldsState",
+    "LabelSetFinished", "PreferenceQuery", "ActionBatch", "EpisodeEvent", "EvaluationFinished", "RunFinished", "RunRequest", "TransitionBatch", "WorldsState",
 ]

@@ -86,11 +86,34 @@ class EpisodeEvent(Contract):
     metrics: Annotated[dict[str, float], F(doc="return, path_length_m, min_separation_m, danger_steps, ...")]
 
 
-@contract("splc.RunFinished", version=1, stream="run", qos=Qos.LOSSLESS)
+@contract("splc.RunFinished", version=2, stream="run", qos=Qos.LOSSLESS)
 class RunFinished(Contract):
-    """The simulator reached its episode or transition budget."""
+    """The simulator reached its episode or transition budget (v2: names the run)."""
 
     stamp_ns: Annotated[int, F(unit="ns", ge=0)]
+    run_id: Annotated[str, F(doc="the RunRequest answered, or the config run")]
     episodes: Annotated[int, F(ge=0)]
     transitions: Annotated[int, F(ge=0)]
     reason: Annotated[str, F()]
+
+
+@contract("splc.RunRequest", version=1, stream="run/request", qos=Qos.LOSSLESS)
+class RunRequest(Contract):
+    """Ask a simulator serving requests to run a set of episodes (evaluation, periodic checks)."""
+
+    stamp_ns: Annotated[int, F(unit="ns", ge=0)]
+    run_id: Annotated[str, F()]
+    seed_plan: Annotated[str, F(choices=("train", "test", "val", "custom"))]
+    seed_start: Annotated[int, F(ge=0, doc="first seed of a custom plan")]
+    episodes: Annotated[int, F(ge=1)]
+    worlds: Annotated[int, F(ge=1, le=4096)]
+
+
+@contract("splc.EvaluationFinished", version=1, stream="eval/finished", qos=Qos.LOSSLESS)
+class EvaluationFinished(Contract):
+    """An evaluation run is complete; its metrics (rates, times in s, lengths in m)."""
+
+    stamp_ns: Annotated[int, F(unit="ns", ge=0)]
+    run_id: Annotated[str, F()]
+    method: Annotated[str, F()]
+    metrics: Annotated[dict[str, float], F()]

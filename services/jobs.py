@@ -68,6 +68,8 @@ def run_job(profile: str, overrides: dict[str, dict[str, Any]], out: Path, finis
 
 
 def _wait_recorded(bus: Bus, expected: dict[str, int], timeout_s: float = 120.0) -> None:
+    if not expected:  # a job without a recorder
+        return
     deadline = time.monotonic() + timeout_s
     rec = None
     while time.monotonic() < deadline:

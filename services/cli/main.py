@@ -18,6 +18,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "replay": ("services.cli.cmd_replay", "republish a recording onto the bus"),
     "collect": ("services.cli.cmd_collect", "collect an offline dataset: simulator, behaviour policy and recorder over the bus"),
     "label": ("services.cli.cmd_label", "label segment pairs of a dataset (splc, hpr or human) into a preference dataset"),
+    "evaluate": ("services.cli.cmd_evaluate", "run a policy on the fixed test cases through the simulator and report Table III metrics"),
     "dataset": ("services.cli.cmd_dataset", "build an offline dataset from recordings, or print its statistics"),
     "bench": ("services.cli.cmd_bench", "benchmarks that print figures (bus, sim, ...)"),
     "render": ("services.cli.cmd_render", "draw an episode of a dataset (PNG) or animate it (GIF)"),

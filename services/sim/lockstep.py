@@ -12,7 +12,7 @@ import time
 
 import numpy as np
 
-from adapters.bus import Bus, Received
+from adapters.bus import Bus
 from contracts import ActionBatch, EpisodeEvent, RunFinished, TransitionBatch, WorldsState, keys
 from splc_domain.crowd import HOLONOMIC_MAX, UNICYCLE_OMEGA_MAX, UNICYCLE_V_MAX, CrowdBatch, CrowdConfig, Outcome
 from splc_domain.episodes import EpisodeMetrics, EpisodeScheduler
@@ -27,10 +27,27 @@ def action_bounds(cfg: CrowdConfig) -> tuple[np.ndarray, np.ndarray]:
     return np.full(2, -HOLONOMIC_MAX), np.full(2, HOLONOMIC_MAX)
 
 
+class LockstepStreams:
+    """The publishers and the answer queue of a simulator, shared by its successive runs."""
+
+    def __init__(self, bus: Bus, robot: str) -> None:
+        self.state_pub = bus.publisher(WorldsState, keys.stream(robot, WorldsState.STREAM))
+        self.trans_pub = bus.publisher(TransitionBatch, keys.stream(robot, TransitionBatch.STREAM))
+        self.event_pub = bus.publisher(EpisodeEvent, keys.stream(robot, EpisodeEvent.STREAM))
+        self.done_pub = bus.publisher(RunFinished, keys.stream(robot, RunFinished.STREAM))
+        self.answers: queue.SimpleQueue[ActionBatch] = queue.SimpleQueue()
+        bus.subscribe(ActionBatch, keys.stream(robot, ActionBatch.STREAM), lambda r: self.answers.put(r.msg))
+
+    def drain(self) -> None:
+        """Forget answers left over from an earlier run."""
+        while not self.answers.empty():
+            self.answers.get_nowait()
+
+
 class LockstepRunner:
-    def __init__(self, bus: Bus, robot: str, world: CrowdConfig, slots: int, scheduler: EpisodeScheduler,
-                 log: object, answer_timeout_s: float = 5.0) -> None:
-        self.bus, self.world, self.scheduler, self.log = bus, world, scheduler, log
+    def __init__(self, streams: LockstepStreams, world: CrowdConfig, slots: int, scheduler: EpisodeScheduler,
+                 log: object, answer_timeout_s: float = 5.0, run_id: str = "config") -> None:
+        self.world, self.scheduler, self.log, self.run_id = world, scheduler, log, run_id
         self.answer_timeout_s = answer_timeout_s
         self.config_id = config_id(world)
         self.lo, self.hi = action_bounds(world)
@@ -43,15 +60,10 @@ class LockstepRunner:
         self.finished_episodes = 0
         self.retries = 0
         self.stale_answers = 0
-        self._answers: queue.SimpleQueue[ActionBatch] = queue.SimpleQueue()
-        self.state_pub = bus.publisher(WorldsState, keys.stream(robot, WorldsState.STREAM))
-        self.trans_pub = bus.publisher(TransitionBatch, keys.stream(robot, TransitionBatch.STREAM))
-        self.event_pub = bus.publisher(EpisodeEvent, keys.stream(robot, EpisodeEvent.STREAM))
-        self.done_pub = bus.publisher(RunFinished, keys.stream(robot, RunFinished.STREAM))
-        bus.subscribe(ActionBatch, keys.stream(robot, ActionBatch.STREAM), self._on_answer)
-
-    def _on_answer(self, r: Received[ActionBatch]) -> None:
-        self._answers.put(r.msg)
+        streams.drain()
+        self._answers = streams.answers
+        self.state_pub, self.trans_pub = streams.state_pub, streams.trans_pub
+        self.event_pub, self.done_pub = streams.event_pub, streams.done_pub
 
     # -- episodes -------------------------------------------------------------------
     def _start(self, slot: int) -> bool:
@@ -148,5 +160,5 @@ class LockstepRunner:
             metrics=self.metrics.summary(slot)))
 
     def finish(self, reason: str) -> None:
-        self.done_pub.publish(RunFinished(stamp_ns=time.time_ns(), episodes=self.finished_episodes,
+        self.done_pub.publish(RunFinished(stamp_ns=time.time_ns(), run_id=self.run_id, episodes=self.finished_episodes,
                                           transitions=self.transitions, reason=reason))

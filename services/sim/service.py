@@ -2,11 +2,12 @@
 from __future__ import annotations
 
 import dataclasses
+import queue
 import time
 
-from contracts import TransitionBatch, WorldsState, keys
+from contracts import RunRequest, TransitionBatch, WorldsState, keys
 from services.runtime import ConfigError, Service, opt
-from services.sim.lockstep import LockstepRunner
+from services.sim.lockstep import LockstepRunner, LockstepStreams
 from services.sim.world_options import WorldOptions
 from splc_domain.episodes import EpisodeScheduler
 
@@ -33,6 +34,8 @@ class SimConfig(WorldOptions):
     """Republish the state if no actions arrive within this time."""
     exit_when_done: bool = False
     """Exit once the budget is spent (otherwise stay up, idle, until stopped)."""
+    serve_requests: bool = False
+    """Lockstep: idle until a RunRequest arrives, run it, answer RunFinished, repeat (evaluation, periodic checks)."""
     realtime_speed: float = opt(1.0, gt=0, le=100)
     """Realtime mode: simulated seconds per wall second (1 = real time)."""
     lidar_noise_m: float = opt(0.01, ge=0)
@@ -55,11 +58,15 @@ class SimService(Service[SimConfig]):
     def setup(self) -> None:
         cfg = self.config
         self.scheduler = EpisodeScheduler(cfg.seed_plan, cfg.seed_start, cfg.episodes, cfg.transitions)
+        self.runs = 0
         if cfg.stepping == "realtime":
             self._setup_realtime()
             return
-        self.runner = LockstepRunner(self.bus, cfg.robot, cfg.crowd_config(), cfg.worlds, self.scheduler, self.log,
-                                     cfg.answer_timeout_s)
+        self.streams = LockstepStreams(self.bus, cfg.robot)
+        self.runner = LockstepRunner(self.streams, cfg.crowd_config(), cfg.worlds, self.scheduler, self.log, cfg.answer_timeout_s)
+        self.requests: queue.SimpleQueue[RunRequest] = queue.SimpleQueue()
+        if cfg.serve_requests:
+            self.bus.subscribe(RunRequest, keys.stream(cfg.robot, RunRequest.STREAM), lambda r: self.requests.put(r.msg))
 
     def _wait_subscribers(self) -> bool:
         r, cfg = self.runner, self.config
@@ -97,22 +104,46 @@ class SimService(Service[SimConfig]):
             finally:
                 self.robot.stop()
             return
+        if self.config.serve_requests:
+            self._serve()
+            return
         if not self._wait_subscribers():
             self.message = "no commander"
             self.stopping.wait()
             return
+        self._run_once("budget reached")
+        if not self.config.exit_when_done:
+            self.stopping.wait()
+
+    def _run_once(self, reason: str) -> None:
         r = self.runner
         r.start_all()
         t0 = time.perf_counter()
         while not self.stopping.is_set() and r.step(self.stopping):
             pass
         wall = time.perf_counter() - t0
-        if not self.stopping.is_set():
-            r.finish("budget reached")
-            self.message = f"finished: {r.finished_episodes} episodes, {r.transitions} transitions in {wall:.1f} s"
-            self.log.info("%s (%.0f transitions/s)", self.message, r.transitions / max(wall, 1e-9))
-            if not self.config.exit_when_done:
-                self.stopping.wait()
+        if self.stopping.is_set():
+            return
+        r.finish(reason)
+        self.runs += 1
+        self.message = f"run {r.run_id}: {r.finished_episodes} episodes, {r.transitions} transitions in {wall:.1f} s"
+        self.log.info("%s (%.0f transitions/s)", self.message, r.transitions / max(wall, 1e-9))
+
+    def _serve(self) -> None:
+        cfg = self.config
+        while not self.stopping.is_set():
+            try:
+                req = self.requests.get(timeout=0.2)
+            except queue.Empty:
+                continue
+            if req.seed_plan == "custom" or req.seed_plan not in ("train", "test", "val"):
+                sched = EpisodeScheduler("custom", req.seed_start, req.episodes)
+            else:
+                sched = EpisodeScheduler(req.seed_plan, None, req.episodes)
+            self.runner = LockstepRunner(self.streams, cfg.crowd_config(), min(req.worlds, cfg.worlds), sched, self.log,
+                                         cfg.answer_timeout_s, run_id=req.run_id)
+            self.log.info("run %s: %d %s episodes on %d worlds", req.run_id, req.episodes, req.seed_plan, min(req.worlds, cfg.worlds))
+            self._run_once("request done")
 
     def detail(self) -> dict[str, float]:
         if self.config.stepping == "realtime" and hasattr(self, "robot"):
@@ -122,5 +153,5 @@ class SimService(Service[SimConfig]):
         r = getattr(self, "runner", None)
         if r is None:
             return {}
-        return {"tick": float(r.tick), "transitions": float(r.transitions), "episodes": float(r.finished_episodes),
+        return {"runs": float(self.runs), "tick": float(r.tick), "transitions": float(r.transitions), "episodes": float(r.finished_episodes),
                 "active_worlds": float(r.active.sum()), "retries": float(r.retries), "stale_answers": float(r.stale_answers)}

@@ -53,7 +53,8 @@ EXAMPLES.update({
     "splc.EpisodeEvent": lambda: c.EpisodeEvent(
         stamp_ns=18, event="end", slot=1, episode=5, seed=2005, outcome="success", steps=44, time_s=11.0,
         metrics={"return": 0.9, "path_length_m": 8.4}),
-    "splc.RunFinished": lambda: c.RunFinished(stamp_ns=19, episodes=10, transitions=500, reason="transition budget"),
+    "splc.RunFinished": lambda: c.RunFinished(stamp_ns=19, run_id="config", episodes=10, transitions=500, reason="transition budget"),
+    "splc.RunRequest": lambda: c.RunRequest(stamp_ns=21, run_id="eval-3", seed_plan="test", seed_start=0, episodes=500, worlds=100),
 })
 EXAMPLES["splc.NavGoal"] = lambda: c.NavGoal(stamp_ns=20, frame_id="odom", x=0.0, y=4.0, tolerance=0.3, episode=2)
 EXAMPLES["splc.PreferenceQuery"] = lambda: c.PreferenceQuery(
@@ -62,3 +63,4 @@ EXAMPLES["splc.PreferenceQuery"] = lambda: c.PreferenceQuery(
     y0=0.7, y1=0.3, branch="progress", alpha=0.0, features={"progress0": 1.5, "progress1": 0.5})
 EXAMPLES["splc.LabelSetFinished"] = lambda: c.LabelSetFinished(
     label_set="splc-abc", method="splc", dataset="d0", queries=2000, stats={"branch/collision": 634.0})
+EXAMPLES["splc.EvaluationFinished"] = lambda: c.EvaluationFinished(stamp_ns=22, run_id="eval-1", method="SPLC-IQL", metrics={"success": 0.946})

@@ -1,0 +1,38 @@
+"""``splc evaluate POLICY --episodes N --json``."""
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from services.cli.common import add_json_flag, print_json
+
+
+def add_evaluate_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("policy", help="policy checkpoint (.pt), or behaviour (the dataset's noisy ORCA) or orca")
+    p.add_argument("--episodes", type=int, default=500, help="test episodes, seeds 1000+k (the paper: 500)")
+    p.add_argument("--profile", choices=("reference", "paper"), default="reference", help="world profile")
+    p.add_argument("--worlds", type=int, default=500, help="worlds stepped in parallel")
+    p.add_argument("--label", default="", help="method name in the results")
+    p.add_argument("--out", type=Path, help="results directory (default runs/eval/<label>__<time>)")
+    p.add_argument("--device", default="cpu", help="torch device of a learned policy")
+    p.add_argument("--perception", choices=("truth",), default="truth", help="what the policy sees: ground-truth pedestrians")
+    add_json_flag(p)
+
+
+def run_evaluate(args: argparse.Namespace) -> int:
+    from services.cli.common import default_run_dir
+    from services.evaluate import evaluate
+    from services.evaluator.service import results_markdown
+    from services.jobs import JobError
+
+    out = args.out or default_run_dir("eval", args.label or Path(args.policy).stem)
+    try:
+        result = evaluate(args.policy, out, args.episodes, args.profile, args.worlds, args.label, device=args.device)
+    except JobError as exc:
+        print(f"splc evaluate: {exc} (logs in {out / 'run' / 'logs'})")
+        return 1
+    if args.json:
+        print_json(result)
+    else:
+        print(results_markdown([result]), end="")
+    return 0

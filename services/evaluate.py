@@ -1,0 +1,25 @@
+"""``splc evaluate``: the evaluate profile as a job; returns the evaluation metrics."""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+from adapters.bus import Bus
+from contracts import EvaluationFinished, keys
+from services.jobs import run_job
+
+
+def evaluate(policy: str, out: Path, episodes: int = 500, world_profile: str = "reference", worlds: int = 500,
+             label: str = "", robot: str = "eval0", seed_plan: str = "test", seed_start: int = 0, device: str = "cpu") -> dict[str, Any]:
+    overrides = {
+        "sim": {"robot": robot, "profile": world_profile, "worlds": worlds, "serve_requests": True},
+        "evaluator": {"robot": robot, "profile": world_profile, "policy": policy, "episodes": episodes, "worlds": worlds,
+                      "out_dir": str(out), "label": label, "seed_plan": seed_plan, "seed_start": seed_start, "device": device},
+    }
+
+    def expected(_m: EvaluationFinished, _b: Bus) -> dict[str, int]:
+        return {}
+
+    run_job("evaluate", overrides, out, EvaluationFinished, keys.stream(robot, EvaluationFinished.STREAM), expected)
+    return json.loads((out / "results.json").read_text())

@@ -1,0 +1,145 @@
+"""Runs a policy on the fixed test cases (seeds 1000-1499) through a simulator serving requests.
+
+The evaluator sends a RunRequest, answers every WorldsState of that run with
+its policy's actions, follows the TransitionBatch stream to trace every
+episode, and when RunFinished arrives writes results.json and results.md and
+publishes EvaluationFinished.
+"""
+from __future__ import annotations
+
+import dataclasses
+import json
+import queue
+import time
+import uuid
+from pathlib import Path
+
+import numpy as np
+
+from adapters.bus import Received
+from contracts import (ActionBatch, EvaluationFinished, RunFinished, RunRequest, TransitionBatch, WorldsState, keys)
+from services.evaluator.policies import make_policy
+from services.runtime import Service, opt
+from services.sim.world_options import WorldOptions, config_id
+from splc_domain.evaluation import EpisodeTrace, summarize
+
+
+@dataclasses.dataclass(frozen=True)
+class EvaluatorConfig(WorldOptions):
+    policy: str = "behaviour"
+    """Checkpoint file of a trained policy, or behaviour (noisy ORCA, the dataset's policy) or orca (no noise)."""
+    label: str = ""
+    """Name of the method in the results (default: the policy's name)."""
+    episodes: int = opt(500, ge=1)
+    """Test episodes (seeds 1000 + k; the paper: 500)."""
+    seed_plan: str = opt("test", choices=("test", "val", "train", "custom"))
+    """Which seeds: test 1000-1499 (default), val 0-99, train 2000+k, custom seed_start+k."""
+    seed_start: int = opt(0, ge=0)
+    """First seed of a custom plan (e.g. 22000 for the trainer's periodic checks)."""
+    worlds: int = opt(100, ge=1, le=4096)
+    """Worlds the simulator steps in parallel."""
+    out_dir: str = "runs/eval"
+    """Where results.json and results.md go."""
+    device: str = "cpu"
+    """Torch device of a learned policy."""
+    start_timeout_s: float = opt(120.0, gt=0)
+    """How long to wait for the simulator."""
+    exit_when_done: bool = True
+    """Exit after writing the results."""
+
+
+class EvaluatorService(Service[EvaluatorConfig]):
+    """Evaluates one policy on the test cases, many worlds in parallel."""
+
+    kind = "evaluator"
+    Config = EvaluatorConfig
+
+    def setup(self) -> None:
+        cfg = self.config
+        self.world = cfg.crowd_config()
+        self.expected_id = config_id(self.world)
+        self.policy = make_policy(cfg.policy, self.world, cfg.device)
+        self.run_id = f"eval-{uuid.uuid4().hex[:8]}"
+        self.traces: dict[int, EpisodeTrace] = {}
+        self.answered = 0
+        self.finished: queue.SimpleQueue[RunFinished] = queue.SimpleQueue()
+        r = cfg.robot
+        self.action_pub = self.bus.publisher(ActionBatch, keys.stream(r, ActionBatch.STREAM))
+        self.request_pub = self.bus.publisher(RunRequest, keys.stream(r, RunRequest.STREAM))
+        self.done_pub = self.bus.publisher(EvaluationFinished, keys.stream(r, EvaluationFinished.STREAM))
+        self.bus.subscribe(WorldsState, keys.stream(r, WorldsState.STREAM), self._on_state)
+        self.bus.subscribe(TransitionBatch, keys.stream(r, TransitionBatch.STREAM), self._on_transitions)
+        self.bus.subscribe(RunFinished, keys.stream(r, RunFinished.STREAM), self._on_finished)
+
+    def _on_state(self, r: Received[WorldsState]) -> None:
+        s = r.msg
+        if s.config_id != self.expected_id:
+            self.bus.ratelog.warning("config", "world %s is not the evaluator's %s", s.config_id, self.expected_id)
+            return
+        actions = self.policy.answer(s)
+        self.action_pub.publish(ActionBatch(tick=s.tick, stamp_ns=time.time_ns(), slots=s.slots, actions=actions, source=self.policy.name))
+        self.answered += 1
+
+    def _on_transitions(self, r: Received[TransitionBatch]) -> None:
+        t = r.msg
+        for i, ep in enumerate(t.episode.tolist()):
+            trace = self.traces.setdefault(ep, EpisodeTrace(seed=ep))
+            trace.add_step(t.robot_pos[i], t.next_robot_pos[i], float(t.dmin[i]), bool(t.danger[i]), float(t.reward[i]), int(t.outcome[i]))
+
+    def _on_finished(self, r: Received[RunFinished]) -> None:
+        if r.msg.run_id == self.run_id:
+            self.finished.put(r.msg)
+
+    def run(self) -> None:
+        cfg = self.config
+        if not self.request_pub.wait_for_subscribers(cfg.start_timeout_s):
+            self.message = "no simulator serving requests"
+            self.log.error("no simulator subscribed to %s", keys.stream(cfg.robot, RunRequest.STREAM))
+            self.stopping.wait()
+            return
+        t0 = time.perf_counter()
+        self.request_pub.publish(RunRequest(stamp_ns=time.time_ns(), run_id=self.run_id, seed_plan=cfg.seed_plan,
+                                            seed_start=cfg.seed_start, episodes=cfg.episodes, worlds=cfg.worlds))
+        while not self.stopping.is_set():
+            try:
+                self.finished.get(timeout=0.2)
+                break
+            except queue.Empty:
+                continue
+        else:
+            return
+        time.sleep(0.2)  # the last TransitionBatch is published before RunFinished; let it be handled
+        wall = time.perf_counter() - t0
+        self.write_results(wall)
+        if not cfg.exit_when_done:
+            self.stopping.wait()
+
+    def write_results(self, wall: float) -> dict[str, float]:
+        cfg = self.config
+        metrics = summarize(list(self.traces.values()), self.world.dt)
+        label = cfg.label or self.policy.name
+        result = {"method": label, "policy": cfg.policy, "profile": cfg.profile, "seed_plan": cfg.seed_plan,
+                  **metrics, "eval_wall_s": wall, "eval_episodes_per_s": metrics["episodes"] / wall}
+        out = Path(cfg.out_dir)
+        out.mkdir(parents=True, exist_ok=True)
+        (out / "results.json").write_text(json.dumps(result, indent=2, sort_keys=True))
+        (out / "results.md").write_text(results_markdown([result]))
+        self.done_pub.publish(EvaluationFinished(stamp_ns=time.time_ns(), run_id=self.run_id, method=label,
+                                                 metrics={k: float(v) for k, v in result.items() if isinstance(v, (int, float))}))
+        self.message = f"{label}: success {metrics['success']:.1%} on {int(metrics['episodes'])} episodes"
+        self.log.info("%s; results in %s", self.message, out)
+        return metrics
+
+    def detail(self) -> dict[str, float]:
+        return {"answered": float(getattr(self, "answered", 0)), "episodes_traced": float(len(getattr(self, "traces", {})))}
+
+
+def results_markdown(rows: list[dict[str, object]]) -> str:
+    head = "| method | success | collision | timeout | time (s) | path (m) | discomfort | min sep. (m) | jerk (m/s³) |\n"
+    head += "|---|---|---|---|---|---|---|---|---|\n"
+    lines = []
+    for r in rows:
+        f = lambda k: float(r[k])  # noqa: E731
+        lines.append(f"| {r['method']} | {f('success'):.1%} | {f('collision'):.1%} | {f('timeout'):.1%} | {f('nav_time_s'):.2f} | "
+                     f"{f('path_length_m'):.2f} | {f('discomfort'):.3f} | {f('min_separation_m'):.3f} | {f('jerk'):.2f} |")
+    return head + "\n".join(lines) + "\n"
