@@ -47,3 +47,14 @@ def test_light_imports_do_not_pull_torch(module: str) -> None:
     code = f"import sys, {module}; print('torch' in sys.modules)"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=REPO, check=True)
     assert out.stdout.strip() == "False"
+
+
+def test_architecture_doc_lists_every_contract_and_service() -> None:
+    import contracts
+
+    doc = (REPO / "docs" / "architecture.md").read_text()
+    missing = [name for name in contracts.REGISTRY if not name.startswith("splc.test.") and f"`{name}`" not in doc]
+    assert not missing, f"docs/architecture.md lacks {missing}"
+    services = [p.parent.name for p in (REPO / "services").glob("*/__main__.py") if p.parent.name != "cli"]
+    absent = [s for s in services if f"`services.{s}`" not in doc]
+    assert not absent, f"docs/architecture.md lacks services {absent}"
