@@ -26,7 +26,9 @@ Evaluation, per scan, against the pedestrians' true centres and velocities
 * MOTA = 1 - (FN + FP + IDSW) / GT summed over all scans; RMSE of position
   and velocity over the matched pairs in the region; ID switches per minute of
   simulated time; per-scan time is ``time.perf_counter`` around
-  ``LegTracker.update`` only (p50 / p99, ms).
+  ``LegTracker.update`` only (p50 / p99, ms). Wall time includes whatever
+  else the machine runs, so the process CPU time of the same calls
+  (``time.process_time``) is reported beside it as ``scan_cpu_ms_*``.
 """
 from __future__ import annotations
 
@@ -60,6 +62,7 @@ class _Tally:
     pos_sq: list[float] = field(default_factory=list)
     vel_sq: list[float] = field(default_factory=list)
     scan_s: list[float] = field(default_factory=list)
+    scan_cpu_s: list[float] = field(default_factory=list)
     sim_s: float = 0.0
 
 
@@ -135,10 +138,11 @@ def _episode(seed: int, config: TrackerConfig, lidar: LidarConfig, tally: _Tally
         circles_xy, circles_r = leg_circles(legs)
         pose = np.array([*world.robot_position, world.robot_theta])
         scan = render_scan(lidar, pose, circles_xy, circles_r, None, rng)
-        t0 = time.perf_counter()
+        c0, t0 = time.process_time(), time.perf_counter()
         tracks = tracker.update(scan, lidar.angle_min, lidar.angle_increment, lidar.range_min,
                                 lidar.range_max, pose, world.global_time)
         tally.scan_s.append(time.perf_counter() - t0)
+        tally.scan_cpu_s.append(time.process_time() - c0)
         _score(tally, tracks, ped_xy, ped_v, pose[:2], last_id)
         tally.sim_s += dt
         step = world.step(_robot_action(world))
@@ -156,6 +160,7 @@ def run(quick: bool = False, config: TrackerConfig | None = None) -> dict[str, f
     for seed in QUICK_SEEDS if quick else SEEDS:
         _episode(seed, cfg, lidar, tally)
     ms = np.array(tally.scan_s) * 1e3
+    cpu_ms = np.array(tally.scan_cpu_s) * 1e3
     mota = 1.0 - (tally.fn + tally.fp + tally.idsw) / tally.gt if tally.gt else float("nan")
     return {
         "position_rmse_m": float(np.sqrt(np.mean(tally.pos_sq))) if tally.pos_sq else float("nan"),
@@ -164,6 +169,8 @@ def run(quick: bool = False, config: TrackerConfig | None = None) -> dict[str, f
         "id_switches_per_min": tally.idsw / (tally.sim_s / 60.0) if tally.sim_s else float("nan"),
         "scan_ms_p50": float(np.percentile(ms, 50)),
         "scan_ms_p99": float(np.percentile(ms, 99)),
+        "scan_cpu_ms_p50": float(np.percentile(cpu_ms, 50)),
+        "scan_cpu_ms_p99": float(np.percentile(cpu_ms, 99)),
         "frames": tally.frames,
         "gt_objects": tally.gt,
         "false_negatives": tally.fn,

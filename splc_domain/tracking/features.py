@@ -11,9 +11,13 @@ features that stay meaningful at that density:
   0.25-0.35 m, walls longer),
 * for clusters with enough points (close range) the shape: the RMS distance
   from the best line relative to the width (``line_ratio``: a flat wall piece
-  is ~0, a leg's half-circle ~0.2), and the radius of an algebraic (Kasa)
+  of 0.3 m is ~0.03, a leg's visible arc ~0.06-0.13), and the radius of an algebraic (Kasa)
   circle fit whose centre must lie behind the points as seen from the sensor
   (a leg is convex towards the scanner).
+
+At 0.01 m range noise a 0.1-0.2 m straight piece looks as curved as a leg,
+so the shape tests mostly guard the two-leg-blob class against wall pieces;
+size is what separates legs from walls at this resolution.
 
 Everything is computed for all clusters at once with ``np.add.reduceat``
 over the contiguous runs of :class:`~splc_domain.tracking.segmentation.Clusters`:

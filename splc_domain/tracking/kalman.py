@@ -1,10 +1,10 @@
 """Constant-velocity Kalman filter of one person, state [x, y, vx, vy] in odom.
 
-Built on filterpy's ``KalmanFilter``. The process noise is the discretised
-continuous white-noise acceleration model; filterpy's
-``Q_discrete_white_noise`` orders its blocks [x, vx, y, vy] unless
-``order_by_dim=False``, which gives the [x, y, vx, vy] order used here.
-Scans need not be evenly spaced, so F and Q are rebuilt from each scan's dt.
+Built on filterpy's ``KalmanFilter``. The process noise is filterpy's
+piecewise white-noise acceleration model, ``Q_discrete_white_noise``, which
+orders its blocks [x, vx, y, vy] unless ``order_by_dim=False``: that gives
+the [x, y, vx, vy] order used here. Scans need not be evenly spaced, so F and
+Q follow each scan's dt (cached, since at a steady scan rate dt recurs).
 """
 from __future__ import annotations
 
@@ -45,7 +45,15 @@ def new_filter(position: np.ndarray, position_std: float, velocity_std: float) -
     kf.P = np.diag([position_std**2, position_std**2, velocity_std**2, velocity_std**2])
     kf.H = H.copy()
     kf.R = np.eye(2) * position_std**2
+    kf.inv = _inv2  # filterpy's documented hook; S is always 2x2 here
     return kf
+
+
+def _inv2(s: np.ndarray) -> np.ndarray:
+    """Closed-form inverse of a 2x2 matrix: np.linalg.inv costs ~10x more at this size."""
+    a, b, c, d = s[0, 0], s[0, 1], s[1, 0], s[1, 1]
+    det = a * d - b * c
+    return np.array([[d, -b], [-c, a]]) / det
 
 
 def predict(kf: KalmanFilter, dt: float, accel_std: float) -> None:
@@ -57,8 +65,9 @@ def predict(kf: KalmanFilter, dt: float, accel_std: float) -> None:
 
 @lru_cache(maxsize=32)
 def _model(dt: float, accel_std: float) -> tuple[np.ndarray, np.ndarray]:
-    # Scans come at a near-constant rate, so (F, Q) for a dt is built once:
-    # Q_discrete_white_noise alone costs more than the rest of a predict.
+    # At a steady scan rate the same dt recurs, so (F, Q) for it is built
+    # once: Q_discrete_white_noise alone costs more than the rest of a predict.
+    # Read-only, because every filter of the tracker shares them.
     f, q = transition(dt), process_noise(dt, accel_std)
     f.flags.writeable = False
     q.flags.writeable = False

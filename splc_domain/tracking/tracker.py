@@ -2,11 +2,12 @@
 
 Per scan (:meth:`LegTracker.update`):
 
-1. points and clusters in the robot frame (:mod:`.segmentation`);
-2. leg and two-leg-blob candidates (:mod:`.features`), paired into person
-   observations, then moved into odom with the scan's robot pose
-   (:mod:`.pairing`);
-3. every track's Kalman filter predicts to the scan's stamp (:mod:`.kalman`);
+1. every track's Kalman filter predicts to the scan's stamp (:mod:`.kalman`);
+2. points and clusters in the robot frame (:mod:`.segmentation`), leg,
+   two-leg-blob and fragment candidates (:mod:`.features`,
+   :mod:`.detection`), moved into odom with the scan's robot pose;
+3. legs paired into person observations, a leg near a predicted track being
+   kept from pairing with a leg near another track (:mod:`.pairing`);
 4. GNN association with a Mahalanobis gate (:mod:`.association`);
 5. matched tracks update; unmatched pair/blob observations start tentative
    tracks; tentative tracks are confirmed after ``confirm_hits`` hits within
@@ -29,9 +30,8 @@ from filterpy.kalman import KalmanFilter
 from . import kalman
 from .association import associate, mahalanobis_sq
 from .config import TrackerConfig
-from .features import BLOB, LEG, classify, cluster_features, object_centres
-from .pairing import ObsKind, PersonObservation, people_from_legs, to_odom
-from .segmentation import cluster_runs, scan_to_points
+from .detection import detect_legs, observations
+from .pairing import ObsKind, PersonObservation
 
 
 @dataclass(frozen=True, slots=True)
@@ -49,40 +49,10 @@ class Track:
 class _State:
     id: int
     kf: KalmanFilter
-    born_scan: int
     last_hit_s: float
     hits: int = 1
     confirmed: bool = False
     history: list[bool] = field(default_factory=list)
-
-
-def detect(
-    config: TrackerConfig,
-    scan_ranges: np.ndarray,
-    angle_min: float,
-    angle_increment: float,
-    range_min: float,
-    range_max: float,
-) -> list[PersonObservation]:
-    """Person observations of one scan, in the robot (scan) frame."""
-    points = scan_to_points(scan_ranges, angle_min, angle_increment, range_min, range_max)
-    runs = cluster_runs(points, config.jump_distance, config.max_beam_gap)
-    # Cheap count filter first: most clusters of a cluttered scan fail it.
-    keep = (runs.counts >= config.min_points) & (runs.counts <= config.max_points)
-    starts, counts = runs.starts[keep], runs.counts[keep]
-    idx = runs.order[np.repeat(starts - np.cumsum(counts) + counts, counts) + np.arange(counts.sum())]
-    packed = np.cumsum(counts) - counts  # starts within the packed point array
-    f = cluster_features(points.xy[idx], packed, counts, config.shape_min_points)
-    kind = classify(f, config)
-    centres = object_centres(f, config)
-    small = runs.counts < config.min_points
-    frag_xy = points.xy[runs.order[runs.starts[small]]] if config.fragment_pair_distance > 0 else np.zeros((0, 2))
-    if len(frag_xy):
-        # A fragment is a leg's edge: push it back along the ray by a leg radius
-        # as for full legs (its single point is the leg's nearest visible part).
-        frag_xy = frag_xy * (1.0 + config.leg_center_offset / np.maximum(np.hypot(*frag_xy.T), 1e-9))[:, None]
-    return people_from_legs(centres[kind == LEG], centres[kind == BLOB], config.pair_max_distance,
-                            frag_xy, config.fragment_pair_distance)
 
 
 class LegTracker:
@@ -93,7 +63,6 @@ class LegTracker:
         self._tracks: list[_State] = []
         self._next_id = 1
         self._last_stamp: float | None = None
-        self._scan = 0
         self.last_observations: list[PersonObservation] = []  # odom frame, for inspection
 
     def reset(self) -> None:
@@ -116,7 +85,15 @@ class LegTracker:
         robot_pose: tuple[float, float, float] | np.ndarray,
         stamp_s: float,
     ) -> list[Track]:
-        """Process one scan taken at ``stamp_s`` from ``robot_pose`` (x, y, yaw in odom); confirmed tracks."""
+        """Process one scan; returns the confirmed tracks, in odom.
+
+        ``scan_ranges`` follow ``sensor_msgs/LaserScan`` (beam ``i`` at
+        ``angle_min + i * angle_increment``; readings outside
+        ``[range_min, range_max]`` or not finite are ignored) in the robot
+        frame; ``robot_pose`` is (x, y, yaw) of that frame in odom at
+        ``stamp_s`` (seconds, increasing). With the scanner off the robot
+        origin, pass the laser frame's odom pose instead.
+        """
         c = self.config
         if not math.isfinite(stamp_s):
             raise ValueError(f"stamp_s must be finite, got {stamp_s!r}")
@@ -124,16 +101,18 @@ class LegTracker:
             self.reset()
         dt = 0.0 if self._last_stamp is None else stamp_s - self._last_stamp
         self._last_stamp = stamp_s
-        self._scan += 1
-
-        seen = detect(c, scan_ranges, angle_min, angle_increment, range_min, range_max)
-        obs_xy = to_odom(np.array([o.position for o in seen]).reshape(-1, 2), robot_pose)
-        self.last_observations = [PersonObservation(p, o.kind) for p, o in zip(obs_xy, seen)]
-        obs_var = np.array([self._obs_std(o.kind) ** 2 for o in seen])
 
         for t in self._tracks:
             kalman.predict(t.kf, dt, c.accel_std)
         pred_xy = np.array([t.kf.x[:2] for t in self._tracks]).reshape(-1, 2)
+        # Pair legs in odom, where the predicted tracks are, so that a leg
+        # claimed by one track is not paired with a leg claimed by another.
+        found = detect_legs(c, scan_ranges, angle_min, angle_increment, range_min, range_max).to_odom(robot_pose)
+        seen = observations(c, found, pred_xy)
+        self.last_observations = seen
+        obs_xy = np.array([o.position for o in seen]).reshape(-1, 2)
+        obs_var = np.array([self._obs_std(o.kind) ** 2 for o in seen])
+
         d2, log_det = mahalanobis_sq(pred_xy, kalman.position_covariances([t.kf for t in self._tracks]), obs_xy, obs_var)
         near = np.hypot(*(obs_xy[None, :, :] - pred_xy[:, None, :]).transpose(2, 0, 1)) <= c.max_association_distance
         matches, _, free_obs = associate(d2, log_det, c.gate_chi2, near)
@@ -158,7 +137,7 @@ class LegTracker:
                 continue
             live_xy = np.vstack([live_xy, obs_xy[oi]])  # nor may two new tracks start on one person
             kf = kalman.new_filter(obs_xy[oi], math.sqrt(obs_var[oi]), c.initial_velocity_std)
-            self._tracks.append(_State(self._next_id, kf, self._scan, stamp_s, history=[True]))
+            self._tracks.append(_State(self._next_id, kf, stamp_s, history=[True]))
             self._next_id += 1
         for t in self._tracks:
             if not t.confirmed and sum(t.history) >= c.confirm_hits:
@@ -172,8 +151,8 @@ class LegTracker:
     def _keep(self, t: _State, stamp_s: float) -> bool:
         """Track management: is ``t`` still alive after this scan?"""
         c = self.config
-        if not t.confirmed and len(t.history) >= c.confirm_window and sum(t.history) < c.confirm_hits:
-            return False  # never reached M hits in its first N scans
+        if not t.confirmed and sum(t.history) + max(c.confirm_window - len(t.history), 0) < c.confirm_hits:
+            return False  # can no longer reach M hits within its first N scans
         if stamp_s - t.last_hit_s > c.max_coast_s:
             return False
         return kalman.position_std_max(t.kf) <= c.max_position_std
