@@ -5,7 +5,7 @@ import argparse
 
 from services.cli.common import add_json_flag, print_json
 
-TARGETS = ("bus", "sim")
+TARGETS = ("bus", "sim", "tracker")
 
 
 def add_bench_arguments(p: argparse.ArgumentParser) -> None:
@@ -21,6 +21,10 @@ def run_bench(args: argparse.Namespace) -> int:
         from services.bench.bus_bench import run
 
         result = run(quick=args.quick)
+    elif args.target == "tracker":
+        from services.bench.tracker_bench import run as run_tracker
+
+        result = run_tracker(quick=args.quick)
     elif args.target == "sim":
         from services.bench.sim_bench import run as run_sim
 

@@ -1,0 +1,1 @@
+"""Leg tracker service: LiDAR scans plus odometry in, tracked pedestrians out."""
