@@ -37,6 +37,7 @@ class RobotBridge:
         self.commands = 0
         self.published = {"odom": 0, "scan": 0, "peds": 0, "goal": 0}
         self._episode = 0
+        self._last_stamp: dict[str, float] = {}  # a real robot's reading may not have changed since the last poll
 
     def _on_cmd(self, r: Received[VelocityCommand]) -> None:
         c = r.msg
@@ -50,13 +51,13 @@ class RobotBridge:
         ns = time.time_ns()
         if what == "odom":
             o = self.port.odometry()
-            if o is None:
+            if o is None or self._seen("odom", o.stamp_s):
                 return
             self.odom_pub.publish(Odometry(stamp_ns=int(o.stamp_s * 1e9), frame_id=self.odom_frame, x=o.x, y=o.y,
                                            yaw=o.yaw, vx=o.vx, vy=o.vy, wz=o.wz))
         elif what == "scan":
             s = self.port.scan()
-            if s is None:
+            if s is None or self._seen("scan", s.stamp_s):
                 return
             self.scan_pub.publish(LaserScan(stamp_ns=int(s.stamp_s * 1e9), frame_id=self.laser_frame, angle_min=s.angle_min,
                                             angle_increment=s.angle_increment, range_min=s.range_min, range_max=s.range_max,
@@ -76,6 +77,12 @@ class RobotBridge:
             self.goal_pub.publish(NavGoal(stamp_ns=ns, frame_id=self.odom_frame, x=g[0], y=g[1], tolerance=g[2],
                                           episode=self._episode))
         self.published[what] += 1
+
+    def _seen(self, what: str, stamp: float) -> bool:
+        if self._last_stamp.get(what) == stamp:
+            return True
+        self._last_stamp[what] = stamp
+        return False
 
     def run(self, stopping: threading.Event) -> None:
         """Publish each stream at its rate until ``stopping`` is set."""

@@ -1,0 +1,81 @@
+"""A Create 3-like differential-drive base: speed and wheel-acceleration limits, cmd_vel timeout.
+
+Numbers from the Create 3 documentation (see shared reliability notes §4):
+0.306 m/s top speed without ``safety_override``, ``wheel_accel_limit`` 900
+mm/s², and the last command is executed until a ~0.5 s timeout, after which
+the base brakes to zero (at the same acceleration limit).
+
+Model, each step of ``dt``:
+
+1. target (v, w) = the last command if it is younger than ``cmd_timeout_s``,
+   else (0, 0); v clamped to ``max_linear``, w to ``max_angular``;
+2. target wheel speeds ``v -+ w * wheel_separation / 2``, scaled down together
+   (keeping the curvature) so that neither exceeds ``max_linear``;
+3. both wheels move toward their targets with one common factor so that the
+   larger change is at most ``wheel_accel * dt`` (so |dv/dt| <= wheel_accel);
+4. the pose advances along the new (v, w) with the midpoint heading.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True)
+class BaseLimits:
+    max_linear: float = 0.306
+    """Top forward/backward speed, m/s (Create 3 without safety_override)."""
+    max_angular: float = 1.9
+    """Top yaw rate, rad/s."""
+    wheel_accel: float = 0.9
+    """Wheel acceleration limit, m/s² (Create 3 wheel_accel_limit 900 mm/s²)."""
+    wheel_separation: float = 0.233
+    """Distance between the wheels, m."""
+    cmd_timeout_s: float = 0.5
+    """A command older than this is replaced by zero (the base's own backstop)."""
+
+    def __post_init__(self) -> None:
+        for name in ("max_linear", "max_angular", "wheel_accel", "wheel_separation", "cmd_timeout_s"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+                raise ValueError(f"{name}: must be a finite number > 0, got {v!r}")
+
+
+class DiffDrive:
+    """Pose (x, y, yaw) in the odom frame and the wheel speeds of the base."""
+
+    def __init__(self, limits: BaseLimits = BaseLimits()) -> None:
+        self.limits = limits
+        self.x = self.y = self.yaw = 0.0
+        self.left = self.right = 0.0
+
+    @property
+    def v(self) -> float:
+        return (self.left + self.right) / 2.0
+
+    @property
+    def w(self) -> float:
+        return (self.right - self.left) / self.limits.wheel_separation
+
+    def step(self, target_v: float, target_w: float, dt: float) -> None:
+        lim = self.limits
+        if not (math.isfinite(target_v) and math.isfinite(target_w)):
+            target_v = target_w = 0.0
+        v = max(-lim.max_linear, min(lim.max_linear, target_v))
+        w = max(-lim.max_angular, min(lim.max_angular, target_w))
+        half = w * lim.wheel_separation / 2.0
+        tl, tr = v - half, v + half
+        peak = max(abs(tl), abs(tr))
+        if peak > lim.max_linear:
+            tl, tr = tl * lim.max_linear / peak, tr * lim.max_linear / peak
+        dl, dr = tl - self.left, tr - self.right
+        biggest = max(abs(dl), abs(dr))
+        room = lim.wheel_accel * dt
+        k = 1.0 if biggest <= room else room / biggest
+        self.left += dl * k
+        self.right += dr * k
+        vv, ww = self.v, self.w
+        mid = self.yaw + ww * dt / 2.0
+        self.x += vv * math.cos(mid) * dt
+        self.y += vv * math.sin(mid) * dt
+        self.yaw = math.atan2(math.sin(self.yaw + ww * dt), math.cos(self.yaw + ww * dt))
