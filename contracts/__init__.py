@@ -6,14 +6,15 @@ from contracts._base import REGISTRY, Contract, ContractError, contract, peek_he
 from contracts._fields import Arr, F, Qos
 from contracts._jsonschema import json_schema
 from contracts import keys
-from contracts.system import ArtifactAnnounced, ArtifactChunk, Blob, ServiceStatus
+from contracts.system import ArtifactAnnounced, ArtifactChunk, Blob, JobFinished, ServiceStatus
 from contracts.robot import LaserScan, NavGoal, Odometry, Pedestrians, StopCommand, VelocityCommand
+from contracts.control import PolicyAction
 from contracts.preferences import LabelSetFinished, PreferenceQuery
 from contracts.sim import ActionBatch, EpisodeEvent, EvaluationFinished, RunFinished, RunRequest, TransitionBatch, WorldsState
 
 __all__ = [
     "REGISTRY", "Contract", "ContractError", "contract", "peek_header", "Arr", "F", "Qos",
-    "json_schema", "keys", "ArtifactAnnounced", "ArtifactChunk", "Blob", "ServiceStatus",
-    "LaserScan", "NavGoal", "Odometry", "Pedestrians", "StopCommand", "VelocityCommand",
+    "json_schema", "keys", "ArtifactAnnounced", "ArtifactChunk", "Blob", "JobFinished", "ServiceStatus",
+    "LaserScan", "NavGoal", "Odometry", "Pedestrians", "StopCommand", "VelocityCommand", "PolicyAction",
     "LabelSetFinished", "PreferenceQuery", "ActionBatch", "EpisodeEvent", "EvaluationFinished", "RunFinished", "RunRequest", "TransitionBatch", "WorldsState",
 ]

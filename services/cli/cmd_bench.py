@@ -5,7 +5,7 @@ import argparse
 
 from services.cli.common import add_json_flag, print_json
 
-TARGETS = ("bus", "sim", "tracker")
+TARGETS = ("bus", "sim", "tracker", "watchdog", "reward", "train")
 
 
 def add_bench_arguments(p: argparse.ArgumentParser) -> None:
@@ -21,6 +21,18 @@ def run_bench(args: argparse.Namespace) -> int:
         from services.bench.bus_bench import run
 
         result = run(quick=args.quick)
+    elif args.target == "watchdog":
+        from services.bench.watchdog_bench import run as run_watchdog
+
+        result = run_watchdog(trials=10 if args.quick else 100, quick=args.quick)
+    elif args.target == "reward":
+        from adapters.learning.reward_bench import run as run_reward
+
+        result = run_reward(quick=args.quick)
+    elif args.target == "train":
+        from services.bench.train_bench import run as run_train
+
+        result = run_train(quick=args.quick)
     elif args.target == "tracker":
         from services.bench.tracker_bench import run as run_tracker
 

@@ -1,0 +1,1 @@
+"""Actuation service: policy actions through the safety governor onto cmd_vel."""

@@ -1,0 +1,160 @@
+"""The policy's observation built from live robot and pedestrian states.
+
+The simulator's observation (``splc_domain.crowd.kernels.observe_worlds``) is
+13 features per pedestrian, in a frame with +x from the robot toward its goal
+(``rot = atan2(gy - py, gx - px)``)::
+
+    [dg, v_pref, theta, r, vx, vy, px1, py1, vx1, vy1, r1, da, r + r1]
+
+``dg`` distance to the goal, ``theta`` 0 for a holonomic robot and
+``heading - rot`` for a unicycle (heading in [0, 2pi) as the simulator keeps
+it, *not* re-wrapped after the subtraction), ``(vx, vy)`` the robot's velocity
+and ``(px1, py1, vx1, vy1)`` the pedestrian's position relative to the robot
+and velocity, all rotated into the goal frame, ``da`` the centre distance.
+:func:`observation_for_policy` computes the same numbers from odometry and
+pedestrian estimates; the arithmetic follows the kernel operation by operation
+(``math`` for the scalar trigonometry, float64 throughout, float32 at the end),
+so on a simulator state the result equals ``CrowdWorld.observe()``.
+
+A policy is trained with a fixed number of pedestrians (6). The rule for a
+live pedestrian count ``M``:
+
+* ``M > num_peds``: the ``num_peds`` nearest (centre distance) are kept, in
+  their input order (a stable selection, so ``M == num_peds`` leaves the input
+  untouched and matches the simulator exactly);
+* ``M < num_peds``: the missing rows are *dummies*: stationary pedestrians
+  ``pad_distance`` (10 m) straight behind the robot, i.e. at ``(-10, 0)`` in
+  the goal frame, appended after the real ones. 10 m is beyond every
+  robot-pedestrian distance of the 4 m crossing circle while moving away from
+  the goal, so a dummy looks like nobody a trained policy must react to.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from splc_domain.control.twist import HOLONOMIC, KINEMATICS, UNICYCLE
+
+FEATURES = 13
+TWO_PI = 2.0 * math.pi
+TRAINING_GOAL_BEARING = math.pi / 2
+"""Bearing of the goal from the start in the training worlds: (0, -4) -> (0, 4), i.e. +y."""
+
+
+def select_pedestrians(robot_xy: np.ndarray, peds_xy: np.ndarray, peds_vel: np.ndarray, num_peds: int
+                       ) -> tuple[np.ndarray, np.ndarray]:
+    """The ``num_peds`` nearest pedestrians (by centre distance), kept in their input order."""
+    pos = np.asarray(peds_xy, dtype=np.float64).reshape(-1, 2)
+    vel = np.asarray(peds_vel, dtype=np.float64).reshape(-1, 2)
+    if pos.shape != vel.shape:
+        raise ValueError(f"peds_xy {pos.shape} and peds_vel {vel.shape} differ")
+    if len(pos) <= num_peds:
+        return pos, vel
+    d = np.hypot(pos[:, 0] - robot_xy[0], pos[:, 1] - robot_xy[1])
+    keep = np.sort(np.argsort(d, kind="stable")[:num_peds])
+    return pos[keep], vel[keep]
+
+
+def observation_for_policy(
+    robot_xy: np.ndarray | tuple[float, float],
+    robot_vel_xy: np.ndarray | tuple[float, float],
+    robot_yaw: float,
+    goal_xy: np.ndarray | tuple[float, float],
+    peds_xy: np.ndarray,
+    peds_vel: np.ndarray,
+    kinematics: str,
+    num_peds: int = 6,
+    radius: float = 0.3,
+    v_pref: float = 1.0,
+    ped_radius: float | None = None,
+    pad_distance: float = 10.0,
+) -> np.ndarray:
+    """(13 * num_peds,) float32 observation, as the simulator builds it.
+
+    ``robot_vel_xy`` and pedestrian velocities are world-frame (odom) m/s,
+    ``robot_yaw`` the heading in rad (any range; it is taken modulo 2pi like
+    the simulator's unicycle heading). ``radius`` is the robot radius of the
+    training world and ``ped_radius`` the pedestrians' (default: the same,
+    0.3 m). See the module docstring for what happens when the number of
+    pedestrians is not ``num_peds``.
+    """
+    if kinematics not in KINEMATICS:
+        raise ValueError(f"kinematics must be one of {KINEMATICS}, got {kinematics!r}")
+    if num_peds < 1:
+        raise ValueError(f"num_peds must be >= 1, got {num_peds}")
+    r_robot = float(radius)
+    r_ped = r_robot if ped_radius is None else float(ped_radius)
+    rx, ry = float(robot_xy[0]), float(robot_xy[1])
+    dx, dy = float(goal_xy[0]) - rx, float(goal_xy[1]) - ry
+    rot = math.atan2(dy, dx)
+    c, s = math.cos(rot), math.sin(rot)
+    dg = math.sqrt(dx * dx + dy * dy)
+    rvx, rvy = float(robot_vel_xy[0]), float(robot_vel_xy[1])
+    vx = rvx * c + rvy * s
+    vy = rvy * c - rvx * s
+    theta = (float(robot_yaw) % TWO_PI) - rot if kinematics == UNICYCLE else 0.0
+
+    pos, vel = select_pedestrians(np.array([rx, ry]), peds_xy, peds_vel, num_peds)
+    m = len(pos)
+    hx = np.empty(num_peds)
+    hy = np.empty(num_peds)
+    hvx = np.zeros(num_peds)
+    hvy = np.zeros(num_peds)
+    hx[:m] = pos[:, 0] - rx
+    hy[:m] = pos[:, 1] - ry
+    hvx[:m] = vel[:, 0]
+    hvy[:m] = vel[:, 1]
+    if m < num_peds:  # dummies pad_distance behind the robot, at (-pad, 0) in the goal frame
+        hx[m:] = -pad_distance * c
+        hy[m:] = -pad_distance * s
+
+    out = np.empty((num_peds, FEATURES), dtype=np.float64)
+    out[:, 0] = dg
+    out[:, 1] = v_pref
+    out[:, 2] = theta
+    out[:, 3] = r_robot
+    out[:, 4] = vx
+    out[:, 5] = vy
+    out[:, 6] = hx * c + hy * s
+    out[:, 7] = hy * c - hx * s
+    out[:, 8] = hvx * c + hvy * s
+    out[:, 9] = hvy * c - hvx * s
+    out[:, 10] = r_ped
+    out[:, 11] = np.sqrt(hx * hx + hy * hy)
+    out[:, 12] = r_robot + r_ped
+    return out.reshape(-1).astype(np.float32)
+
+
+def training_frame_rotation(start_xy: np.ndarray | tuple[float, float], goal_xy: np.ndarray | tuple[float, float],
+                            training_bearing: float = TRAINING_GOAL_BEARING) -> float:
+    """Rotation (rad) taking a live frame to the training world's orientation.
+
+    The observation is goal-relative, but a holonomic policy's action is a
+    *world-frame* velocity and a unicycle's ``theta`` feature depends on the
+    absolute heading (it is not re-wrapped): both only mean what they meant in
+    training if the world is oriented as in training, goal straight up (+y)
+    from the start. Rotating every live pose and velocity by this angle (and
+    the holonomic action back by its negative) restores that orientation. It is
+    0 when the live frame already is the training frame (the simulator).
+    """
+    dx, dy = float(goal_xy[0]) - float(start_xy[0]), float(goal_xy[1]) - float(start_xy[1])
+    if dx == 0.0 and dy == 0.0:
+        return 0.0
+    return training_bearing - math.atan2(dy, dx)
+
+
+def rotate_xy(xy: np.ndarray, angle: float) -> np.ndarray:
+    """Points or vectors (..., 2) rotated counter-clockwise by ``angle``."""
+    a = np.asarray(xy, dtype=np.float64)
+    if angle == 0.0:
+        return a.copy()
+    c, s = math.cos(angle), math.sin(angle)
+    out = np.empty_like(a)
+    out[..., 0] = c * a[..., 0] - s * a[..., 1]
+    out[..., 1] = s * a[..., 0] + c * a[..., 1]
+    return out
+
+
+__all__ = ["FEATURES", "HOLONOMIC", "TRAINING_GOAL_BEARING", "UNICYCLE", "observation_for_policy", "rotate_xy",
+           "select_pedestrians", "training_frame_rotation"]
