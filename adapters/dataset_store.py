@@ -98,3 +98,53 @@ def build(recordings: Iterable[str | Path], out: str | Path, capacity: int | Non
     info = {"recorded_transitions": recorded, "messages": messages, "rejected_messages": rejected, **meta}
     save(out, arrays, info)
     return info
+
+
+def linked_copy(src: str | Path, dst: str | Path) -> Path:
+    """A new dataset directory sharing the arrays of ``src`` (hard links, copies across filesystems)."""
+    import os
+    import shutil
+
+    s, d = Path(src), Path(dst)
+    if s.resolve() == d.resolve():
+        return d
+    d.mkdir(parents=True, exist_ok=True)
+    for f in s.iterdir():
+        target = d / f.name
+        if target.exists():
+            target.unlink()
+        if f.suffix == ".npy":
+            try:
+                os.link(f, target)
+                continue
+            except OSError:
+                pass
+        shutil.copyfile(f, target)
+    return d
+
+
+def add_reward_column(path: str | Path, name: str, rewards: np.ndarray, info: dict[str, Any]) -> Path:
+    """Store ``reward_<name>.npy`` next to the dataset's arrays and record it in meta.json."""
+    root = Path(path)
+    meta = json.loads((root / "meta.json").read_text())
+    n = int(meta["transitions"])
+    r = np.ascontiguousarray(rewards, dtype=np.float32)
+    if r.shape != (n,):
+        raise ValueError(f"reward column {name!r} has shape {r.shape}, the dataset has {n} transitions")
+    if not np.isfinite(r).all():
+        raise ValueError(f"reward column {name!r} holds NaN or Inf")
+    np.save(root / f"reward_{name}.npy", r, allow_pickle=False)
+    meta.setdefault("reward_columns", {})[name] = info
+    (root / "meta.json").write_text(json.dumps(meta, indent=2, sort_keys=True))
+    return root
+
+
+def reward_column(arrays: dict[str, np.ndarray], meta: dict[str, Any], root: str | Path, name: str) -> np.ndarray:
+    """The reward to learn from: ``env`` (the simulator's) or a relabelled column."""
+    if name == "env":
+        return np.asarray(arrays["rewards"], dtype=np.float32)
+    f = Path(root) / f"reward_{name}.npy"
+    if not f.exists():
+        have = ["env", *sorted(meta.get("reward_columns", {}))]
+        raise ValueError(f"dataset {root} has no reward column {name!r} (has: {', '.join(have)})")
+    return np.load(f, mmap_mode="r")

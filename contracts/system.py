@@ -54,3 +54,15 @@ class Blob(Contract):
     index: Annotated[int, F(ge=0)]
     stamp_ns: Annotated[int, F(unit="ns", ge=0)]
     data: Annotated[bytes, F()]
+
+
+@contract("splc.JobFinished", version=1, stream="jobs/finished", qos=Qos.LOSSLESS)
+class JobFinished(Contract):
+    """A job service (reward training, relabelling, policy training) is done; where its outputs are."""
+
+    job: Annotated[str, F(doc="service instance that ran the job")]
+    kind: Annotated[str, F(doc="reward_model, relabel, policy, ...")]
+    ok: Annotated[bool, F()]
+    outputs: Annotated[dict[str, str], F(doc="name -> local path (and sha256 via the artifact announcement)")]
+    metrics: Annotated[dict[str, float], F(doc="held-out accuracy, AUC, steps/s, ...")]
+    message: Annotated[str, F()] = ""

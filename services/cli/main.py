@@ -12,12 +12,15 @@ from typing import Sequence
 
 # subcommand -> (module with add_arguments(parser) and run(args) -> int, one-line help)
 COMMANDS: dict[str, tuple[str, str]] = {
+    "pipeline": ("services.cli.cmd_pipeline", "the main job: collect, label, reward, relabel, train, evaluate, each as service processes"),
     "up": ("services.cli.cmd_up", "start a deploy profile's services and supervise them"),
     "status": ("services.cli.cmd_status", "list running services and their health"),
     "recover": ("services.cli.cmd_recordings", "salvage an MCAP file left by a killed recorder"),
     "replay": ("services.cli.cmd_replay", "republish a recording onto the bus"),
     "collect": ("services.cli.cmd_collect", "collect an offline dataset: simulator, behaviour policy and recorder over the bus"),
     "label": ("services.cli.cmd_label", "label segment pairs of a dataset (splc, hpr or human) into a preference dataset"),
+    "reward": ("services.cli.cmd_reward", "train a reward model from preferences, or relabel a dataset with it"),
+    "train": ("services.cli.cmd_train", "offline RL (IQL, CQL, TD3+BC) on a reward column of a dataset"),
     "evaluate": ("services.cli.cmd_evaluate", "run a policy on the fixed test cases through the simulator and report Table III metrics"),
     "dataset": ("services.cli.cmd_dataset", "build an offline dataset from recordings, or print its statistics"),
     "bench": ("services.cli.cmd_bench", "benchmarks that print figures (bus, sim, ...)"),

@@ -46,6 +46,8 @@ class EvaluatorConfig(WorldOptions):
     """How long to wait for the simulator."""
     exit_when_done: bool = True
     """Exit after writing the results."""
+    save_episodes: int = opt(3, ge=0)
+    """Keep the transitions of the first K test episodes in out_dir/trajectories (a dataset, for figures)."""
 
 
 class EvaluatorService(Service[EvaluatorConfig]):
@@ -61,6 +63,7 @@ class EvaluatorService(Service[EvaluatorConfig]):
         self.policy = make_policy(cfg.policy, self.world, cfg.device)
         self.run_id = f"eval-{uuid.uuid4().hex[:8]}"
         self.traces: dict[int, EpisodeTrace] = {}
+        self.kept: list[TransitionBatch] = []
         self.answered = 0
         self.finished: queue.SimpleQueue[RunFinished] = queue.SimpleQueue()
         r = cfg.robot
@@ -82,6 +85,8 @@ class EvaluatorService(Service[EvaluatorConfig]):
 
     def _on_transitions(self, r: Received[TransitionBatch]) -> None:
         t = r.msg
+        if (t.episode < self.config.save_episodes).any():
+            self.kept.append(t)
         for i, ep in enumerate(t.episode.tolist()):
             trace = self.traces.setdefault(ep, EpisodeTrace(seed=ep))
             trace.add_step(t.robot_pos[i], t.next_robot_pos[i], float(t.dmin[i]), bool(t.danger[i]), float(t.reward[i]), int(t.outcome[i]))
@@ -124,11 +129,33 @@ class EvaluatorService(Service[EvaluatorConfig]):
         out.mkdir(parents=True, exist_ok=True)
         (out / "results.json").write_text(json.dumps(result, indent=2, sort_keys=True))
         (out / "results.md").write_text(results_markdown([result]))
+        self._save_trajectories(out / "trajectories")
         self.done_pub.publish(EvaluationFinished(stamp_ns=time.time_ns(), run_id=self.run_id, method=label,
                                                  metrics={k: float(v) for k, v in result.items() if isinstance(v, (int, float))}))
         self.message = f"{label}: success {metrics['success']:.1%} on {int(metrics['episodes'])} episodes"
         self.log.info("%s; results in %s", self.message, out)
         return metrics
+
+    def _save_trajectories(self, path: Path) -> None:
+        """The first test episodes in the dataset format, so ``splc render`` can draw them."""
+        if not self.kept:
+            return
+        from adapters.dataset_store import save
+        from splc_domain.dataset import order_and_cut
+
+        k = self.config.save_episodes
+        rows: dict[str, list[np.ndarray]] = {}
+        for t in self.kept:
+            sel = t.episode < k
+            for name, value in (("observations", t.obs), ("next_observations", t.next_obs), ("actions", t.action),
+                                ("rewards", t.reward), ("terminals", t.outcome != 0), ("timeouts", t.outcome == 3),
+                                ("outcome", t.outcome), ("episode", t.episode), ("step", t.step), ("danger", t.danger),
+                                ("dmin", t.dmin), ("goal_dist", t.goal_dist), ("robot_pos", t.robot_pos),
+                                ("next_robot_pos", t.next_robot_pos), ("robot_goal", t.robot_goal)):
+                rows.setdefault(name, []).append(np.asarray(value)[sel])
+        arrays = order_and_cut({k2: np.concatenate(v) for k2, v in rows.items()}, None)
+        save(path, arrays, {"dt": self.world.dt, "profile": self.config.profile, "policy": self.config.policy,
+                            "note": "first test episodes of an evaluation (episode id = test case k, seed 1000 + k)"})
 
     def detail(self) -> dict[str, float]:
         return {"answered": float(getattr(self, "answered", 0)), "episodes_traced": float(len(getattr(self, "traces", {})))}

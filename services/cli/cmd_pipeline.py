@@ -1,0 +1,39 @@
+"""``splc pipeline [--profile quick|paper] [--out DIR]``: the users' main job."""
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from services.cli.common import add_json_flag, print_json
+
+
+def add_pipeline_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--profile", choices=("quick", "paper"), default="quick",
+                   help="quick: fits 20 min on 2 cores; paper: 500k transitions, 2,000 queries, 10k reward and 100k RL steps")
+    p.add_argument("--out", type=Path, help="run directory (default runs/pipeline/<profile>__<time>)")
+    p.add_argument("--world", choices=("reference", "paper"), default="reference", help="world profile")
+    p.add_argument("--algo", choices=("iql", "cql", "td3bc"), default="iql", help="offline RL algorithm")
+    p.add_argument("--method", choices=("splc", "hr", "hpr", "rpr"), default="splc", help="reward")
+    p.add_argument("--seed", type=int, default=0, help="seed of labels, reward and policy")
+    p.add_argument("--resume", action="store_true", help="reuse the finished steps of an earlier run in --out")
+    add_json_flag(p)
+
+
+def run_pipeline(args: argparse.Namespace) -> int:
+    from services.cli.common import default_run_dir
+    from services.jobs import JobError
+    from services.pipeline import pipeline
+
+    out = args.out or default_run_dir("pipeline", args.profile)
+    try:
+        results = pipeline(args.profile, out, args.world, args.algo, args.method, args.seed, args.resume,
+                           say=lambda s: print(f"pipeline | {s}", flush=True))
+    except JobError as exc:
+        print(f"splc pipeline: {exc} (run directory {out})")
+        return 1
+    if args.json:
+        print_json(results)
+    else:
+        print((out / "results.md").read_text())
+        print(f"run directory: {out}")
+    return 0

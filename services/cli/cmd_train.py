@@ -1,0 +1,43 @@
+"""``splc train --algo {iql,cql,td3bc} --reward {env,hr,hpr,rpr,splc} --dataset D``."""
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from services.cli.common import add_json_flag, print_json
+
+
+def add_train_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--dataset", type=Path, required=True, help="dataset directory (relabelled for learned rewards)")
+    p.add_argument("--algo", choices=("iql", "cql", "td3bc"), default="iql")
+    p.add_argument("--reward", choices=("env", "hr", "hpr", "rpr", "splc"), default="splc", help="reward column")
+    p.add_argument("--steps", type=int, default=100_000, help="gradient steps (the reference: 100,000)")
+    p.add_argument("--encoder", choices=("attention", "mlp"), default="attention")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--device", default="cpu", help="cpu or cuda")
+    p.add_argument("--world", choices=("reference", "paper"), default="reference", help="world profile (action space)")
+    p.add_argument("--eval-every", type=int, default=0, help="periodic evaluation episodes through the simulator")
+    p.add_argument("--out", type=Path, help="output directory (default runs/train/<reward>-<algo>__<time>)")
+    add_json_flag(p)
+
+
+def run_train(args: argparse.Namespace) -> int:
+    from services.cli.cmd_dataset import resolve_dataset
+    from services.cli.common import default_run_dir
+    from services.jobs import JobError
+    from services.learning_jobs import train_policy
+
+    out = args.out or default_run_dir("train", f"{args.reward}-{args.algo}")
+    try:
+        msg = train_policy(resolve_dataset(args.dataset), out, args.algo, args.reward, args.steps, args.eval_every,
+                           args.world, encoder=args.encoder, seed=args.seed, device=args.device)
+    except JobError as exc:
+        print(f"splc train: {exc}")
+        return 1
+    result = {"outputs": dict(msg.outputs), "metrics": dict(msg.metrics)}
+    if args.json:
+        print_json(result)
+    else:
+        print(f"policy: {result['outputs'].get('policy')}")
+        print(f"  {result['metrics'].get('steps_per_s', 0):.1f} steps/s, {result['metrics'].get('train_s', 0):.0f} s")
+    return 0

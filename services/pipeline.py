@@ -1,0 +1,205 @@
+"""``splc pipeline``: collect, label, reward, relabel, train and evaluate, each step its own
+service processes over the bus through the launcher, ending in a run directory with the
+results table, figures and a manifest (config, git revision, package versions, artifact hashes).
+"""
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import subprocess
+import time
+from importlib import metadata
+from pathlib import Path
+from typing import Any, Callable
+
+PAPER_TABLE_III: dict[str, tuple[float, float, float, float]] = {  # success, collision, timeout, time s
+    "HR-IQL": (0.934, 0.062, 0.004, 11.95), "HPR-IQL": (0.932, 0.068, 0.000, 11.10),
+    "RPR-IQL": (0.922, 0.078, 0.000, 11.06), "SPLC-IQL": (0.946, 0.054, 0.000, 11.37),
+    "HR-CQL": (0.364, 0.636, 0.000, 11.05), "HPR-CQL": (0.826, 0.174, 0.000, 10.86),
+    "RPR-CQL": (0.862, 0.138, 0.000, 10.75), "SPLC-CQL": (0.954, 0.046, 0.000, 11.18),
+    "HR-TD3BC": (0.824, 0.130, 0.046, 13.70), "HPR-TD3BC": (0.622, 0.070, 0.308, 16.74),
+    "RPR-TD3BC": (0.790, 0.126, 0.084, 14.63), "SPLC-TD3BC": (0.906, 0.074, 0.020, 11.90),
+}
+
+
+@dataclasses.dataclass(frozen=True)
+class PipelineSizes:
+    transitions: int
+    queries: int
+    reward_steps: int
+    reward_ensemble: int
+    rl_steps: int
+    eval_episodes: int = 500
+    eval_every: int = 0
+
+    def as_dict(self) -> dict[str, int]:
+        return dataclasses.asdict(self)
+
+
+SIZES = {
+    # Fits the 20-minute budget on a 2-core machine (see the README for the measured run).
+    "quick": PipelineSizes(transitions=200_000, queries=1000, reward_steps=2000, reward_ensemble=1, rl_steps=20_000),
+    # The paper's sizes (Table II and Experiments): 500k transitions, 2,000 queries, 10,000 reward steps, 100,000 RL steps.
+    "paper": PipelineSizes(transitions=500_000, queries=2000, reward_steps=10_000, reward_ensemble=1, rl_steps=100_000,
+                           eval_every=5000),
+}
+
+METHOD_LABELS = {"splc": ("splc", "splc"), "hpr": ("hpr", "hpr"), "rpr": ("hpr", "rpr")}  # method -> (label set, reward method)
+
+
+def sha256_of(path: Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def git_revision() -> str:
+    try:
+        return subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True, check=True,
+                              cwd=Path(__file__).resolve().parents[1]).stdout.strip()
+    except (OSError, subprocess.CalledProcessError):
+        return "unknown"
+
+
+def package_versions() -> dict[str, str]:
+    names = ("eclipse-zenoh", "msgpack", "mcap", "numpy", "numba", "torch", "pymunk", "filterpy", "scipy", "rosbags", "matplotlib")
+    out = {}
+    for n in names:
+        try:
+            out[n] = metadata.version(n)
+        except metadata.PackageNotFoundError:
+            out[n] = "absent"
+    return out
+
+
+class Run:
+    """A run directory with a step log; a finished step's outputs are reused on --resume."""
+
+    def __init__(self, root: Path, resume: bool, say: Callable[[str], None]) -> None:
+        self.root, self.resume, self.say = root, resume, say
+        self.steps: dict[str, dict[str, Any]] = {}
+        self.state_file = root / "steps.json"
+        if resume and self.state_file.exists():
+            self.steps = json.loads(self.state_file.read_text())
+        root.mkdir(parents=True, exist_ok=True)
+
+    def step(self, name: str, fn: Callable[[], dict[str, Any]]) -> dict[str, Any]:
+        if self.resume and name in self.steps:
+            self.say(f"{name}: reusing {self.steps[name].get('out', '')}")
+            return self.steps[name]
+        self.say(f"{name} ...")
+        t0 = time.perf_counter()
+        result = fn()
+        result["wall_s"] = time.perf_counter() - t0
+        self.steps[name] = result
+        self.state_file.write_text(json.dumps(self.steps, indent=2, default=str))
+        self.say(f"{name}: done in {result['wall_s']:.0f} s")
+        return result
+
+
+def shared_data(run: Run, sizes: PipelineSizes, world: str, methods: list[str], seed: int) -> dict[str, Any]:
+    """Dataset, label sets, reward models and every reward column, shared by all trainings."""
+    from services.collect import collect
+    from services.label import label
+    from services.learning_jobs import relabel, train_reward
+
+    root = run.root
+    col = run.step("collect", lambda: {"out": str(root / "collect"), **_plain(collect(world, sizes.transitions, root / "collect", progress=False))})
+    dataset = Path(col["out"]) / "dataset"
+    data_dir = root / "data"
+    for label_set in sorted({METHOD_LABELS[m][0] for m in methods if m in METHOD_LABELS}):
+        run.step(f"label-{label_set}", lambda ls=label_set: {"out": str(root / "labels" / ls), **_plain(
+            label(dataset, ls, sizes.queries, root / "labels" / ls, seed=seed))})
+    columns = {}
+    for m in methods:
+        if m == "hr":
+            r = run.step("relabel-hr", lambda: {"out": str(data_dir), **_plain(relabel(dataset, data_dir, "hr").metrics)})
+            columns[m] = r
+            continue
+        label_set, reward_method = METHOD_LABELS[m]
+        rw = run.step(f"reward-{m}", lambda lbl=label_set, rm=reward_method: _job_result(train_reward(
+            root / "labels" / lbl, root / "reward" / rm, rm, dataset, steps=sizes.reward_steps, ensemble=sizes.reward_ensemble, seed=seed)))
+        columns[m] = run.step(f"relabel-{m}", lambda rm=reward_method, model=rw["outputs"]["model"]: _job_result(
+            relabel(dataset, data_dir, rm, Path(model))))
+    return {"dataset": str(dataset), "data": str(data_dir), "columns": columns, "collect": col}
+
+
+def train_and_evaluate(run: Run, sizes: PipelineSizes, world: str, method: str, algo: str, seed: int, data_dir: Path) -> dict[str, Any]:
+    from services.evaluate import evaluate
+    from services.learning_jobs import train_policy
+
+    tag = f"{method}-{algo}-s{seed}"
+    tr = run.step(f"train-{tag}", lambda: _job_result(train_policy(
+        data_dir, run.root / "policy" / tag, algo, method, sizes.rl_steps, sizes.eval_every, world, seed=seed)))
+    label = f"{method.upper()}-{algo.upper().replace('TD3BC', 'TD3BC')}"
+    ev = run.step(f"evaluate-{tag}", lambda: {"out": str(run.root / "eval" / tag), **_plain(evaluate(
+        tr["outputs"]["policy"], run.root / "eval" / tag, sizes.eval_episodes, world, label=label))})
+    return {"method": method, "algo": algo, "seed": seed, "label": label, "policy": tr["outputs"]["policy"], "eval": ev}
+
+
+def _job_result(msg: Any) -> dict[str, Any]:
+    return {"outputs": dict(msg.outputs), "metrics": dict(msg.metrics), "out": next(iter(msg.outputs.values()), "")}
+
+
+def _plain(d: Any) -> Any:
+    return json.loads(json.dumps(d, default=str))
+
+
+def manifest(run: Run, config: dict[str, Any]) -> dict[str, Any]:
+    hashes: dict[str, str] = {}
+    for p in sorted(run.root.rglob("*")):
+        if p.is_file() and p.suffix in (".pt", ".npz", ".mcap") or p.name == "meta.json":
+            hashes[str(p.relative_to(run.root))] = sha256_of(p)
+    return {"config": config, "git_revision": git_revision(), "packages": package_versions(), "artifacts": hashes,
+            "created": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())}
+
+
+def pipeline(profile: str, out: Path, world: str = "reference", algo: str = "iql", method: str = "splc", seed: int = 0,
+             resume: bool = False, say: Callable[[str], None] = print) -> dict[str, Any]:
+    from services.evaluate import evaluate
+    from services.evaluator.service import results_markdown
+
+    sizes = SIZES[profile]
+    run = Run(out, resume, say)
+    t0 = time.perf_counter()
+    shared = shared_data(run, sizes, world, [method], seed)
+    trained = train_and_evaluate(run, sizes, world, method, algo, seed, Path(shared["data"]))
+    behaviour = run.step("evaluate-behaviour", lambda: {"out": str(out / "eval" / "behaviour"), **_plain(evaluate(
+        "behaviour", out / "eval" / "behaviour", sizes.eval_episodes, world, label="behaviour (dataset policy)"))})
+    rows = [trained["eval"], behaviour]
+    wall = time.perf_counter() - t0
+    results = {"profile": profile, "world": world, "sizes": sizes.as_dict(), "wall_s": wall, "methods": rows,
+               "paper": {k: dict(zip(("success", "collision", "timeout", "nav_time_s"), v)) for k, v in PAPER_TABLE_III.items()
+                         if k == trained["label"]},
+               "steps": {k: v.get("wall_s", 0.0) for k, v in run.steps.items()}}
+    (out / "results.json").write_text(json.dumps(results, indent=2, default=str))
+    paper_rows = [{"method": f"{k} (paper)", "success": v[0], "collision": v[1], "timeout": v[2], "nav_time_s": v[3],
+                   "path_length_m": float("nan"), "discomfort": float("nan"), "min_separation_m": float("nan"), "jerk": float("nan")}
+                  for k, v in PAPER_TABLE_III.items() if k == trained["label"]]
+    (out / "results.md").write_text(f"# splc pipeline ({profile}, {world})\n\n" + results_markdown(rows + paper_rows)
+                                    + f"\nWall time: {wall / 60:.1f} min.\n")
+    _figures(out, [(trained["label"], Path(trained["eval"]["out"]) / "trajectories"),
+                   ("behaviour", Path(behaviour["out"]) / "trajectories")])
+    (out / "manifest.json").write_text(json.dumps(manifest(run, {"profile": profile, "world": world, "algo": algo,
+                                                                  "method": method, "seed": seed, **sizes.as_dict()}), indent=2))
+    return results
+
+
+def _figures(out: Path, panels: list[tuple[str, Path]]) -> None:
+    """Fig. 4 style: the methods side by side on the same test cases."""
+    from services.render import render_comparison
+
+    figs = out / "figures"
+    figs.mkdir(exist_ok=True)
+    usable = [(label, p) for label, p in panels if (p / "meta.json").exists()]
+    if not usable:
+        return
+    for case in range(3):
+        try:
+            render_comparison([(label, str(p), case) for label, p in usable], figs / f"test_case_{case}.png",
+                              title=f"test case {case} (seed {1000 + case})")
+        except ValueError:
+            continue

@@ -1,0 +1,139 @@
+"""Trains a reward model on a preference dataset, reports held-out accuracy and the collision-vs-goal AUC.
+
+Methods: ``splc`` (Preference Transformer on SPLC labels), ``hpr`` (MLP ensemble on
+the simulated annotator's labels, as NaviSTAR), ``rpr`` (MLP with mixup of
+corrupted preferences, MCP, on the same HPR labels). The model is written to
+``out_dir/reward_model.pt`` with ``report.json`` and announced as an artifact.
+"""
+from __future__ import annotations
+
+import dataclasses
+import json
+from pathlib import Path
+
+import numpy as np
+
+from services.job_service import JobConfig, JobService
+from services.runtime import ConfigError, opt
+
+SECOND_STEPS = 4  # 1 s at dt = 0.25 s
+
+
+@dataclasses.dataclass(frozen=True)
+class RewardLearnerConfig(JobConfig):
+    labels: str = ""
+    """Preference dataset directory (splc label --out)."""
+    dataset: str = ""
+    """The offline dataset the labels index into: used for the collision-vs-goal AUC (optional)."""
+    method: str = opt("splc", choices=("splc", "hpr", "rpr"))
+    """splc: Preference Transformer; hpr: MLP ensemble; rpr: MLP with mixup of corrupted preferences (MCP)."""
+    model: str = opt("", choices=("", "pt", "mlp"))
+    """Override the model family of the method (pt or mlp)."""
+    steps: int = opt(10_000, ge=1)
+    """Gradient steps (Table II: 10,000)."""
+    batch_size: int = opt(256, ge=1)
+    """Queries per minibatch (Table II: 256)."""
+    lr: float = opt(1e-4, gt=0)
+    """AdamW learning rate (Table II: 1e-4)."""
+    weight_decay: float = opt(1e-4, ge=0)
+    """AdamW weight decay (Table II: 1e-4)."""
+    ensemble: int = opt(1, ge=1, le=10)
+    """Ensemble members (the reference: 3; 1 keeps 10,000 steps within budget on 2 cores)."""
+    mixup_alpha: float = opt(0.5, gt=0)
+    """rpr: lambda ~ Beta(alpha, alpha)."""
+    heldout_fraction: float = opt(0.1, ge=0, lt=1)
+    """Share of queries held out for accuracy and loss."""
+    seed: int = opt(0, ge=0)
+    """Seed of the split, the initialisation and the minibatches."""
+    device: str = "cpu"
+    """Torch device (cpu, cuda)."""
+
+    def validate(self) -> None:
+        if not self.labels:
+            raise ConfigError("labels: give the preference dataset directory")
+        if not (Path(self.labels) / "preferences.npz").exists():
+            raise ConfigError(f"labels: {self.labels!r} holds no preferences.npz")
+
+
+def auc_collision_vs_goal(rewards: np.ndarray, arrays: dict[str, np.ndarray]) -> dict[str, float]:
+    """AUC of the reward at ranking the last second before reaching the goal above the last second before a collision."""
+    from adapters.learning.metrics import reward_auc
+
+    episode, outcome = np.asarray(arrays["episode"]), np.asarray(arrays["outcome"])
+    ends = np.flatnonzero(outcome != 0)
+    steps_to_end = np.full(len(episode), 10**9)
+    for e in ends:
+        start = e
+        while start > 0 and episode[start - 1] == episode[e] and e - start < SECOND_STEPS - 1:
+            start -= 1
+        steps_to_end[start:e + 1] = e - np.arange(start, e + 1)
+    end_outcome = np.zeros(len(episode), dtype=np.int8)
+    for e in ends:
+        mask = (episode == episode[e]) & (steps_to_end < SECOND_STEPS)
+        end_outcome[mask] = outcome[e]
+    goal, collision = end_outcome == 1, end_outcome == 2
+    return {"auc_collision_vs_goal": reward_auc(rewards, goal, collision),
+            "mean_reward_goal_approach": float(rewards[goal].mean()) if goal.any() else float("nan"),
+            "mean_reward_before_collision": float(rewards[collision].mean()) if collision.any() else float("nan")}
+
+
+class RewardLearnerService(JobService):
+    """Learns a reward from preferences (Preference Transformer or MLP ensemble)."""
+
+    kind = "reward_learner"
+    Config = RewardLearnerConfig
+    artifact_kind = "reward_model"
+
+    def work(self) -> tuple[dict[str, str], dict[str, float]]:
+        from adapters import dataset_store, preference_store
+        from adapters.learning.relabel import relabel
+        from adapters.learning.reward_training import RewardTrainConfig, save_reward_model, train_reward
+
+        cfg: RewardLearnerConfig = self.config  # type: ignore[assignment]
+        arrays, meta = preference_store.load(cfg.labels)
+        family = cfg.model or ("pt" if cfg.method == "splc" else "mlp")
+        tcfg = RewardTrainConfig(model=family, ensemble=cfg.ensemble, steps=cfg.steps, batch_size=cfg.batch_size, lr=cfg.lr,
+                                 weight_decay=cfg.weight_decay, heldout_fraction=cfg.heldout_fraction, seed=cfg.seed,
+                                 device=cfg.device, mixup=cfg.method == "rpr", mixup_alpha=cfg.mixup_alpha)
+        length = arrays["obs0"].shape[1]
+        queries = {k: arrays[k] for k in ("obs0", "obs1", "act0", "act1", "y")}
+        queries["timesteps"] = np.tile(np.arange(length), (len(arrays["y"]), 1))
+        bar = _bar(cfg.steps, f"reward {cfg.method}")
+
+        def progress(step: int, loss: float, acc: float) -> None:
+            if bar is not None:
+                bar.n = step
+                bar.set_postfix(loss=f"{loss:.3f}", acc=f"{acc:.3f}", refresh=False)
+                bar.refresh()
+            self.message = f"step {step}: loss {loss:.4f} acc {acc:.3f}"
+
+        model, report = train_reward(tcfg, queries, progress)
+        if bar is not None:
+            bar.close()
+        report = {**report, "method": cfg.method, "labels": meta.get("label_set", ""), "dataset_id": meta.get("dataset", "")}
+        if cfg.dataset:
+            data, _dmeta = dataset_store.load(cfg.dataset)
+            rewards = relabel(model, data["observations"], data["actions"], data["episode"], data["step"],
+                              window="sliding", length=length, device=cfg.device)
+            report.update(auc_collision_vs_goal(rewards, data))
+        out = Path(cfg.out_dir)
+        model_path = save_reward_model(out / "reward_model.pt", model, tcfg, report)
+        (out / "report.json").write_text(json.dumps(_plain(report), indent=2, sort_keys=True))
+        metrics = {k: float(v) for k, v in report.items() if isinstance(v, (int, float)) and not isinstance(v, bool)}
+        return {"model": str(model_path), "report": str(out / "report.json")}, metrics
+
+
+def _plain(obj: object) -> object:
+    if isinstance(obj, dict):
+        return {str(k): _plain(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_plain(v) for v in obj]
+    if isinstance(obj, (np.floating, np.integer)):
+        return obj.item()
+    return obj
+
+
+def _bar(total: int, desc: str) -> object | None:
+    from tqdm import tqdm
+
+    return tqdm(total=total, desc=desc, unit="step", mininterval=2.0)

@@ -1,0 +1,175 @@
+"""Trains a navigation policy offline; periodic evaluation episodes run through a simulator over the bus.
+
+With ``eval_every`` > 0 the trainer pauses every ``eval_every`` steps, sends a
+RunRequest for ``eval_episodes`` episodes (seeds 22000 + k, disjoint from the
+dataset, as the reference's periodic evaluation) to a simulator serving
+requests on ``eval_robot``, answers its WorldsState messages with the current
+actor, and logs the success rate. The final policy is ``out_dir/policy.pt``,
+announced as an artifact, with ``history.json``.
+"""
+from __future__ import annotations
+
+import dataclasses
+import json
+import queue
+import threading
+import time
+import uuid
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+
+from adapters.bus import Received
+from contracts import ActionBatch, RunFinished, RunRequest, TransitionBatch, WorldsState, keys
+from services.job_service import JobConfig, JobService
+from services.runtime import ConfigError, opt
+from splc_domain.evaluation import EpisodeTrace, summarize
+
+EVAL_SEED_START = 22000
+
+
+@dataclasses.dataclass(frozen=True)
+class TrainerConfig(JobConfig):
+    dataset: str = ""
+    """Dataset directory (relabelled datasets carry reward_<column>.npy)."""
+    reward: str = opt("env", choices=("env", "hr", "hpr", "rpr", "splc"))
+    """Reward column: env (the simulator's), hr (handcrafted), hpr, rpr, splc (learned)."""
+    algo: str = opt("iql", choices=("iql", "cql", "td3bc"))
+    """Offline RL algorithm (CORL defaults)."""
+    encoder: str = opt("attention", choices=("attention", "mlp"))
+    """Network encoder: the reference's per-pedestrian attention, or a plain MLP."""
+    steps: int = opt(100_000, ge=1)
+    """Gradient steps (the reference: 100,000)."""
+    batch_size: int = opt(256, ge=1)
+    """Transitions per gradient step."""
+    seed: int = opt(0, ge=0)
+    """Seed of initialisation and sampling (CPU runs are reproducible)."""
+    device: str = "cpu"
+    """Torch device (cpu, cuda)."""
+    kinematics: str = opt("holonomic", choices=("holonomic", "unicycle"))
+    """Action space of the dataset's robot."""
+    eval_every: int = opt(0, ge=0)
+    """Run evaluation episodes every this many steps (0: none)."""
+    eval_episodes: int = opt(20, ge=1)
+    """Episodes per periodic evaluation (the reference: 20)."""
+    eval_robot: str = "train0"
+    """World group of the simulator serving the periodic evaluations."""
+    eval_profile: str = opt("reference", choices=("reference", "paper"))
+    """World profile of the periodic evaluations."""
+
+    def validate(self) -> None:
+        if not self.dataset or not (Path(self.dataset) / "meta.json").exists():
+            raise ConfigError(f"dataset: {self.dataset!r} is not a dataset directory")
+
+
+class PeriodicEvaluator:
+    """Runs episodes through a simulator serving requests, answering with ``policy``."""
+
+    def __init__(self, service: "TrainerService", robot: str) -> None:
+        self.bus, self.log = service.bus, service.log
+        self.robot = robot
+        self.policy: Callable[[np.ndarray], np.ndarray] | None = None
+        self.traces: dict[int, EpisodeTrace] = {}
+        self.done: queue.SimpleQueue[RunFinished] = queue.SimpleQueue()
+        self.run_id = ""
+        self.lock = threading.Lock()
+        self.req = self.bus.publisher(RunRequest, keys.stream(robot, RunRequest.STREAM))
+        self.act_pub = self.bus.publisher(ActionBatch, keys.stream(robot, ActionBatch.STREAM))
+        self.bus.subscribe(WorldsState, keys.stream(robot, WorldsState.STREAM), self._on_state)
+        self.bus.subscribe(TransitionBatch, keys.stream(robot, TransitionBatch.STREAM), self._on_trans)
+        self.bus.subscribe(RunFinished, keys.stream(robot, RunFinished.STREAM), lambda r: self.done.put(r.msg))
+        self.next_seed = EVAL_SEED_START
+
+    def _on_state(self, r: Received[WorldsState]) -> None:
+        with self.lock:
+            policy = self.policy
+        if policy is None:
+            return
+        s = r.msg
+        self.act_pub.publish(ActionBatch(tick=s.tick, stamp_ns=time.time_ns(), slots=s.slots,
+                                         actions=np.asarray(policy(np.asarray(s.obs)), dtype=np.float64), source="trainer"))
+
+    def _on_trans(self, r: Received[TransitionBatch]) -> None:
+        t = r.msg
+        for i, ep in enumerate(t.episode.tolist()):
+            self.traces.setdefault(ep, EpisodeTrace(seed=ep)).add_step(
+                t.robot_pos[i], t.next_robot_pos[i], float(t.dmin[i]), bool(t.danger[i]), float(t.reward[i]), int(t.outcome[i]))
+
+    def __call__(self, policy: Callable[[np.ndarray], np.ndarray], step: int, episodes: int, timeout_s: float = 300) -> dict[str, Any]:
+        if not self.req.wait_for_subscribers(5.0):
+            return {"skipped": 1.0}
+        self.traces = {}
+        self.run_id = f"train-eval-{uuid.uuid4().hex[:6]}"
+        with self.lock:
+            self.policy = policy
+        self.req.publish(RunRequest(stamp_ns=time.time_ns(), run_id=self.run_id, seed_plan="custom",
+                                    seed_start=self.next_seed, episodes=episodes, worlds=episodes))
+        self.next_seed += episodes
+        deadline = time.monotonic() + timeout_s
+        try:
+            while time.monotonic() < deadline:
+                try:
+                    if self.done.get(timeout=0.5).run_id == self.run_id:
+                        break
+                except queue.Empty:
+                    continue
+            time.sleep(0.1)
+        finally:
+            with self.lock:
+                self.policy = None
+        if not self.traces:
+            return {"skipped": 1.0}
+        m = summarize(list(self.traces.values()), 0.25)
+        return {k: m[k] for k in ("success", "collision", "timeout", "nav_time_s", "return")}
+
+
+class TrainerService(JobService):
+    """Offline RL training of a navigation policy."""
+
+    kind = "trainer"
+    Config = TrainerConfig
+    artifact_kind = "policy"
+
+    def work(self) -> tuple[dict[str, str], dict[str, float]]:
+        from adapters import dataset_store
+        from adapters.learning.offline_rl.common import save_checkpoint
+        from adapters.learning.offline_rl.train import make_config, train
+
+        cfg: TrainerConfig = self.config  # type: ignore[assignment]
+        arrays, meta = dataset_store.load(cfg.dataset)
+        rewards = np.asarray(dataset_store.reward_column(arrays, meta, cfg.dataset, cfg.reward), dtype=np.float32)
+        rl = make_config(cfg.algo, encoder=cfg.encoder, batch_size=cfg.batch_size, seed=cfg.seed, device=cfg.device,
+                         kinematics=cfg.kinematics, max_steps=cfg.steps)
+        evaluator = PeriodicEvaluator(self, cfg.eval_robot) if cfg.eval_every else None
+        from tqdm import tqdm
+
+        bar = tqdm(total=cfg.steps, desc=f"{cfg.reward}-{cfg.algo}", unit="step", mininterval=2.0)
+
+        def progress(step: int, record: dict[str, Any]) -> None:
+            if "eval" in record:
+                e = record["eval"]
+                self.log.info("step %d: eval success %.2f collision %.2f", step, e.get("success", float("nan")), e.get("collision", float("nan")))
+                return
+            bar.n = step
+            bar.set_postfix({k: f"{v:.3g}" for k, v in record.items() if k.endswith("loss")}, refresh=False)
+            bar.refresh()
+            self.message = f"step {step}/{cfg.steps} ({record.get('steps_per_s', 0):.0f} steps/s)"
+
+        def periodic(policy: Callable[[np.ndarray], np.ndarray], step: int) -> dict[str, Any]:
+            assert evaluator is not None
+            return evaluator(policy, step, cfg.eval_episodes)
+
+        t0 = time.perf_counter()
+        agent, history = train(cfg.algo, arrays, rewards, rl, cfg.steps, progress=progress,
+                               evaluate=periodic if evaluator else None, eval_every=cfg.eval_every)
+        bar.close()
+        wall = time.perf_counter() - t0
+        out = Path(cfg.out_dir)
+        ckpt = save_checkpoint(out / "policy.pt", agent, {"reward": cfg.reward, "dataset": meta.get("content_sha256", ""),
+                                                          "steps": cfg.steps, "seed": cfg.seed})
+        (out / "history.json").write_text(json.dumps(history, indent=1, default=float))
+        last = history["train"][-1] if history["train"] else {}
+        return {"policy": str(ckpt), "history": str(out / "history.json")}, {
+            "steps": float(cfg.steps), "train_s": wall, "steps_per_s": cfg.steps / max(wall, 1e-9),
+            **{k: float(v) for k, v in last.items() if isinstance(v, (int, float))}}
