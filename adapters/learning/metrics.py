@@ -1,0 +1,42 @@
+"""Reward-quality metrics (numpy only)."""
+from __future__ import annotations
+
+import numpy as np
+
+
+def _average_ranks(x: np.ndarray) -> np.ndarray:
+    """1-based ranks with ties given their mean rank."""
+    order = np.argsort(x, kind="mergesort")
+    xs = x[order]
+    first = np.r_[True, xs[1:] != xs[:-1]]
+    group = np.cumsum(first) - 1
+    starts = np.flatnonzero(first)
+    ends = np.r_[starts[1:], len(xs)]
+    mean_rank = (starts + 1 + ends) / 2.0          # mean of ranks starts+1 .. ends
+    ranks = np.empty(len(x), dtype=np.float64)
+    ranks[order] = mean_rank[group]
+    return ranks
+
+
+def reward_auc(rewards: np.ndarray, positive_mask: np.ndarray, negative_mask: np.ndarray) -> float:
+    """ROC AUC of ``rewards`` separating positives (should score higher) from negatives:
+    P(r_pos > r_neg) + 0.5 P(r_pos = r_neg), by the Mann-Whitney rank formula.
+
+    Typical use: positives = transitions of successful episodes, negatives = the steps
+    before a collision; 1.0 means every positive out-scores every negative, 0.5 is chance."""
+    r = np.asarray(rewards, dtype=np.float64).ravel()
+    pos = np.asarray(positive_mask, dtype=bool).ravel()
+    neg = np.asarray(negative_mask, dtype=bool).ravel()
+    if not (len(r) == len(pos) == len(neg)):
+        raise ValueError("rewards and both masks must have the same length")
+    if np.any(pos & neg):
+        raise ValueError("a sample is both positive and negative")
+    n_pos, n_neg = int(pos.sum()), int(neg.sum())
+    if n_pos == 0 or n_neg == 0:
+        raise ValueError("need at least one positive and one negative")
+    if not np.all(np.isfinite(r[pos | neg])):
+        raise ValueError("rewards must be finite")
+    sel = pos | neg
+    ranks = _average_ranks(r[sel])
+    rank_sum = ranks[pos[sel]].sum()
+    return float((rank_sum - n_pos * (n_pos + 1) / 2.0) / (n_pos * n_neg))

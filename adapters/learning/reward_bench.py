@@ -1,0 +1,123 @@
+"""Reward-model speed on this machine: PT training steps/s and relabelling throughput.
+
+    python -m adapters.learning.reward_bench [--quick]     (prints JSON)
+
+Everything reported is measured, nothing is extrapolated: each figure comes with the step
+count or transition count it was measured on. Training figures come from ``train_reward``
+itself (Table II config: batch 256, L = 15, obs 78, d 256) on synthetic queries, so they
+include its indexing and bookkeeping; they exclude model construction and the final
+evaluation. A shared CPU skews the figures, so each entry records ``cpu_share``, the CPU seconds this
+process got per wall second (2.0 = both cores of a 2-core box), and the load average is
+kept; relabelling reports the best of ``repeats`` runs and lists all of them.
+
+Targets (2-core CPU): 10,000 steps in 15 min = 11.1 steps/s for the configured ensemble;
+500,000 transitions relabelled in 2 min = 4,167 transitions/s.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import time
+from typing import Any
+
+import numpy as np
+import torch
+
+from adapters.learning.queries import PreferenceQueries
+from adapters.learning.relabel import relabel
+from adapters.learning.reward_training import RewardTrainConfig, build_reward_model, train_reward
+
+OBS_DIM, ACT_DIM, LENGTH = 78, 2, 15
+TARGET_STEPS_PER_S = 10_000 / (15 * 60)
+TARGET_TRANSITIONS_PER_S = 500_000 / 120
+
+
+def synthetic_queries(m: int, length: int = LENGTH, seed: int = 0) -> PreferenceQueries:
+    """Random segments; the label prefers the larger mean of feature 0 (learnable, not that it matters here)."""
+    rng = np.random.default_rng(seed)
+    obs0 = rng.standard_normal((m, length, OBS_DIM), dtype=np.float32)
+    obs1 = rng.standard_normal((m, length, OBS_DIM), dtype=np.float32)
+    act0 = rng.uniform(-1, 1, (m, length, ACT_DIM)).astype(np.float32)
+    act1 = rng.uniform(-1, 1, (m, length, ACT_DIM)).astype(np.float32)
+    p1 = (obs1[:, :, 0].mean(1) > obs0[:, :, 0].mean(1)).astype(np.float32) * 0.8 + 0.1
+    return PreferenceQueries(obs0, obs1, act0, act1, np.broadcast_to(np.arange(length), (m, length)),
+                             np.stack([1 - p1, p1], axis=1))
+
+
+def synthetic_dataset(n: int, seed: int = 0) -> dict[str, np.ndarray]:
+    """n transitions in episodes of 40..97 steps (the SPLC dataset's range), the last one cut."""
+    rng = np.random.default_rng(seed)
+    lengths = rng.integers(40, 98, size=n // 40 + 1)
+    episode = np.repeat(np.arange(len(lengths)), lengths)[:n]
+    starts = np.r_[0, np.cumsum(lengths)[:-1]]
+    step = np.arange(n) - np.repeat(starts, lengths)[:n]
+    return {"observations": rng.standard_normal((n, OBS_DIM), dtype=np.float32),
+            "actions": rng.uniform(-1, 1, (n, ACT_DIM)).astype(np.float32), "episode": episode, "step": step}
+
+
+def _train_rate(ensemble: int, steps: int, queries: PreferenceQueries, batch: int = 256) -> dict[str, Any]:
+    cfg = RewardTrainConfig(ensemble=ensemble, steps=steps, batch_size=batch, log_every=steps, eval_batch=2048)
+    t0, cpu0 = time.perf_counter(), time.process_time()
+    _, report = train_reward(cfg, queries)
+    rate = report["steps_per_s"]
+    return {"ensemble": ensemble, "batch": batch, "steps_measured": steps, "seconds": report["train_seconds"],
+            "steps_per_s": rate, "minutes_for_10k_steps": 10_000 / rate / 60,
+            "meets_target": rate >= TARGET_STEPS_PER_S,
+            # over the whole call (build, loop, final evaluation)
+            "cpu_share": (time.process_time() - cpu0) / (time.perf_counter() - t0)}
+
+
+def _relabel_rate(ensemble: int, data: dict[str, np.ndarray], window: str, fast: bool,
+                  repeats: int) -> dict[str, Any]:
+    with torch.random.fork_rng(devices=[]):
+        torch.manual_seed(0)
+        model = build_reward_model(RewardTrainConfig(ensemble=ensemble), OBS_DIM, ACT_DIM).eval()
+    runs = []
+    for _ in range(repeats):
+        t0, c0 = time.perf_counter(), time.process_time()
+        rewards = relabel(model, data["observations"], data["actions"], data["episode"], data["step"],
+                          window=window, length=LENGTH, fast=fast)  # type: ignore[arg-type]
+        runs.append((time.perf_counter() - t0, time.process_time() - c0))
+    n = len(rewards)
+    dt, cpu = min(runs)
+    return {"ensemble": ensemble, "window": window, "fast_path": fast, "transitions": n,
+            "seconds": dt, "seconds_all_runs": [r[0] for r in runs],
+            "transitions_per_s": n / dt, "meets_target": n / dt >= TARGET_TRANSITIONS_PER_S,
+            "cpu_share": cpu / dt}
+
+
+def run(quick: bool = False) -> dict[str, Any]:
+    """Measure and return the figures (quick: a few steps and 10k transitions, for smoke tests)."""
+    threads = torch.get_num_threads()
+    torch.set_num_threads(2)
+    try:
+        load_before = os.getloadavg()
+        queries = synthetic_queries(2000)
+        train = [_train_rate(1, 3 if quick else 20, queries), _train_rate(3, 2 if quick else 10, queries),
+                 _train_rate(3, 2 if quick else 10, queries, batch=64)]   # the reference's batch
+        n = 10_000 if quick else 100_000
+        reps = 1 if quick else 2
+        data = synthetic_dataset(n)
+        small = {k: v[: n // 10] for k, v in data.items()}
+        relab = [_relabel_rate(1, data, "sliding", True, reps), _relabel_rate(3, data, "sliding", True, reps),
+                 _relabel_rate(1, small, "sliding", False, reps), _relabel_rate(3, data, "episode", True, reps)]
+        return {"torch": torch.__version__, "threads": torch.get_num_threads(), "cpu_count": os.cpu_count(),
+                "load_average_before": load_before, "load_average_after": os.getloadavg(),
+                "targets": {"train_steps_per_s": TARGET_STEPS_PER_S, "relabel_transitions_per_s": TARGET_TRANSITIONS_PER_S},
+                "train": train, "relabel": relab, "quick": quick}
+    finally:
+        torch.set_num_threads(threads)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="few steps and 10k transitions")
+    print(json.dumps(run(quick=ap.parse_args().quick), indent=2))
+
+
+if __name__ == "__main__":
+    main()
+
+
+__all__ = ["run", "synthetic_queries", "synthetic_dataset"]

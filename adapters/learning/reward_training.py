@@ -1,0 +1,435 @@
+"""Training a reward model on preference queries: the Bradley-Terry loss of SPLC eq. (7)-(8).
+
+    model, report = train_reward(RewardTrainConfig(), queries, progress=print)
+    save_reward_model("reward.pt", model, cfg, report)
+    model, cfg, report = load_reward_model("reward.pt")
+
+Loss per query: logits [S(sigma0), S(sigma1)], loss = -(y0 log softmax_0 + y1 log softmax_1),
+the soft cross-entropy of eq. (8); the minibatch loss is its (weighted) mean.
+
+Ensembles: every member has its own AdamW and its own minibatch stream (an independent
+shuffle of the training queries per epoch, from its own seeded generator). The reference
+puts all members on one Adam and sums their losses; Adam is elementwise and the members
+share no parameters, so that is the same update as one optimizer per member; separate
+optimizers just keep each member's state self-contained.
+
+Reproducibility: the split, the shuffles and mixup draw from numpy Generators spawned from
+``seed``; weights and dropout draw from torch's RNG seeded with ``seed`` inside a forked RNG
+state (the caller's global RNG is left as it was), with deterministic algorithms on. Two CPU
+runs with the same config and data give bit-identical parameters.
+"""
+from __future__ import annotations
+
+import contextlib
+import math
+import time
+from collections.abc import Callable, Iterator, Mapping
+from dataclasses import asdict, dataclass, fields
+from pathlib import Path
+from typing import Any, Literal
+
+import numpy as np
+import torch
+from torch import Tensor, nn
+
+from adapters.learning.queries import PreferenceQueries, as_queries, split_indices
+from adapters.learning.reward_models import (AGGREGATIONS, Ensemble, MLPReward, PreferenceTransformer, architecture,
+                                             build_model, softmax_ce)
+
+FORMAT = "splc-reward-model/1"
+Progress = Callable[[int, float, float], None]
+
+
+@dataclass(frozen=True)
+class RewardTrainConfig:
+    """Reward-model training settings. Defaults are SPLC's Table II (the paper), not the
+    reference code; ``reference()``, ``hpr()`` and ``rpr()`` give the other recipes."""
+
+    model: Literal["pt", "mlp"] = "pt"
+    """"pt": Preference Transformer (SPLC); "mlp": Markovian MLP reward (HPR, RPR)."""
+    ensemble: int = 3
+    """Members, trained independently, predictions averaged. 3 as in the reference; on a
+    2-core CPU each member costs one full training run (see reward_bench)."""
+    optimizer: Literal["adamw", "adam"] = "adamw"
+    """AdamW (Table II). "adam" = plain Adam, the reference's choice (weight_decay ignored)."""
+    lr: float = 1e-4
+    """Constant learning rate (Table II gives no schedule)."""
+    weight_decay: float = 1e-4
+    """AdamW decoupled weight decay (Table II)."""
+    batch_size: int = 256
+    """Queries per minibatch (Table II); capped at the number of training queries."""
+    steps: int = 10_000
+    """Gradient steps per member (Table II: 1e4)."""
+    embed_dim: int = 256
+    """PT width d (Table II)."""
+    heads: int = 4
+    """PT attention heads in the encoder (Table II)."""
+    layers: int = 1
+    """PT encoder layers (Table II)."""
+    dropout: float = 0.1
+    """PT dropout in the encoder layers (Table II)."""
+    max_len: int = 100
+    """PT maximum window length, the timestep table size (Table II "max trajectory segments length")."""
+    aggregation: Literal["weighted_sum", "mean_tanh"] = "weighted_sum"
+    """PT segment score: sum_t w_t r_t (paper eq. 7) or mean_t tanh(w_t r_t) (reference code)."""
+    mlp_hidden: int = 256
+    """MLP hidden width (HPR/RPR: 256)."""
+    mlp_layers: int = 3
+    """MLP hidden layers (HPR/RPR: 3)."""
+    heldout_fraction: float = 0.1
+    """Queries held out (seeded split) for the report's held-out loss and accuracy."""
+    seed: int = 0
+    """Seeds the split, shuffles, mixup draws, initial weights and dropout."""
+    device: str = "cpu"
+    """Torch device: "cpu" or "cuda" (bit-reproducibility is promised on CPU only)."""
+    mixup: bool = False
+    """RPR (MCP, Heo et al.): per member and minibatch one lambda ~ Beta(alpha, alpha) and one
+    permutation; both segments' obs and actions and the labels are mixed; the loss is taken on
+    the original and the mixed minibatch concatenated (MCP's original_concat)."""
+    mixup_alpha: float = 8.0
+    """Beta(alpha, alpha) for mixup. 8 is MCP's config default (its DMControl runs); MCP's
+    MetaWorld scripts use 0.5. Nothing tunes it for crowd navigation, so the default stays MCP's."""
+    neutral: Literal["keep", "zero_weight"] = "keep"
+    """"keep": every query counts (the paper's eq. 8). "zero_weight": the reference's weight 0
+    for y0 exactly 0.5; those rows stay in the mean's denominator, as in the reference."""
+    early_stop_accuracy: float | None = None
+    """Stop when a log interval's mean training accuracy exceeds this (reference: 0.968). None: never."""
+    log_every: int = 100
+    """Steps between ``progress`` calls (and history entries); the last step is always logged."""
+    eval_batch: int = 1024
+    """Queries per forward pass when evaluating the train and held-out sets."""
+    num_threads: int | None = None
+    """torch.set_num_threads for the run (restored afterwards); None leaves torch's setting."""
+
+    def __post_init__(self) -> None:
+        def bad(name: str, why: str) -> None:
+            raise ValueError(f"RewardTrainConfig.{name}: {why} (got {getattr(self, name)!r})")
+        if self.model not in ("pt", "mlp"):
+            bad("model", 'must be "pt" or "mlp"')
+        if self.optimizer not in ("adamw", "adam"):
+            bad("optimizer", 'must be "adamw" or "adam"')
+        if self.aggregation not in AGGREGATIONS:
+            bad("aggregation", f"must be one of {AGGREGATIONS}")
+        if self.neutral not in ("keep", "zero_weight"):
+            bad("neutral", 'must be "keep" or "zero_weight"')
+        for name in ("ensemble", "batch_size", "steps", "embed_dim", "heads", "layers", "max_len",
+                     "mlp_hidden", "mlp_layers", "log_every", "eval_batch"):
+            if not isinstance(getattr(self, name), int) or getattr(self, name) < 1:
+                bad(name, "must be an integer >= 1")
+        if not self.lr > 0:
+            bad("lr", "must be > 0")
+        if not self.weight_decay >= 0:
+            bad("weight_decay", "must be >= 0")
+        if not 0 <= self.dropout < 1:
+            bad("dropout", "must be in [0, 1)")
+        if not 0 <= self.heldout_fraction < 1:
+            bad("heldout_fraction", "must be in [0, 1)")
+        if not self.mixup_alpha > 0:
+            bad("mixup_alpha", "must be > 0")
+        if self.embed_dim % self.heads:
+            bad("embed_dim", f"must be divisible by heads={self.heads}")
+        if self.early_stop_accuracy is not None and not 0 < self.early_stop_accuracy <= 1:
+            bad("early_stop_accuracy", "must be in (0, 1] or None")
+        if self.num_threads is not None and self.num_threads < 1:
+            bad("num_threads", "must be >= 1 or None")
+
+    @classmethod
+    def paper(cls, **overrides: Any) -> "RewardTrainConfig":
+        """SPLC Table II (the defaults)."""
+        return cls(**overrides)
+
+    @classmethod
+    def reference(cls, n_queries: int = 200, **overrides: Any) -> "RewardTrainConfig":
+        """The reference code: ensemble 3 on Adam lr 5e-5, batch 64, 10 epochs, mean_tanh,
+        weight 0 for y = 0.5, early stop at 0.968, no held-out split."""
+        steps = 10 * math.ceil(n_queries / 64)
+        base = dict(model="pt", ensemble=3, optimizer="adam", lr=5e-5, weight_decay=0.0, batch_size=64, steps=steps,
+                    aggregation="mean_tanh", neutral="zero_weight", early_stop_accuracy=0.968, heldout_fraction=0.0,
+                    log_every=max(1, math.ceil(n_queries / 64)))
+        return cls(**{**base, **overrides})
+
+    @classmethod
+    def hpr(cls, **overrides: Any) -> "RewardTrainConfig":
+        """HPR (NaviSTAR/PEBBLE-style): MLP 3x256, ensemble 3, Adam lr 3e-4."""
+        return cls(**{**dict(model="mlp", ensemble=3, optimizer="adam", lr=3e-4, weight_decay=0.0), **overrides})
+
+    @classmethod
+    def rpr(cls, **overrides: Any) -> "RewardTrainConfig":
+        """RPR (MCP): HPR's model and optimiser plus mixup."""
+        return cls.hpr(**{**dict(mixup=True), **overrides})
+
+    def to_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any]) -> "RewardTrainConfig":
+        known = {f.name for f in fields(cls)}
+        unknown = sorted(set(data) - known)
+        if unknown:
+            raise ValueError(f"unknown RewardTrainConfig fields {unknown}")
+        return cls(**dict(data))
+
+
+# -- helpers ------------------------------------------------------------------------------
+def build_reward_model(cfg: RewardTrainConfig, obs_dim: int, act_dim: int) -> Ensemble:
+    """The (untrained) ensemble the config describes; uses torch's global RNG for init."""
+    def member() -> nn.Module:
+        if cfg.model == "pt":
+            return PreferenceTransformer(obs_dim, act_dim, embed_dim=cfg.embed_dim, heads=cfg.heads,
+                                         layers=cfg.layers, dropout=cfg.dropout, max_len=cfg.max_len,
+                                         aggregation=cfg.aggregation)
+        return MLPReward(obs_dim, act_dim, hidden=cfg.mlp_hidden, layers=cfg.mlp_layers)
+    return Ensemble([member() for _ in range(cfg.ensemble)])
+
+
+@contextlib.contextmanager
+def _reproducible(seed: int, device: torch.device, threads: int | None) -> Iterator[None]:
+    """Seeded torch RNG, deterministic kernels and thread count, all restored on exit."""
+    devices = [device.index if device.index is not None else torch.cuda.current_device()] if device.type == "cuda" else []
+    was_det = torch.are_deterministic_algorithms_enabled()
+    was_warn = torch.is_deterministic_algorithms_warn_only_enabled()
+    was_threads = torch.get_num_threads()
+    with torch.random.fork_rng(devices=devices):
+        torch.manual_seed(seed)
+        # warn_only: on CUDA some kernels (and cuBLAS without CUBLAS_WORKSPACE_CONFIG) have
+        # no deterministic variant; CPU training uses none of those.
+        torch.use_deterministic_algorithms(True, warn_only=True)
+        if threads is not None:
+            torch.set_num_threads(threads)
+        try:
+            yield
+        finally:
+            torch.use_deterministic_algorithms(was_det, warn_only=was_warn)
+            torch.set_num_threads(was_threads)
+
+
+class _Batches:
+    """Epoch-wise shuffled minibatches of the training indices, one stream per member.
+
+    Each epoch is a fresh permutation cut into floor(n / batch) batches (the remainder is
+    dropped, so every step sees a full batch; it is drawn in a later epoch's permutation)."""
+
+    def __init__(self, index: np.ndarray, batch: int, rng: np.random.Generator) -> None:
+        self.index, self.batch, self.rng = index, min(batch, len(index)), rng
+        self._queue: list[np.ndarray] = []
+
+    def next(self) -> np.ndarray:
+        if not self._queue:
+            perm = self.rng.permutation(self.index)
+            n = len(perm) // self.batch
+            self._queue = [perm[i * self.batch:(i + 1) * self.batch] for i in range(n)][::-1]
+        return self._queue.pop()
+
+
+def _tensors(q: PreferenceQueries, device: torch.device) -> dict[str, Tensor]:
+    t = {k: torch.as_tensor(getattr(q, k), device=device) for k in ("obs0", "obs1", "act0", "act1", "timesteps", "y")}
+    if q.mask is not None:
+        t["mask"] = torch.as_tensor(q.mask, device=device)
+    return t
+
+
+def _scores(model: nn.Module, b: Mapping[str, Tensor]) -> tuple[Tensor, Tensor]:
+    """Both segments in one forward pass: (S0, S1), each (B,)."""
+    mask = b.get("mask")
+    both = model(torch.cat([b["obs0"], b["obs1"]]), torch.cat([b["act0"], b["act1"]]),
+                 torch.cat([b["timesteps"], b["timesteps"]]), None if mask is None else torch.cat([mask, mask]))[0]
+    return both.chunk(2)
+
+
+def _accuracy(s0: Tensor, s1: Tensor, y: Tensor) -> tuple[int, int]:
+    """(correct, counted) over pairs with y0 != y1: argmax of scores vs argmax of label."""
+    counted = (y[:, 0] - y[:, 1]).abs() > 1e-6
+    pred_one = s1 > s0
+    correct = (pred_one == (y[:, 1] > y[:, 0])) & counted
+    return int(correct.sum()), int(counted.sum())
+
+
+def preference_loss(s0: Tensor, s1: Tensor, y: Tensor, weight: Tensor | None = None) -> Tensor:
+    """Scalar minibatch loss: mean over queries of weight * eq. (8). Zero-weight rows stay in
+    the denominator (the reference's convention for its y = 0.5 rows)."""
+    ce = softmax_ce(s0, s1, y)
+    return (ce if weight is None else weight * ce).mean()
+
+
+def _mix(b: dict[str, Tensor], lam: float, perm: Tensor) -> dict[str, Tensor]:
+    """MCP mixup of a minibatch with its permutation; timesteps stay the original's."""
+    out = {k: lam * b[k] + (1.0 - lam) * b[k][perm] for k in ("obs0", "obs1", "act0", "act1", "y", "weight")}
+    out["timesteps"] = b["timesteps"]
+    if "mask" in b:
+        out["mask"] = b["mask"] & b["mask"][perm]
+    return out
+
+
+@torch.inference_mode()
+def evaluate_reward(model: nn.Module, queries: PreferenceQueries | Mapping[str, np.ndarray], batch: int = 1024,
+                    device: str | torch.device = "cpu") -> dict[str, Any]:
+    """Eq. (8) loss (every query, unweighted) and accuracy on pairs with y0 != y1, in eval mode.
+
+    For an Ensemble, the ensemble's averaged scores and each member's accuracy."""
+    q = as_queries(queries)
+    dev = torch.device(device)
+    members = list(model.members) if isinstance(model, Ensemble) else [model]
+    was = [m.training for m in members]
+    model.eval()
+    loss_sum, correct, counted = 0.0, 0, 0
+    member_correct = [0] * len(members)
+    try:
+        for start in range(0, len(q), batch):
+            b = _tensors(q.take(np.arange(start, min(start + batch, len(q)))), dev)
+            outs = [_scores(m, b) for m in members]
+            s0 = torch.stack([o[0] for o in outs]).mean(0)
+            s1 = torch.stack([o[1] for o in outs]).mean(0)
+            loss_sum += float(softmax_ce(s0, s1, b["y"]).sum())
+            c, n = _accuracy(s0, s1, b["y"])
+            correct, counted = correct + c, counted + n
+            for i, (m0, m1) in enumerate(outs):
+                member_correct[i] += _accuracy(m0, m1, b["y"])[0]
+    finally:
+        for m, w in zip(members, was):
+            m.train(w)
+    return {"queries": len(q), "non_neutral": counted,
+            "loss": loss_sum / len(q) if len(q) else None,
+            "accuracy": correct / counted if counted else None,
+            "member_accuracy": [c / counted for c in member_correct] if counted else None}
+
+
+def _member_step(member: nn.Module, opt: torch.optim.Optimizer, data: Mapping[str, Tensor], index: np.ndarray,
+                 cfg: RewardTrainConfig, rng: np.random.Generator) -> tuple[float, int, int]:
+    """One gradient step of one member on the queries ``index``; (loss, correct, counted)."""
+    idx = torch.as_tensor(index, device=data["y"].device)
+    b = {k: v[idx] for k, v in data.items()}
+    if cfg.mixup:
+        lam = float(rng.beta(cfg.mixup_alpha, cfg.mixup_alpha))
+        perm = torch.as_tensor(rng.permutation(len(idx)), device=idx.device)
+        mixed = _mix(b, lam, perm)
+        # original first, so [:len(idx)] below is the unmixed minibatch
+        b_loss = {k: torch.cat([b[k], mixed[k]]) for k in mixed}
+    else:
+        b_loss = b
+    s0, s1 = _scores(member, b_loss)
+    loss = preference_loss(s0, s1, b_loss["y"], b_loss["weight"])
+    opt.zero_grad(set_to_none=True)
+    loss.backward()
+    opt.step()
+    c, n = _accuracy(s0[:len(idx)].detach(), s1[:len(idx)].detach(), b["y"])
+    return float(loss.detach()), c, n
+
+
+def train_reward(cfg: RewardTrainConfig, queries: PreferenceQueries | Mapping[str, np.ndarray],
+                 progress: Progress | None = None) -> tuple[Ensemble, dict[str, Any]]:
+    """Train ``cfg.ensemble`` members for ``cfg.steps`` steps each; returns (model in eval mode, report).
+
+    ``progress(step, loss, acc)`` is called every ``log_every`` steps with that interval's
+    mean minibatch loss and accuracy (over members; accuracy on the unmixed pairs)."""
+    q = as_queries(queries)
+    if len(q) < 2 and cfg.heldout_fraction > 0:
+        raise ValueError("need at least 2 queries for a held-out split")
+    if q.length > cfg.max_len and cfg.model == "pt":
+        raise ValueError(f"query length {q.length} exceeds max_len {cfg.max_len}")
+    train_idx, held_idx = split_indices(len(q), cfg.heldout_fraction, cfg.seed)
+    if len(train_idx) == 0:
+        raise ValueError("no training queries")
+    device = torch.device(cfg.device)
+    member_rngs = [np.random.default_rng(s) for s in np.random.SeedSequence([cfg.seed, 0xBA7C]).spawn(cfg.ensemble)]
+    weight = np.ones(len(q), dtype=np.float32)
+    if cfg.neutral == "zero_weight":
+        weight[q.exactly_half()] = 0.0
+
+    history: list[list[float]] = []
+    with _reproducible(cfg.seed, device, cfg.num_threads):
+        model = build_reward_model(cfg, q.obs_dim, q.act_dim).to(device)
+        model.train()
+        data = _tensors(q, device)
+        data["weight"] = torch.as_tensor(weight, device=device)
+        opt_cls = torch.optim.AdamW if cfg.optimizer == "adamw" else torch.optim.Adam
+        opt_kw = {"weight_decay": cfg.weight_decay} if cfg.optimizer == "adamw" else {}
+        optims = [opt_cls(m.parameters(), lr=cfg.lr, **opt_kw) for m in model.members]
+        streams = [_Batches(train_idx, cfg.batch_size, rng) for rng in member_rngs]
+        acc_loss, acc_correct, acc_counted, acc_n = 0.0, 0, 0, 0
+        early_stopped, step = False, 0
+        t0 = time.perf_counter()
+        for step in range(1, cfg.steps + 1):
+            for member, opt, stream, rng in zip(model.members, optims, streams, member_rngs):
+                loss, c, n = _member_step(member, opt, data, stream.next(), cfg, rng)
+                acc_loss, acc_correct, acc_counted, acc_n = acc_loss + loss, acc_correct + c, acc_counted + n, acc_n + 1
+            if step % cfg.log_every == 0 or step == cfg.steps:
+                mean_loss = acc_loss / acc_n
+                mean_acc = acc_correct / acc_counted if acc_counted else float("nan")
+                history.append([step, mean_loss, mean_acc])
+                if progress is not None:
+                    progress(step, mean_loss, mean_acc)
+                acc_loss, acc_correct, acc_counted, acc_n = 0.0, 0, 0, 0
+                if cfg.early_stop_accuracy is not None and mean_acc > cfg.early_stop_accuracy:
+                    early_stopped = True
+                    break
+        train_s = time.perf_counter() - t0
+        model.eval()
+        train_eval = evaluate_reward(model, q.take(train_idx), cfg.eval_batch, device)
+        held_eval = evaluate_reward(model, q.take(held_idx), cfg.eval_batch, device) if len(held_idx) else None
+
+    report: dict[str, Any] = {
+        "format": FORMAT,
+        "seed": cfg.seed,
+        "config": cfg.to_dict(),
+        "counts": {"queries": len(q), "train": int(len(train_idx)), "heldout": int(len(held_idx)),
+                   "train_non_neutral": int(q.non_neutral()[train_idx].sum()),
+                   "heldout_non_neutral": int(q.non_neutral()[held_idx].sum()),
+                   "zero_weight": int((weight == 0).sum()), "segment_length": q.length},
+        "steps": step, "early_stopped": early_stopped,
+        "train_seconds": train_s, "steps_per_s": step / train_s if train_s > 0 else None,
+        "train_loss": train_eval["loss"], "train_accuracy": train_eval["accuracy"],
+        "heldout_loss": None if held_eval is None else held_eval["loss"],
+        "heldout_accuracy": None if held_eval is None else held_eval["accuracy"],
+        "heldout_member_accuracy": None if held_eval is None else held_eval["member_accuracy"],
+        "history": history,
+        "device": str(device), "torch": str(torch.__version__),
+    }
+    return model, report
+
+
+# -- persistence ---------------------------------------------------------------------------
+def _plain(value: Any) -> Any:
+    """The report as built-in types only, so that weights_only loading accepts it."""
+    if isinstance(value, Mapping):
+        return {str(k): _plain(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_plain(v) for v in value]
+    if isinstance(value, (bool, np.bool_)):
+        return bool(value)
+    if isinstance(value, (int, np.integer)):
+        return int(value)
+    if isinstance(value, (float, np.floating)):
+        return float(value)
+    if value is None or isinstance(value, str):
+        return None if value is None else str(value)
+    raise TypeError(f"report values must be plain data, got {type(value).__name__}")
+
+
+def save_reward_model(path: str | Path, model: nn.Module, cfg: RewardTrainConfig, report: Mapping[str, Any]) -> Path:
+    """One torch.save file of plain data only (loadable with weights_only=True): the format
+    tag, the architecture, the config dict, the report and the CPU state_dict."""
+    p = Path(path)
+    report = _plain(report)
+    p.parent.mkdir(parents=True, exist_ok=True)
+    blob = {"format": FORMAT, "architecture": architecture(model), "config": cfg.to_dict(), "report": dict(report),
+            "state_dict": {k: v.detach().cpu() for k, v in model.state_dict().items()}}
+    tmp = p.with_name(p.name + ".tmp")
+    torch.save(blob, tmp)
+    tmp.replace(p)  # never leave a half-written model where a reader expects one
+    return p
+
+
+def load_reward_model(path: str | Path, device: str | torch.device = "cpu") -> tuple[nn.Module, RewardTrainConfig,
+                                                                                     dict[str, Any]]:
+    """(model in eval mode on ``device``, config, report) from ``save_reward_model``'s file."""
+    blob = torch.load(Path(path), map_location="cpu", weights_only=True)
+    if not isinstance(blob, dict) or blob.get("format") != FORMAT:
+        raise ValueError(f"{path}: not a {FORMAT} file")
+    model = build_model(blob["architecture"])
+    model.load_state_dict(blob["state_dict"], strict=True)
+    model.to(torch.device(device)).eval()
+    return model, RewardTrainConfig.from_dict(blob["config"]), dict(blob["report"])
+
+
+__all__ = ["RewardTrainConfig", "train_reward", "evaluate_reward", "preference_loss", "build_reward_model", "save_reward_model",
+           "load_reward_model"]

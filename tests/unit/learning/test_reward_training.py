@@ -1,0 +1,198 @@
+"""Reward training: learning a synthetic preference, mixup, determinism, persistence, config."""
+from __future__ import annotations
+
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from adapters.learning.queries import PreferenceQueries, split_indices
+from adapters.learning.reward_models import Ensemble, MLPReward, PreferenceTransformer
+from adapters.learning.reward_training import (RewardTrainConfig, _mix, evaluate_reward, load_reward_model,
+                                               save_reward_model, train_reward)
+
+pytestmark = pytest.mark.unit
+
+
+@pytest.fixture(autouse=True)
+def _one_thread():  # type: ignore[no-untyped-def]
+    """Tiny models run fastest on one thread, and a shared 2-core box stays responsive."""
+    before = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(before)
+OBS, ACT, L = 6, 2, 8
+
+
+def synthetic(m: int = 400, seed: int = 0, neutral: int = 0) -> PreferenceQueries:
+    """Segment preferred when its mean of obs feature 0 is larger (soft labels 0.9/0.1);
+    ``neutral`` extra queries are exact ties (0.5/0.5)."""
+    rng = np.random.default_rng(seed)
+    total = m + neutral
+    obs0 = rng.standard_normal((total, L, OBS)).astype(np.float32)
+    obs1 = rng.standard_normal((total, L, OBS)).astype(np.float32)
+    obs0[:, :, 0] += rng.standard_normal((total, 1))
+    obs1[:, :, 0] += rng.standard_normal((total, 1))
+    p1 = np.where(obs1[:, :, 0].mean(1) > obs0[:, :, 0].mean(1), 0.9, 0.1)
+    p1[m:] = 0.5
+    act = rng.uniform(-1, 1, (2, total, L, ACT)).astype(np.float32)
+    return PreferenceQueries(obs0, obs1, act[0], act[1], np.broadcast_to(np.arange(L), (total, L)),
+                             np.stack([1 - p1, p1], axis=1))
+
+
+def small_pt(**kw: object) -> RewardTrainConfig:
+    base = dict(model="pt", ensemble=1, embed_dim=32, heads=4, layers=1, max_len=20, lr=3e-3, batch_size=64,
+                steps=120, log_every=40, seed=0)
+    return RewardTrainConfig(**{**base, **kw})  # type: ignore[arg-type]
+
+
+def small_mlp(**kw: object) -> RewardTrainConfig:
+    base = dict(model="mlp", ensemble=1, mlp_hidden=32, lr=3e-3, batch_size=64, steps=250, log_every=50, seed=0,
+                optimizer="adam")
+    return RewardTrainConfig(**{**base, **kw})  # type: ignore[arg-type]
+
+
+def test_pt_learns_a_synthetic_preference() -> None:
+    calls: list[tuple[int, float, float]] = []
+    model, report = train_reward(small_pt(), synthetic(), progress=lambda s, l, a: calls.append((s, l, a)))
+    assert isinstance(model, Ensemble) and isinstance(model.members[0], PreferenceTransformer)
+    assert not model.training
+    assert [c[0] for c in calls] == [40, 80, 120]
+    assert calls[-1][1] < calls[0][1]
+    assert report["counts"] == {"queries": 400, "train": 360, "heldout": 40, "train_non_neutral": 360,
+                                "heldout_non_neutral": 40, "zero_weight": 0, "segment_length": L}
+    assert report["heldout_accuracy"] >= 0.85, report
+    assert report["train_accuracy"] >= 0.85
+    assert report["steps"] == 120 and report["steps_per_s"] > 0 and report["seed"] == 0
+    assert report["config"]["model"] == "pt" and len(report["history"]) == 3
+
+
+def test_mlp_learns_a_synthetic_preference() -> None:
+    model, report = train_reward(small_mlp(ensemble=2), synthetic())
+    assert isinstance(model.members[1], MLPReward)
+    assert report["heldout_accuracy"] >= 0.85, report
+    assert len(report["heldout_member_accuracy"]) == 2
+
+
+def test_mixup_mixes_inputs_and_labels() -> None:
+    q = synthetic(m=16)
+    b = {k: torch.as_tensor(getattr(q, k)) for k in ("obs0", "obs1", "act0", "act1", "timesteps", "y")}
+    b["weight"] = torch.ones(16)
+    perm = torch.as_tensor(np.random.default_rng(3).permutation(16))
+    mixed = _mix(b, 0.3, perm)
+    torch.testing.assert_close(mixed["obs0"], 0.3 * b["obs0"] + 0.7 * b["obs0"][perm])
+    torch.testing.assert_close(mixed["act1"], 0.3 * b["act1"] + 0.7 * b["act1"][perm])
+    assert torch.equal(mixed["timesteps"], b["timesteps"])
+    y = mixed["y"]
+    assert torch.all((y >= 0) & (y <= 1))
+    torch.testing.assert_close(y.sum(dim=1), torch.ones(16))
+    assert not torch.equal(y, b["y"])      # some labels really mix (0.9 with 0.1 gives 0.34 / 0.66)
+
+
+def test_mixup_training_still_learns() -> None:
+    _, report = train_reward(small_mlp(mixup=True, mixup_alpha=0.5), synthetic())
+    assert report["heldout_accuracy"] >= 0.8, report
+    assert report["config"]["mixup"] is True
+
+
+def test_same_seed_gives_identical_parameters_and_other_seed_does_not() -> None:
+    cfg = small_pt(ensemble=2, steps=15, mixup=True, log_every=5)
+    data = synthetic(m=120)
+    a, ra = train_reward(cfg, data)
+    b, rb = train_reward(cfg, data)
+    c, _ = train_reward(replace(cfg, seed=1), data)
+    for (name, pa), pb in zip(a.state_dict().items(), b.state_dict().values()):
+        assert torch.equal(pa, pb), name
+    assert ra["history"] == rb["history"]
+    assert any(not torch.equal(pa, pc) for pa, pc in zip(a.state_dict().values(), c.state_dict().values()))
+    # members are independent (own init, own minibatch stream)
+    m0, m1 = a.members[0].state_dict(), a.members[1].state_dict()
+    assert not torch.equal(m0["reward.weight"], m1["reward.weight"])
+
+
+def test_training_leaves_the_callers_rng_alone() -> None:
+    torch.manual_seed(123)
+    expected = torch.rand(3)
+    torch.manual_seed(123)
+    train_reward(small_mlp(steps=3), synthetic(m=40))
+    assert torch.equal(torch.rand(3), expected)
+
+
+def test_save_load_round_trip_gives_identical_predictions(tmp_path: Path) -> None:
+    cfg = small_pt(ensemble=2, steps=10, aggregation="mean_tanh")
+    data = synthetic(m=60)
+    model, report = train_reward(cfg, data)
+    path = save_reward_model(tmp_path / "sub" / "reward.pt", model, cfg, report)
+    blob = torch.load(path, weights_only=True)          # plain data only, no pickled classes
+    assert blob["format"] == "splc-reward-model/1"
+    loaded, cfg2, report2 = load_reward_model(path)
+    assert cfg2 == cfg and report2 == report and not loaded.training
+    obs = torch.as_tensor(data.obs0[:7])
+    act = torch.as_tensor(data.act0[:7])
+    ts = torch.as_tensor(data.timesteps[:7])
+    with torch.inference_mode():
+        for got, want in zip(loaded(obs, act, ts), model(obs, act, ts)):
+            assert torch.equal(got, want)
+    assert evaluate_reward(loaded, data)["accuracy"] == evaluate_reward(model, data)["accuracy"]
+
+
+def test_load_rejects_foreign_files(tmp_path: Path) -> None:
+    torch.save({"format": "something-else"}, tmp_path / "x.pt")
+    with pytest.raises(ValueError, match="not a splc-reward-model"):
+        load_reward_model(tmp_path / "x.pt")
+
+
+def test_neutral_zero_weight_counts_exact_ties_and_accuracy_skips_them() -> None:
+    data = synthetic(m=80, neutral=20)
+    _, keep = train_reward(small_mlp(steps=5), data)
+    _, zero = train_reward(small_mlp(steps=5, neutral="zero_weight"), data)
+    assert keep["counts"]["zero_weight"] == 0 and zero["counts"]["zero_weight"] == 20
+    c = zero["counts"]
+    assert c["train_non_neutral"] + c["heldout_non_neutral"] == 80
+    ev = evaluate_reward(train_reward(small_mlp(steps=5), data)[0], data)
+    assert ev["non_neutral"] == 80 and ev["queries"] == 100
+
+
+def test_early_stop_on_training_accuracy() -> None:
+    _, report = train_reward(small_mlp(steps=2000, log_every=20, early_stop_accuracy=0.9), synthetic())
+    assert report["early_stopped"] and report["steps"] < 2000
+
+
+def test_split_is_seeded_and_disjoint() -> None:
+    tr, ho = split_indices(100, 0.1, seed=4)
+    tr2, ho2 = split_indices(100, 0.1, seed=4)
+    assert np.array_equal(ho, ho2) and len(ho) == 10 and len(tr) == 90
+    assert not set(tr) & set(ho) and set(tr) | set(ho) == set(range(100))
+    assert not np.array_equal(split_indices(100, 0.1, seed=5)[1], ho)
+
+
+def test_config_defaults_are_table_ii_and_bad_values_fail() -> None:
+    cfg = RewardTrainConfig()
+    assert (cfg.lr, cfg.weight_decay, cfg.batch_size, cfg.steps, cfg.dropout, cfg.optimizer) == (
+        1e-4, 1e-4, 256, 10_000, 0.1, "adamw")
+    assert (cfg.embed_dim, cfg.heads, cfg.layers, cfg.max_len, cfg.aggregation) == (256, 4, 1, 100, "weighted_sum")
+    ref = RewardTrainConfig.reference()
+    assert (ref.optimizer, ref.lr, ref.batch_size, ref.steps, ref.aggregation, ref.neutral) == (
+        "adam", 5e-5, 64, 40, "mean_tanh", "zero_weight")
+    assert RewardTrainConfig.rpr().mixup and RewardTrainConfig.hpr().model == "mlp"
+    assert RewardTrainConfig.from_dict(cfg.to_dict()) == cfg
+    with pytest.raises(ValueError, match="batch_size"):
+        RewardTrainConfig(batch_size=0)
+    with pytest.raises(ValueError, match="embed_dim"):
+        RewardTrainConfig(embed_dim=30, heads=4)
+    with pytest.raises(ValueError, match="model"):
+        RewardTrainConfig(model="cnn")  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match="unknown"):
+        RewardTrainConfig.from_dict({"lr": 1.0, "nope": 1})
+
+
+def test_queries_validate_shapes_and_labels() -> None:
+    q = synthetic(m=10)
+    with pytest.raises(ValueError, match="y must be"):
+        PreferenceQueries(q.obs0, q.obs1, q.act0, q.act1, q.timesteps, q.y * 2)
+    with pytest.raises(ValueError, match="obs1"):
+        PreferenceQueries(q.obs0, q.obs1[:, :4], q.act0, q.act1, q.timesteps, q.y)
+    as_dict = {"obs0": q.obs0, "obs1": q.obs1, "act0": q.act0, "act1": q.act1, "timesteps": q.timesteps, "y": q.y}
+    assert len(PreferenceQueries.from_mapping(as_dict)) == 10
