@@ -30,6 +30,7 @@ class PipelineSizes:
     reward_steps: int
     reward_ensemble: int
     rl_steps: int
+    reward_batch: int = 256
     eval_episodes: int = 500
     eval_every: int = 0
 
@@ -39,7 +40,10 @@ class PipelineSizes:
 
 SIZES = {
     # Fits the 20-minute budget on a 2-core machine (see the README for the measured run).
-    "quick": PipelineSizes(transitions=200_000, queries=1000, reward_steps=2000, reward_ensemble=1, rl_steps=20_000),
+    # The reward model follows the reference's recipe there (batch 64, a few hundred steps): the Table II
+    # batch of 256 runs at about 1 step/s on 2 cores.
+    "quick": PipelineSizes(transitions=200_000, queries=1000, reward_steps=300, reward_ensemble=1, rl_steps=20_000,
+                           reward_batch=64),
     # The paper's sizes (Table II and Experiments): 500k transitions, 2,000 queries, 10,000 reward steps, 100,000 RL steps.
     "paper": PipelineSizes(transitions=500_000, queries=2000, reward_steps=10_000, reward_ensemble=1, rl_steps=100_000,
                            eval_every=5000),
@@ -121,7 +125,8 @@ def shared_data(run: Run, sizes: PipelineSizes, world: str, methods: list[str], 
             continue
         label_set, reward_method = METHOD_LABELS[m]
         rw = run.step(f"reward-{m}", lambda lbl=label_set, rm=reward_method: _job_result(train_reward(
-            root / "labels" / lbl, root / "reward" / rm, rm, dataset, steps=sizes.reward_steps, ensemble=sizes.reward_ensemble, seed=seed)))
+            root / "labels" / lbl, root / "reward" / rm, rm, dataset, steps=sizes.reward_steps, ensemble=sizes.reward_ensemble,
+            batch_size=sizes.reward_batch, seed=seed)))
         columns[m] = run.step(f"relabel-{m}", lambda rm=reward_method, model=rw["outputs"]["model"]: _job_result(
             relabel(dataset, data_dir, rm, Path(model))))
     return {"dataset": str(dataset), "data": str(data_dir), "columns": columns, "collect": col}

@@ -33,14 +33,14 @@ class RewardLearnerConfig(JobConfig):
     """Gradient steps (Table II: 10,000)."""
     batch_size: int = opt(256, ge=1)
     """Queries per minibatch (Table II: 256)."""
-    lr: float = opt(1e-4, gt=0)
-    """AdamW learning rate (Table II: 1e-4)."""
-    weight_decay: float = opt(1e-4, ge=0)
-    """AdamW weight decay (Table II: 1e-4)."""
+    lr: float | None = None
+    """Learning rate (default per method: splc AdamW 1e-4 as Table II; hpr/rpr Adam 3e-4 as their papers)."""
+    weight_decay: float | None = None
+    """Weight decay (default per method: splc 1e-4; hpr/rpr 0)."""
     ensemble: int = opt(1, ge=1, le=10)
     """Ensemble members (the reference: 3; 1 keeps 10,000 steps within budget on 2 cores)."""
-    mixup_alpha: float = opt(0.5, gt=0)
-    """rpr: lambda ~ Beta(alpha, alpha)."""
+    mixup_alpha: float = opt(8.0, gt=0)
+    """rpr: lambda ~ Beta(alpha, alpha) (MCP's default 8; its MetaWorld scripts use 0.5)."""
     heldout_fraction: float = opt(0.1, ge=0, lt=1)
     """Share of queries held out for accuracy and loss."""
     seed: int = opt(0, ge=0)
@@ -61,16 +61,12 @@ def auc_collision_vs_goal(rewards: np.ndarray, arrays: dict[str, np.ndarray]) ->
 
     episode, outcome = np.asarray(arrays["episode"]), np.asarray(arrays["outcome"])
     ends = np.flatnonzero(outcome != 0)
-    steps_to_end = np.full(len(episode), 10**9)
-    for e in ends:
-        start = e
-        while start > 0 and episode[start - 1] == episode[e] and e - start < SECOND_STEPS - 1:
-            start -= 1
-        steps_to_end[start:e + 1] = e - np.arange(start, e + 1)
-    end_outcome = np.zeros(len(episode), dtype=np.int8)
-    for e in ends:
-        mask = (episode == episode[e]) & (steps_to_end < SECOND_STEPS)
-        end_outcome[mask] = outcome[e]
+    rows = np.arange(len(episode))
+    nxt = np.searchsorted(ends, rows)  # the first episode end at or after each row (rows are in episode order)
+    has_end = nxt < len(ends)
+    end_row = ends[np.minimum(nxt, len(ends) - 1)] if len(ends) else rows
+    near = has_end & (episode[end_row] == episode) & (end_row - rows < SECOND_STEPS)
+    end_outcome = np.where(near, outcome[end_row], 0)
     goal, collision = end_outcome == 1, end_outcome == 2
     return {"auc_collision_vs_goal": reward_auc(rewards, goal, collision),
             "mean_reward_goal_approach": float(rewards[goal].mean()) if goal.any() else float("nan"),
@@ -91,10 +87,19 @@ class RewardLearnerService(JobService):
 
         cfg: RewardLearnerConfig = self.config  # type: ignore[assignment]
         arrays, meta = preference_store.load(cfg.labels)
-        family = cfg.model or ("pt" if cfg.method == "splc" else "mlp")
-        tcfg = RewardTrainConfig(model=family, ensemble=cfg.ensemble, steps=cfg.steps, batch_size=cfg.batch_size, lr=cfg.lr,
-                                 weight_decay=cfg.weight_decay, heldout_fraction=cfg.heldout_fraction, seed=cfg.seed,
-                                 device=cfg.device, mixup=cfg.method == "rpr", mixup_alpha=cfg.mixup_alpha)
+        preset = {"splc": RewardTrainConfig.paper, "hpr": RewardTrainConfig.hpr, "rpr": RewardTrainConfig.rpr}[cfg.method]
+        common: dict[str, object] = dict(ensemble=cfg.ensemble, steps=cfg.steps, batch_size=cfg.batch_size,
+                                         heldout_fraction=cfg.heldout_fraction, seed=cfg.seed, device=cfg.device)
+        if cfg.model:
+            common["model"] = cfg.model
+        if cfg.lr is not None:
+            common["lr"] = cfg.lr
+        if cfg.weight_decay is not None:
+            common["weight_decay"] = cfg.weight_decay
+        if cfg.method == "rpr":
+            common["mixup_alpha"] = cfg.mixup_alpha
+        tcfg = preset(**common)
+        family = tcfg.model
         length = arrays["obs0"].shape[1]
         queries = {k: arrays[k] for k in ("obs0", "obs1", "act0", "act1", "y")}
         queries["timesteps"] = np.tile(np.arange(length), (len(arrays["y"]), 1))
