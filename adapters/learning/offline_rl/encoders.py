@@ -16,7 +16,7 @@ Every network (actor, critic, value) builds its own encoder through
 """
 from __future__ import annotations
 
-from typing import Literal
+from typing import Any, Literal
 
 import torch
 import torch.nn.functional as F
@@ -41,32 +41,66 @@ class STEncoder(nn.Module):
         # _attend.
         self.attn = nn.MultiheadAttention(width, heads, batch_first=True)
         self.norm1 = nn.LayerNorm(width)
-        self.ffn = nn.Sequential(nn.Linear(width, ffn), nn.ReLU(), nn.Linear(ffn, width))
+        # In-place ReLUs: the Linear before each needs only its input for backward.
+        self.ffn = nn.Sequential(nn.Linear(width, ffn), nn.ReLU(inplace=True), nn.Linear(ffn, width))
         self.norm2 = nn.LayerNorm(width)
 
     # -- attention ---------------------------------------------------------
     def _attend(self, x: torch.Tensor) -> torch.Tensor:
-        """Multi-head self-attention equal to ``self.attn(x, x, x)[0]``.
+        """Multi-head self-attention, numerically ``self.attn(x, x, x)[0]``.
 
-        Written out because nn.MultiheadAttention's training path re-checks
-        and re-packs its arguments on every call; with only 6 tokens that
-        Python overhead is a visible share of a step. One fused QKV matmul,
-        scaled_dot_product_attention, the output projection.
+        Written out because with only ``num_peds`` (6) tokens the library
+        paths are a poor fit on CPU: the flash kernel of
+        scaled_dot_product_attention, and autograd's bmm backward on the
+        strided views it receives (a per-matrix fallback loop), cost several
+        times the attention's arithmetic. ``_SmallAttention`` runs contiguous
+        batched matmuls forward and backward instead. One fused QKV matmul as
+        in the module.
         """
         b, p, w = x.shape
         h = self.heads
+        d = w // h
         qkv = F.linear(x, self.attn.in_proj_weight, self.attn.in_proj_bias)
-        q, k, v = qkv.view(b, p, 3, h, w // h).permute(2, 0, 3, 1, 4).unbind(0)  # each (B, H, P, D)
-        out = F.scaled_dot_product_attention(q, k, v)
-        out = out.transpose(1, 2).reshape(b, p, w)
-        return self.attn.out_proj(out)
+        qkv = qkv.view(b, p, 3, h, d).permute(2, 0, 3, 1, 4).reshape(3, b * h, p, d)
+        out = _SmallAttention.apply(qkv[0], qkv[1], qkv[2], d ** -0.5)  # (B*H, P, D)
+        return self.attn.out_proj(out.view(b, h, p, d).transpose(1, 2).reshape(b, p, w))
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
-        x = F.relu(self.embed(obs.view(obs.shape[0], self.num_peds, self.feat)))
+        x = F.relu_(self.embed(obs.reshape(obs.shape[0], self.num_peds, self.feat)))
         x = self.norm1(x + self._attend(x))
         x = self.norm2(x + self.ffn(x))
         # Mean pooling makes the code a function of the pedestrian *set*.
         return x.mean(dim=1)
+
+
+class _SmallAttention(torch.autograd.Function):
+    """softmax(q k^T * scale) v over (G, P, D) blocks, with a hand-written backward.
+
+    Forward and backward are each a few contiguous torch.bmm calls; the
+    softmax gradient is ds = a * (da - sum_j a da). Checked against
+    torch.autograd.gradcheck and scaled_dot_product_attention in the tests.
+    """
+
+    @staticmethod
+    def forward(ctx: Any, q: torch.Tensor, k: torch.Tensor, v: torch.Tensor, scale: float) -> torch.Tensor:
+        q, k, v = q.contiguous(), k.contiguous(), v.contiguous()
+        # Softmax over the 6 keys written out: torch's kernel is ~3x slower on so short a last dim.
+        s = torch.bmm(q, k.transpose(1, 2)).mul_(scale)
+        a = (s - s.amax(dim=-1, keepdim=True)).exp_()
+        a = a.div_(a.sum(dim=-1, keepdim=True))
+        ctx.save_for_backward(q, k, v, a)
+        ctx.scale = scale
+        return torch.bmm(a, v)
+
+    @staticmethod
+    def backward(ctx: Any, grad_out: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, None]:
+        q, k, v, a = ctx.saved_tensors
+        g = grad_out.contiguous()
+        da = torch.bmm(g, v.transpose(1, 2))
+        dv = torch.bmm(a.transpose(1, 2), g)
+        ds = a * (da - (a * da).sum(dim=-1, keepdim=True))
+        ds.mul_(ctx.scale)
+        return torch.bmm(ds, k), torch.bmm(ds.transpose(1, 2), q), dv, None
 
 
 class MLPEncoder(nn.Module):

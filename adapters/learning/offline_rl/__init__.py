@@ -1,0 +1,38 @@
+"""Offline RL for SPLC: IQL, CQL and TD3+BC (after CORL) with the reference's
+pedestrian-attention encoder.
+
+Importing this package does not import torch; the names below load their
+module on first use.
+
+    from adapters.learning.offline_rl import IQLConfig
+    from adapters.learning.offline_rl.train import train
+    agent, history = train("iql", arrays, arrays["rewards"], IQLConfig(), steps=100_000)
+    action = agent.act(obs)                        # (2,) in the robot's bounds
+
+Modules: ``encoders`` (ST attention / MLP), ``networks`` (actor, critic and
+value heads), ``common`` (configs, bounds, buffer, checkpoints), ``iql``,
+``cql``, ``td3bc``, ``train`` (the loop), ``bench`` (gradient steps/s).
+``train`` the function is not re-exported here: the package attribute of
+that name is the submodule once it has been imported.
+"""
+from __future__ import annotations
+
+from importlib import import_module
+from typing import Any
+
+_LAZY = {
+    "IQL": "iql", "CQL": "cql", "TD3BC": "td3bc",
+    "IQLConfig": "common", "CQLConfig": "common", "TD3BCConfig": "common", "OfflineRLConfig": "common",
+    "Batch": "common", "ReplayBuffer": "common", "ActionSpace": "common", "action_bounds": "common",
+    "save_checkpoint": "common", "load_checkpoint": "common", "set_seed": "common",
+    "STEncoder": "encoders", "MLPEncoder": "encoders", "make_encoder": "encoders",
+    "make_agent": "train", "make_config": "train", "make_buffer": "train",
+}
+
+__all__ = sorted(_LAZY)
+
+
+def __getattr__(name: str) -> Any:
+    if name in _LAZY:
+        return getattr(import_module(f"{__name__}.{_LAZY[name]}"), name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -1,0 +1,41 @@
+"""Synthetic offline datasets of the real shapes, for the benchmark and the tests.
+
+``random_dataset`` has the dataset-store layout (78-dim observations, 2-dim
+actions in the kinematics' box, terminals, timeouts). ``bandit_dataset`` is a
+one-step problem whose optimal action is known: behaviour actions uniform on
+the box, reward 1 - |a - best|^2, every transition terminal. The offset keeps
+the values away from 0, where TD3+BC's lambda = alpha / mean|Q| would blow up.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from adapters.learning.offline_rl.common import Kinematics, action_bounds
+
+# Network sizes small enough that hundreds of updates take seconds (smoke tests).
+TINY = dict(enc_width=16, enc_heads=2, enc_ffn=32, hidden=32, batch_size=64)
+
+
+def random_dataset(n: int = 512, kinematics: Kinematics = "holonomic", obs_dim: int = 78,
+                   seed: int = 0) -> dict[str, np.ndarray]:
+    rng = np.random.default_rng(seed)
+    low, high = action_bounds(kinematics)
+    terminals = rng.random(n) < 0.05
+    return {
+        "observations": rng.normal(size=(n, obs_dim)).astype(np.float32),
+        "next_observations": rng.normal(size=(n, obs_dim)).astype(np.float32),
+        "actions": rng.uniform(low, high, size=(n, 2)).astype(np.float32),
+        "rewards": rng.normal(size=n).astype(np.float32),
+        "terminals": terminals,
+        "timeouts": terminals & (rng.random(n) < 0.3),
+    }
+
+
+def bandit_dataset(best: np.ndarray, n: int = 2048, kinematics: Kinematics = "holonomic",
+                   seed: int = 0) -> tuple[dict[str, np.ndarray], np.ndarray]:
+    """(arrays, rewards) of one-step episodes where ``best`` is the rewarded action."""
+    arrays = random_dataset(n, kinematics, seed=seed)
+    arrays["terminals"] = np.ones(n, bool)
+    arrays["timeouts"] = np.zeros(n, bool)
+    rewards = (1.0 - np.sum((arrays["actions"] - np.asarray(best, np.float32)) ** 2, axis=1)).astype(np.float32)
+    return arrays, rewards

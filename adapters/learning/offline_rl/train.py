@@ -1,0 +1,118 @@
+"""The offline training loop shared by the three algorithms.
+
+``train`` builds the agent and a replay buffer from the dataset arrays,
+runs ``steps`` updates, averages the losses over ``log_every`` updates into
+the history, and calls ``evaluate(policy, step)`` every ``eval_every`` updates
+(and after the last). With the same config (seed included) on CPU, two runs
+give bit-identical parameters.
+"""
+from __future__ import annotations
+
+import dataclasses
+import time
+from collections.abc import Callable, Mapping
+from typing import Any
+
+import numpy as np
+
+from adapters.learning.offline_rl.common import (
+    CONFIGS, OfflineAgent, OfflineRLConfig, ReplayBuffer, set_seed,
+)
+
+Policy = Callable[[np.ndarray], np.ndarray]
+History = dict[str, list[dict[str, Any]]]
+
+
+def agent_classes() -> dict[str, type[OfflineAgent]]:
+    """algo name -> agent class (imported here so the package import stays light)."""
+    from adapters.learning.offline_rl.cql import CQL
+    from adapters.learning.offline_rl.iql import IQL
+    from adapters.learning.offline_rl.td3bc import TD3BC
+
+    return {"iql": IQL, "cql": CQL, "td3bc": TD3BC}
+
+
+def make_config(algo: str, **overrides: Any) -> OfflineRLConfig:
+    """The algorithm's default config with ``overrides`` applied (unknown names raise TypeError)."""
+    if algo not in CONFIGS:
+        raise ValueError(f"unknown algorithm {algo!r}; one of {sorted(CONFIGS)}")
+    return CONFIGS[algo](**overrides)
+
+
+def make_agent(algo: str, cfg: OfflineRLConfig | None = None) -> OfflineAgent:
+    classes = agent_classes()
+    if algo not in classes:
+        raise ValueError(f"unknown algorithm {algo!r}; one of {sorted(classes)}")
+    return classes[algo](cfg if cfg is not None else make_config(algo))
+
+
+def make_buffer(arrays: Mapping[str, np.ndarray], rewards: np.ndarray, cfg: OfflineRLConfig) -> ReplayBuffer:
+    # The buffer's stream is seeded apart from the agent's generator (seed + 1) and the init (seed).
+    return ReplayBuffer(arrays, rewards, seed=cfg.seed + 2, device=cfg.device,
+                        timeouts_as_terminal=cfg.timeouts_as_terminal)
+
+
+def _mean_logs(logs: list[dict[str, float]]) -> dict[str, float]:
+    keys: dict[str, list[float]] = {}
+    for d in logs:
+        for k, v in d.items():
+            keys.setdefault(k, []).append(v)
+    return {k: float(np.mean(v)) for k, v in keys.items()}
+
+
+def train(algo: str, arrays: Mapping[str, np.ndarray], rewards: np.ndarray, cfg: OfflineRLConfig | None = None,
+          steps: int | None = None, progress: Callable[[int, dict[str, Any]], None] | None = None,
+          evaluate: Callable[[Policy, int], dict[str, Any]] | None = None, eval_every: int = 500,
+          log_every: int = 100) -> tuple[OfflineAgent, History]:
+    """Train ``algo`` ("iql" | "cql" | "td3bc") offline on ``arrays`` with per-transition ``rewards``.
+
+    arrays: the dataset (``adapters.dataset_store.load``): observations, next_observations, actions,
+            terminals and timeouts are read.
+    rewards: (N,) the reward column to learn from (env reward, HR relabel, learned reward, ...).
+    cfg: the algorithm's config; None gives the defaults. ``steps`` (default cfg.max_steps)
+         replaces cfg.max_steps so the cosine schedules span the run actually made.
+    progress(step, record): called with each history record (train averages and evaluations).
+    evaluate(policy, step): ``policy(obs) -> action`` is the deterministic actor in the robot's
+            bounds; its returned dict is stored in the history under "eval".
+    Returns the agent and {"train": [{step, time_s, steps_per_s, <loss means>}], "eval": [{step, ...}]}.
+    """
+    cfg = cfg if cfg is not None else make_config(algo)
+    if not isinstance(cfg, CONFIGS[algo]):
+        raise TypeError(f"{algo} needs a {CONFIGS[algo].__name__}, got {type(cfg).__name__}")
+    steps = int(cfg.max_steps if steps is None else steps)
+    if steps != cfg.max_steps:
+        cfg = dataclasses.replace(cfg, max_steps=steps)
+    set_seed(cfg.seed)
+    obs = arrays["observations"]
+    if obs.shape[1] != cfg.obs_dim:
+        raise ValueError(f"dataset observations have {obs.shape[1]} features, config says {cfg.obs_dim}")
+
+    agent = make_agent(algo, cfg)
+    if cfg.normalize_obs:
+        agent.set_obs_stats(obs)
+    buffer = make_buffer(arrays, rewards, cfg)
+    history: History = {"train": [], "eval": []}
+
+    def run_eval(step: int) -> None:
+        if evaluate is None:
+            return
+        record = {"step": step, **evaluate(agent.act, step)}
+        history["eval"].append(record)
+        if progress is not None:
+            progress(step, {"eval": record})
+
+    window: list[dict[str, float]] = []
+    t0 = t_window = time.perf_counter()
+    for step in range(1, steps + 1):
+        window.append(agent.update(buffer.sample(cfg.batch_size)))
+        if step % log_every == 0 or step == steps:
+            now = time.perf_counter()
+            record = {"step": step, "time_s": now - t0, "steps_per_s": len(window) / max(now - t_window, 1e-9),
+                      **_mean_logs(window)}
+            history["train"].append(record)
+            window, t_window = [], now
+            if progress is not None:
+                progress(step, record)
+        if eval_every and (step % eval_every == 0 or step == steps):
+            run_eval(step)
+    return agent, history

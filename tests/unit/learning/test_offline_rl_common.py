@@ -1,0 +1,83 @@
+"""Shared pieces: action bounds, the replay buffer, normalisation, target updates, the benchmark."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+from torch import nn
+
+from adapters.learning.offline_rl import bench
+from adapters.learning.offline_rl.common import (
+    ActionSpace, ObsNormalizer, ReplayBuffer, action_bounds, soft_update,
+)
+from adapters.learning.offline_rl.synthetic import TINY, random_dataset
+
+pytestmark = pytest.mark.unit
+
+
+def test_action_bounds_per_kinematics() -> None:
+    lo, hi = action_bounds("holonomic")
+    assert lo.tolist() == [-1, -1] and hi.tolist() == [1, 1]
+    lo, hi = action_bounds("unicycle")
+    assert lo.tolist() == [0, -1] and hi.tolist() == [1, 1]
+    with pytest.raises(ValueError):
+        action_bounds("diff-drive")  # type: ignore[arg-type]
+
+
+def test_action_space_maps_tanh_range_onto_the_box() -> None:
+    hol = ActionSpace("holonomic")
+    a = torch.rand(100, 2) * 2 - 1
+    assert torch.equal(hol.to_unit(a), a) and torch.equal(hol.from_unit(a), a)  # exactly the identity
+    uni = ActionSpace("unicycle")
+    torch.testing.assert_close(uni.from_unit(torch.tensor([[-1.0, -1.0], [0.0, 0.0], [1.0, 1.0]])),
+                               torch.tensor([[0.0, -1.0], [0.5, 0.0], [1.0, 1.0]]))
+    x = torch.rand(50, 2) * torch.tensor([1.0, 2.0]) - torch.tensor([0.0, 1.0])
+    torch.testing.assert_close(uni.from_unit(uni.to_unit(x)), x)
+    assert torch.all(uni.from_unit(torch.full((3, 2), 5.0)) <= 1.0)  # clamped into the box
+
+
+def test_replay_buffer_is_seeded_and_reads_memory_maps(tmp_path) -> None:
+    arrays = random_dataset(300)
+    np.save(tmp_path / "obs.npy", arrays["observations"])
+    arrays["observations"] = np.load(tmp_path / "obs.npy", mmap_mode="r")
+    a = ReplayBuffer(arrays, arrays["rewards"], seed=7).sample(32)
+    b = ReplayBuffer(arrays, arrays["rewards"], seed=7).sample(32)
+    c = ReplayBuffer(arrays, arrays["rewards"], seed=8).sample(32)
+    assert torch.equal(a.obs, b.obs) and not torch.equal(a.obs, c.obs)
+    assert a.obs.shape == (32, 78) and a.actions.shape == (32, 2) and a.rewards.shape == (32,)
+    assert a.dones.dtype == torch.float32
+    # rows stay aligned: the sampled reward is the reward of the sampled observation
+    row = int(np.argmin(np.abs(arrays["observations"] - a.obs[0].numpy()).sum(1)))
+    assert a.rewards[0].item() == pytest.approx(float(arrays["rewards"][row]))
+    with pytest.raises(ValueError):
+        ReplayBuffer(arrays, arrays["rewards"][:10])
+
+
+def test_obs_normalizer_fit_matches_numpy() -> None:
+    x = np.random.default_rng(0).normal(3.0, 2.0, size=(1000, 78)).astype(np.float32)
+    norm = ObsNormalizer(78, enabled=True)
+    norm.fit(x, eps=1e-3, chunk=128)
+    np.testing.assert_allclose(norm.mean.numpy(), x.mean(0), rtol=1e-5, atol=1e-5)
+    np.testing.assert_allclose(norm.std.numpy(), x.std(0) + 1e-3, rtol=1e-5)
+    off = ObsNormalizer(78, enabled=False)
+    t = torch.as_tensor(x[:3])
+    assert torch.equal(off(t), t)
+
+
+def test_soft_update() -> None:
+    src, tgt = nn.Linear(3, 2), nn.Linear(3, 2)
+    expected = [(1 - 0.1) * t.detach().clone() + 0.1 * s.detach() for t, s in zip(tgt.parameters(), src.parameters())]
+    soft_update(tgt, src, 0.1)
+    for p, e in zip(tgt.parameters(), expected):
+        torch.testing.assert_close(p.detach(), e)
+
+
+def test_bench_quick_reports_each_algorithm(monkeypatch) -> None:
+    # The real widths take minutes on 2 cores; the structure of the report is what is tested here.
+    small = {k: v for k, v in TINY.items() if k != "batch_size"}
+    real = bench.make_config
+    monkeypatch.setattr(bench, "make_config", lambda algo, **kw: real(algo, **{**small, **kw}))
+    res = bench.run(quick=True)
+    for algo in ("iql", "cql", "td3bc"):
+        assert res[f"{algo}_steps_per_s"] > 0 and res[f"{algo}_best_steps_per_s"] >= res[f"{algo}_steps_per_s"]
+    assert res["threads"] == 2 and res["batch_size"] == 256 and res["encoder"] == "attention"
