@@ -31,6 +31,7 @@ class PipelineSizes:
     reward_ensemble: int
     rl_steps: int
     reward_batch: int = 256
+    encoder: str = "attention"
     eval_episodes: int = 500
     eval_every: int = 0
 
@@ -42,8 +43,9 @@ SIZES = {
     # Fits the 20-minute budget on a 2-core machine (see the README for the measured run).
     # The reward model follows the reference's recipe there (batch 64, a few hundred steps): the Table II
     # batch of 256 runs at about 1 step/s on 2 cores.
+    # The policy uses the MLP encoder there: the attention encoder trains at about 7 steps/s on 2 cores.
     "quick": PipelineSizes(transitions=200_000, queries=1000, reward_steps=300, reward_ensemble=1, rl_steps=20_000,
-                           reward_batch=64),
+                           reward_batch=64, encoder="mlp"),
     # The paper's sizes (Table II and Experiments): 500k transitions, 2,000 queries, 10,000 reward steps, 100,000 RL steps.
     "paper": PipelineSizes(transitions=500_000, queries=2000, reward_steps=10_000, reward_ensemble=1, rl_steps=100_000,
                            eval_every=5000),
@@ -138,7 +140,8 @@ def train_and_evaluate(run: Run, sizes: PipelineSizes, world: str, method: str, 
 
     tag = f"{method}-{algo}-s{seed}"
     tr = run.step(f"train-{tag}", lambda: _job_result(train_policy(
-        data_dir, run.root / "policy" / tag, algo, method, sizes.rl_steps, sizes.eval_every, world, seed=seed)))
+        data_dir, run.root / "policy" / tag, algo, method, sizes.rl_steps, sizes.eval_every, world, seed=seed,
+        encoder=sizes.encoder)))
     label = f"{method.upper()}-{algo.upper().replace('TD3BC', 'TD3BC')}"
     ev = run.step(f"evaluate-{tag}", lambda: {"out": str(run.root / "eval" / tag), **_plain(evaluate(
         tr["outputs"]["policy"], run.root / "eval" / tag, sizes.eval_episodes, world, label=label))})

@@ -1,0 +1,59 @@
+"""The learning chain on a tiny dataset, every step its own processes over the bus:
+label -> reward train -> relabel -> train (each algorithm, a few hundred steps) -> evaluate."""
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from adapters import dataset_store
+from tests.conftest import REPO
+
+pytestmark = pytest.mark.e2e
+
+
+def splc(*args: str, cwd: Path) -> dict[str, object]:
+    out = subprocess.run([sys.executable, "-m", "services.cli.main", *args, "--json"], capture_output=True, text=True, cwd=cwd,
+                         timeout=900, env={**os.environ, "PYTHONPATH": str(REPO)})
+    assert out.returncode == 0, out.stdout[-3000:] + out.stderr[-3000:]
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+@pytest.fixture(scope="module")
+def chain(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
+    tmp = tmp_path_factory.mktemp("chain")
+    splc("collect", "--transitions", "4000", "--worlds", "16", "--out", str(tmp / "c"), "--no-progress", cwd=tmp)
+    splc("label", str(tmp / "c"), "--method", "splc", "--queries", "24", "--out", str(tmp / "l"), cwd=tmp)
+    r = splc("reward", "train", "--labels", str(tmp / "l"), "--dataset", str(tmp / "c"), "--steps", "20", "--out", str(tmp / "r"), cwd=tmp)
+    splc("reward", "relabel", "--dataset", str(tmp / "c" / "dataset"), "--model", str(r["outputs"]["model"]),  # type: ignore[index]
+         "--column", "splc", "--out", str(tmp / "d"), cwd=tmp)
+    splc("reward", "relabel", "--dataset", str(tmp / "d"), "--column", "hr", "--out", str(tmp / "d"), cwd=tmp)
+    return {"tmp": tmp, "data": tmp / "d", "reward": tmp / "r"}
+
+
+def test_reward_report_has_the_acceptance_figures(chain: dict[str, Path]) -> None:
+    report = json.loads((chain["reward"] / "report.json").read_text())
+    assert 0.0 <= report["heldout_accuracy"] <= 1.0 and 0.0 <= report["auc_collision_vs_goal"] <= 1.0
+
+
+def test_relabelled_dataset_has_both_columns(chain: dict[str, Path]) -> None:
+    arrays, meta = dataset_store.load(chain["data"])
+    for col in ("splc", "hr"):
+        r = dataset_store.reward_column(arrays, meta, chain["data"], col)
+        assert r.shape == (4000,) and np.isfinite(r).all()
+    assert set(meta["reward_columns"]) == {"splc", "hr"}
+
+
+@pytest.mark.parametrize("algo, reward, steps", [("iql", "splc", 200), ("td3bc", "hr", 200), ("cql", "splc", 40)])
+def test_train_each_algorithm_and_evaluate(chain: dict[str, Path], algo: str, reward: str, steps: int) -> None:
+    tmp = chain["tmp"]
+    t = splc("train", "--dataset", str(chain["data"]), "--algo", algo, "--reward", reward, "--steps", str(steps),
+             "--encoder", "mlp", "--out", str(tmp / f"p-{algo}"), cwd=tmp)
+    policy = str(t["outputs"]["policy"])  # type: ignore[index]
+    e = splc("evaluate", policy, "--episodes", "6", "--worlds", "6", "--out", str(tmp / f"e-{algo}"), cwd=tmp)
+    assert e["episodes"] == 6 and e["success"] + e["collision"] + e["timeout"] == pytest.approx(1.0)  # type: ignore[operator]
