@@ -44,7 +44,7 @@ SIZES = {
     # The reward model follows the reference's recipe there (batch 64, a few hundred steps): the Table II
     # batch of 256 runs at about 1 step/s on 2 cores.
     # The policy uses the MLP encoder there: the attention encoder trains at about 7 steps/s on 2 cores.
-    "quick": PipelineSizes(transitions=200_000, queries=1000, reward_steps=300, reward_ensemble=1, rl_steps=20_000,
+    "quick": PipelineSizes(transitions=200_000, queries=800, reward_steps=300, reward_ensemble=1, rl_steps=20_000,
                            reward_batch=64, encoder="mlp"),
     # The paper's sizes (Table II and Experiments): 500k transitions, 2,000 queries, 10,000 reward steps, 100,000 RL steps.
     "paper": PipelineSizes(transitions=500_000, queries=2000, reward_steps=10_000, reward_ensemble=1, rl_steps=100_000,

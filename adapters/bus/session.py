@@ -74,6 +74,7 @@ class Publisher:
     def __init__(self, bus: Bus, key: str, qos: Qos) -> None:
         self.key, self.qos, self._bus = key, qos, bus
         self._pub = bus.session.declare_publisher(key, **_qos_args(qos))
+        bus.published_keys.add(key)
         self.stamper = Stamper()
 
     def put_bytes(self, payload: bytes) -> None:
@@ -195,6 +196,7 @@ class Bus:
         self.ratelog = RateLimitedLog(log)
         self._closeables: list[object] = []
         self._lock = threading.Lock()
+        self.published_keys: set[str] = set()  # what this session declared publishers on (for ACL checks)
 
     # -- lifecycle ------------------------------------------------------------------
     @classmethod

@@ -144,6 +144,7 @@ class Launcher:
                     return False
             if all(c.healthy for c in self.children.values()):
                 self.say(f"all {len(self.children)} services healthy: {', '.join(self.children)}")
+                self._check_acl()
                 return True
             time.sleep(0.05)
         missing = [n for n, c in self.children.items() if not c.healthy]
@@ -152,6 +153,26 @@ class Launcher:
             self.say(self.failure)
             return False
         return True
+
+    def _check_acl(self) -> None:
+        """Secured profiles: name every service that publishes outside its grant (the router drops it silently)."""
+        if not self.profile.security or self.bus is None:
+            return
+        from contracts import ContractError, ServiceStatus
+        from services.launcher.security import SecuritySpec, acl_violations
+
+        spec = SecuritySpec.from_table(self.profile.security, str(self.profile.path))
+        for name in self.children:
+            if name == spec.router:
+                continue
+            for _k, payload in self.bus.query(keys.service_query(name, "status"), timeout_s=2.0):
+                try:
+                    st = ServiceStatus.decode(payload)
+                except ContractError:
+                    continue
+                published = [k[len("publishes/"):] for k in st.detail if k.startswith("publishes/")]
+                for key in acl_violations(spec, name, published):
+                    self.say(f"ACL: {name} publishes on {key}, outside its grant: the router delivers none of it")
 
     def supervise(self) -> int:
         """Run until stopped, a stop-all exit, or a failure the policy does not absorb."""

@@ -87,3 +87,17 @@ def prepare(spec: SecuritySpec, services: list[str]) -> dict[str, dict[str, Any]
         path.write_text(json.dumps(cfg, indent=2))
         out[name] = {"mode": "client", "config_file": str(path), "connect": [], "listen": [], "require_peers_s": 10.0}
     return out
+
+
+def acl_violations(spec: SecuritySpec, service: str, published: list[str]) -> list[str]:
+    """Keys ``service`` publishes on that its grant does not cover (the router drops those samples)."""
+    import zenoh
+
+    allowed = list(spec.grants.get(service, {}).get("publish", []))
+    out = []
+    for key in published:
+        if key.startswith(keys.service_queries(service)[:-3]) or key.startswith(keys.health(service)):
+            continue  # its own queryables and token are always granted
+        if not any(zenoh.KeyExpr(a).includes(zenoh.KeyExpr(key)) for a in allowed):
+            out.append(key)
+    return out

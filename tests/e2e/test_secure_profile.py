@@ -61,3 +61,16 @@ def test_a_service_with_bad_credentials_is_reported(tmp_path: Path, password_ove
     up = Up(secure_profile(tmp_path, rogue), tmp_path)
     assert up.proc.wait(timeout=90) == 1
     assert up.saw("talker exited with 3 before it was ready (could not join the bus (endpoint or credentials))")
+
+
+def test_the_launcher_names_a_service_publishing_outside_its_grant(tmp_path: Path) -> None:
+    sim = ('[[service]]\nmodule = "sim"\nname = "sim"\n[service.config]\nstepping = "realtime"\n'
+           '[security.grants.sim]\npublish = ["splc/sim0/odom"]\n')
+    up = Up(secure_profile(tmp_path, sim), tmp_path)
+    try:
+        up.wait_line("all 3 services healthy", 90)
+        up.wait_line("ACL: sim publishes on splc/sim0/scan, outside its grant", 20)
+        assert not up.saw("ACL: sim publishes on splc/sim0/odom,")  # granted
+    finally:
+        up.proc.send_signal(signal.SIGINT)
+        assert up.proc.wait(timeout=60) == 0
