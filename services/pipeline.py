@@ -51,6 +51,7 @@ SIZES = {
                            eval_every=5000),
 }
 
+REWARD_NORMALISATION = "zscore"
 METHOD_LABELS = {"splc": ("splc", "splc"), "hpr": ("hpr", "hpr"), "rpr": ("hpr", "rpr")}  # method -> (label set, reward method)
 
 
@@ -129,8 +130,11 @@ def shared_data(run: Run, sizes: PipelineSizes, world: str, methods: list[str], 
         rw = run.step(f"reward-{m}", lambda lbl=label_set, rm=reward_method: _job_result(train_reward(
             root / "labels" / lbl, root / "reward" / rm, rm, dataset, steps=sizes.reward_steps, ensemble=sizes.reward_ensemble,
             batch_size=sizes.reward_batch, seed=seed)))
+        # A Bradley-Terry model on equal-length segments cannot see a constant added to every step's reward,
+        # yet the offline RL return depends on it through episode ends (a positive offset rewards surviving
+        # to the time limit). z-scoring fixes the offset at zero; measured in the first quick runs (README).
         columns[m] = run.step(f"relabel-{m}", lambda rm=reward_method, model=rw["outputs"]["model"]: _job_result(
-            relabel(dataset, data_dir, rm, Path(model))))
+            relabel(dataset, data_dir, rm, Path(model), normalise=REWARD_NORMALISATION)))
     return {"dataset": str(dataset), "data": str(data_dir), "columns": columns, "collect": col}
 
 
