@@ -127,11 +127,13 @@ class EvaluatorService(Service[EvaluatorConfig]):
                   **metrics, "eval_wall_s": wall, "eval_episodes_per_s": metrics["episodes"] / wall}
         out = Path(cfg.out_dir)
         out.mkdir(parents=True, exist_ok=True)
-        (out / "results.json").write_text(json.dumps(result, indent=2, sort_keys=True))
+        clean = {k: (None if isinstance(v, float) and not np.isfinite(v) else v) for k, v in result.items()}
+        (out / "results.json").write_text(json.dumps(clean, indent=2, sort_keys=True))  # NaN (no success) -> null
         (out / "results.md").write_text(results_markdown([result]))
         self._save_trajectories(out / "trajectories")
         self.done_pub.publish(EvaluationFinished(stamp_ns=time.time_ns(), run_id=self.run_id, method=label,
-                                                 metrics={k: float(v) for k, v in result.items() if isinstance(v, (int, float))}))
+                                                 metrics={k: float(v) for k, v in result.items()
+                                                          if isinstance(v, (int, float)) and np.isfinite(v)}))
         self.message = f"{label}: success {metrics['success']:.1%} on {int(metrics['episodes'])} episodes"
         self.log.info("%s; results in %s", self.message, out)
         return metrics
@@ -166,7 +168,7 @@ def results_markdown(rows: list[dict[str, object]]) -> str:
     head += "|---|---|---|---|---|---|---|---|---|\n"
     lines = []
     for r in rows:
-        f = lambda k: float(r[k])  # noqa: E731
+        f = lambda k: float("nan") if r.get(k) is None else float(r[k])  # type: ignore[arg-type]  # noqa: E731
         lines.append(f"| {r['method']} | {f('success'):.1%} | {f('collision'):.1%} | {f('timeout'):.1%} | {f('nav_time_s'):.2f} | "
                      f"{f('path_length_m'):.2f} | {f('discomfort'):.3f} | {f('min_separation_m'):.3f} | {f('jerk'):.2f} |")
     return head + "\n".join(lines) + "\n"

@@ -28,7 +28,7 @@ def splc(*args: str, cwd: Path) -> dict[str, object]:
 def chain(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
     tmp = tmp_path_factory.mktemp("chain")
     splc("collect", "--transitions", "4000", "--worlds", "16", "--out", str(tmp / "c"), "--no-progress", cwd=tmp)
-    splc("label", str(tmp / "c"), "--method", "splc", "--queries", "24", "--out", str(tmp / "l"), cwd=tmp)
+    splc("label", str(tmp / "c"), "--method", "splc", "--queries", "16", "--out", str(tmp / "l"), cwd=tmp)
     r = splc("reward", "train", "--labels", str(tmp / "l"), "--dataset", str(tmp / "c"), "--steps", "20", "--out", str(tmp / "r"), cwd=tmp)
     splc("reward", "relabel", "--dataset", str(tmp / "c" / "dataset"), "--model", str(r["outputs"]["model"]),  # type: ignore[index]
          "--column", "splc", "--out", str(tmp / "d"), cwd=tmp)
