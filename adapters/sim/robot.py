@@ -50,6 +50,13 @@ class SimRobot(RobotPort):
         self.wall_contacts = 0
         self.outcomes: dict[str, int] = {}
 
+    def warm_up(self) -> None:
+        """Compile the world's kernels on a scratch world, so the first real step does not stall
+        the stepping thread (and every reading behind its lock) for seconds on a cold numba cache."""
+        scratch = CrowdWorld(self.cfg, self.seeds(0))
+        scratch.step(np.zeros(2))
+        scratch.observe()
+
     # -- port -----------------------------------------------------------------------
     def start(self) -> None:
         self._emit("start", "running")

@@ -118,6 +118,9 @@ class TurtleBotEmulator:
         self.counters = EmulatorCounters()
         self.episode = 0
         self.world = CrowdWorld(settings.world, settings.seed_start)
+        scratch = CrowdWorld(settings.world, settings.seed_start)  # compile the kernels now, not in the first tick
+        scratch.step(np.zeros(2))
+        scratch.observe()
         self._rng = np.random.default_rng(settings.noise_seed)
         self._phase = initial_phase(settings.world.num_peds, self._rng)
         self._heading = walking_heading(self.world.ped_velocities)

@@ -95,6 +95,7 @@ class SimService(Service[SimConfig]):
         self.robot = SimRobot(cfg.crowd_config(), self.scheduler.seed_of, LidarConfig(noise_std=cfg.lidar_noise_m, rate_hz=cfg.lidar_hz),
                               on_episode=on_episode, speed=cfg.realtime_speed)
         self.bridge = RobotBridge(self.bus, self.robot, cfg.robot, BridgeRates(scan_hz=cfg.lidar_hz * cfg.realtime_speed))
+        self.robot.warm_up()  # before the health token: ready means stepping at full rate
 
     def run(self) -> None:
         if self.config.stepping == "realtime":
