@@ -23,31 +23,24 @@ from splc_domain.dataset import FIELDS, order_and_cut
 FORMAT = "splc-dataset/1"
 
 
+def rows_of(msg: TransitionBatch) -> dict[str, np.ndarray]:
+    """The dataset fields of one TransitionBatch (the one place that maps the contract to the format)."""
+    out = msg.outcome
+    return {"observations": msg.obs, "next_observations": msg.next_obs, "actions": msg.action, "rewards": msg.reward,
+            "terminals": out != 0, "timeouts": out == 3, "outcome": out, "episode": msg.episode, "step": msg.step,
+            "danger": msg.danger, "dmin": msg.dmin, "goal_dist": msg.goal_dist, "robot_pos": msg.robot_pos,
+            "next_robot_pos": msg.next_robot_pos, "robot_goal": msg.robot_goal}
+
+
 def transitions_from_recordings(paths: Iterable[str | Path]) -> tuple[dict[str, np.ndarray], int, int]:
     """Concatenate every TransitionBatch in the recordings; returns (arrays, messages, rejected)."""
     parts: dict[str, list[np.ndarray]] = {k: [] for k in FIELDS}
     errors: list[ContractError] = []
     messages = 0
     for _rec, msg in iter_contracts(paths, TransitionBatch, errors=errors):
-        if not isinstance(msg, TransitionBatch):
-            continue
         messages += 1
-        out = msg.outcome
-        parts["observations"].append(msg.obs)
-        parts["next_observations"].append(msg.next_obs)
-        parts["actions"].append(msg.action)
-        parts["rewards"].append(msg.reward)
-        parts["terminals"].append(out != 0)
-        parts["timeouts"].append(out == 3)
-        parts["outcome"].append(out)
-        parts["episode"].append(msg.episode)
-        parts["step"].append(msg.step)
-        parts["danger"].append(msg.danger)
-        parts["dmin"].append(msg.dmin)
-        parts["goal_dist"].append(msg.goal_dist)
-        parts["robot_pos"].append(msg.robot_pos)
-        parts["next_robot_pos"].append(msg.next_robot_pos)
-        parts["robot_goal"].append(msg.robot_goal)
+        for name, value in rows_of(msg).items():
+            parts[name].append(value)
     if messages == 0:
         raise ValueError("no TransitionBatch messages in the recordings")
     arrays = {k: np.concatenate(v).astype(FIELDS[k][0], copy=False) for k, v in parts.items()}

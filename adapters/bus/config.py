@@ -11,7 +11,7 @@ import argparse
 import dataclasses
 import json
 import os
-from typing import Any, Sequence
+from typing import Any
 
 DEFAULT_HUB = "tcp/127.0.0.1:7447"
 
@@ -135,6 +135,3 @@ def bus_config_from_env() -> BusConfig:
 def bus_config_to_env(cfg: BusConfig) -> str:
     return json.dumps(cfg.as_dict())
 
-
-def endpoints_text(endpoints: Sequence[str]) -> str:
-    return ", ".join(endpoints) or "-"

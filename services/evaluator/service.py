@@ -142,18 +142,14 @@ class EvaluatorService(Service[EvaluatorConfig]):
         """The first test episodes in the dataset format, so ``splc render`` can draw them."""
         if not self.kept:
             return
-        from adapters.dataset_store import save
+        from adapters.dataset_store import rows_of, save
         from splc_domain.dataset import order_and_cut
 
         k = self.config.save_episodes
         rows: dict[str, list[np.ndarray]] = {}
         for t in self.kept:
             sel = t.episode < k
-            for name, value in (("observations", t.obs), ("next_observations", t.next_obs), ("actions", t.action),
-                                ("rewards", t.reward), ("terminals", t.outcome != 0), ("timeouts", t.outcome == 3),
-                                ("outcome", t.outcome), ("episode", t.episode), ("step", t.step), ("danger", t.danger),
-                                ("dmin", t.dmin), ("goal_dist", t.goal_dist), ("robot_pos", t.robot_pos),
-                                ("next_robot_pos", t.next_robot_pos), ("robot_goal", t.robot_goal)):
+            for name, value in rows_of(t).items():
                 rows.setdefault(name, []).append(np.asarray(value)[sel])
         arrays = order_and_cut({k2: np.concatenate(v) for k2, v in rows.items()}, None)
         save(path, arrays, {"dt": self.world.dt, "profile": self.config.profile, "policy": self.config.policy,

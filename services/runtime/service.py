@@ -97,9 +97,6 @@ class Service(Generic[Cfg]):
                 self.bus.close()
 
 
-S = TypeVar("S", bound=Service)  # type: ignore[type-arg]
-
-
 def build_parser(service_cls: type[Service]) -> argparse.ArgumentParser:  # type: ignore[type-arg]
     parser = argparse.ArgumentParser(
         prog=f"python -m services.{service_cls.kind}",
