@@ -11,7 +11,9 @@ from services.jobs import run_job
 
 
 def evaluate(policy: str, out: Path, episodes: int = 500, world_profile: str = "reference", worlds: int = 500,
-             label: str = "", robot: str = "eval0", seed_plan: str = "test", seed_start: int = 0, device: str = "cpu") -> dict[str, Any]:
+             label: str = "", robot: str = "eval0", seed_plan: str = "test", seed_start: int = 0, device: str = "cpu", instance: str = "") -> dict[str, Any]:
+    """``instance`` runs it under its own service names and robot namespace (concurrent evaluations)."""
+    robot = f"eval{instance}" if instance else robot
     overrides = {
         "sim": {"robot": robot, "profile": world_profile, "worlds": worlds, "serve_requests": True},
         "evaluator": {"robot": robot, "profile": world_profile, "policy": policy, "episodes": episodes, "worlds": worlds,
@@ -21,5 +23,5 @@ def evaluate(policy: str, out: Path, episodes: int = 500, world_profile: str = "
     def expected(_m: EvaluationFinished, _b: Bus) -> dict[str, int]:
         return {}
 
-    run_job("evaluate", overrides, out, EvaluationFinished, keys.stream(robot, EvaluationFinished.STREAM), expected)
+    run_job("evaluate", overrides, out, EvaluationFinished, keys.stream(robot, EvaluationFinished.STREAM), expected, instance=instance)
     return json.loads((out / "results.json").read_text())

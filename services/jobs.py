@@ -4,6 +4,7 @@ steps are all such jobs, so every step is separate processes over the bus.
 """
 from __future__ import annotations
 
+import dataclasses
 import queue
 import time
 from collections.abc import Callable
@@ -13,7 +14,7 @@ from typing import Any, TextIO, TypeVar
 from adapters.bus import Bus
 from contracts import Contract, ContractError, ServiceStatus, keys
 from services.launcher.launcher import Launcher
-from services.launcher.profile import load_profile
+from services.launcher.profile import Profile, load_profile
 
 F = TypeVar("F", bound=Contract)
 
@@ -31,13 +32,27 @@ def service_status(bus: Bus, name: str) -> ServiceStatus | None:
     return None
 
 
+def instanced(profile: Profile, overrides: dict[str, dict[str, Any]], instance: str) -> tuple[Profile, dict[str, dict[str, Any]]]:
+    """The profile with every service renamed ``<name>-<instance>``, so that several runs of one job
+    profile share a bus without mixing their health tokens and status queries (``splc compare``)."""
+    if not instance:
+        return profile, overrides
+    services = tuple(dataclasses.replace(s, name=f"{s.name}-{instance}") for s in profile.services)
+    return dataclasses.replace(profile, services=services), {f"{k}-{instance}": v for k, v in overrides.items()}
+
+
 def run_job(profile: str, overrides: dict[str, dict[str, Any]], out: Path, finished: type[F], finished_key: str,
             expected: Callable[[F, Bus], dict[str, int]], tick: Callable[[Bus], None] | None = None,
-            log: TextIO | None = None, timeout_s: float = 24 * 3600) -> F:
-    """Returns the finish message once the recorder holds ``expected(msg, bus)`` messages per key."""
+            log: TextIO | None = None, timeout_s: float = 24 * 3600, instance: str = "") -> F:
+    """Returns the finish message once the recorder holds ``expected(msg, bus)`` messages per key.
+
+    ``instance`` renames the profile's services (see :func:`instanced`); the caller gives the run its
+    own robot namespace too, so that its streams do not mix with a concurrent run's.
+    """
     out.mkdir(parents=True, exist_ok=True)
     logfile = log or open(out / f"{profile}.log", "a")
-    launcher = Launcher(load_profile(profile), out / "run", overrides, out=logfile)
+    spec, overrides = instanced(load_profile(profile), overrides, instance)
+    launcher = Launcher(spec, out / "run", overrides, out=logfile)
     done: queue.SimpleQueue[F] = queue.SimpleQueue()
     try:
         launcher.start()

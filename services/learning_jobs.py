@@ -11,13 +11,13 @@ from services.jobs import JobError, run_job
 
 
 def _job(profile: str, service: str, config: dict[str, Any], out: Path, extra: dict[str, dict[str, Any]] | None = None,
-         robot: str = "sim0") -> JobFinished:
+         robot: str = "sim0", instance: str = "") -> JobFinished:
     overrides = {service: {"out_dir": str(out), "robot": robot, **config}, **(extra or {})}
 
     def expected(_m: JobFinished, _b: Bus) -> dict[str, int]:
         return {}
 
-    msg = run_job(profile, overrides, out, JobFinished, keys.stream(robot, JobFinished.STREAM), expected)
+    msg = run_job(profile, overrides, out, JobFinished, keys.stream(robot, JobFinished.STREAM), expected, instance=instance)
     if not msg.ok:
         raise JobError(f"{service}: {msg.message}")
     return msg
@@ -38,7 +38,12 @@ def relabel(dataset: Path, out: Path, column: str, reward_model: Path | None = N
 
 
 def train_policy(dataset: Path, out: Path, algo: str = "iql", reward: str = "splc", steps: int = 100_000,
-                 eval_every: int = 0, world_profile: str = "reference", **options: Any) -> JobFinished:
+                 eval_every: int = 0, world_profile: str = "reference", instance: str = "", **options: Any) -> JobFinished:
+    """``instance`` (e.g. ``c3``) gives the run its own service names and robot namespaces, so that
+    several trainings share one machine's bus at once."""
+    eval_robot = f"train{instance}" if instance else "train0"
     cfg = {"dataset": str(dataset.resolve()), "algo": algo, "reward": reward, "steps": steps, "eval_every": eval_every,
-           "eval_profile": world_profile, "kinematics": "unicycle" if world_profile == "paper" else "holonomic", **options}
-    return _job("train", "trainer", cfg, out, {"train-sim": {"profile": world_profile}})
+           "eval_profile": world_profile, "kinematics": "unicycle" if world_profile == "paper" else "holonomic",
+           "eval_robot": eval_robot, **options}
+    return _job("train", "trainer", cfg, out, {"train-sim": {"profile": world_profile, "robot": eval_robot}},
+                robot=f"job{instance}" if instance else "sim0", instance=instance)

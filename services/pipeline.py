@@ -8,6 +8,7 @@ import dataclasses
 import hashlib
 import json
 import subprocess
+import threading
 import time
 from importlib import metadata
 from pathlib import Path
@@ -88,6 +89,7 @@ class Run:
     def __init__(self, root: Path, resume: bool, say: Callable[[str], None]) -> None:
         self.root, self.resume, self.say = root, resume, say
         self.steps: dict[str, dict[str, Any]] = {}
+        self.lock = threading.Lock()  # steps may run in worker threads (splc compare)
         self.state_file = root / "steps.json"
         if resume and self.state_file.exists():
             self.steps = json.loads(self.state_file.read_text())
@@ -101,8 +103,9 @@ class Run:
         t0 = time.perf_counter()
         result = fn()
         result["wall_s"] = time.perf_counter() - t0
-        self.steps[name] = result
-        self.state_file.write_text(json.dumps(self.steps, indent=2, default=str))
+        with self.lock:
+            self.steps[name] = result
+            self.state_file.write_text(json.dumps(self.steps, indent=2, default=str))
         self.say(f"{name}: done in {result['wall_s']:.0f} s")
         return result
 
@@ -138,17 +141,19 @@ def shared_data(run: Run, sizes: PipelineSizes, world: str, methods: list[str], 
     return {"dataset": str(dataset), "data": str(data_dir), "columns": columns, "collect": col}
 
 
-def train_and_evaluate(run: Run, sizes: PipelineSizes, world: str, method: str, algo: str, seed: int, data_dir: Path) -> dict[str, Any]:
+def train_and_evaluate(run: Run, sizes: PipelineSizes, world: str, method: str, algo: str, seed: int, data_dir: Path,
+                       instance: str = "", threads: int = 0) -> dict[str, Any]:
+    """``instance`` and ``threads``: see :func:`services.learning_jobs.train_policy` (concurrent cells)."""
     from services.evaluate import evaluate
     from services.learning_jobs import train_policy
 
     tag = f"{method}-{algo}-s{seed}"
     tr = run.step(f"train-{tag}", lambda: _job_result(train_policy(
         data_dir, run.root / "policy" / tag, algo, method, sizes.rl_steps, sizes.eval_every, world, seed=seed,
-        encoder=sizes.encoder)))
+        encoder=sizes.encoder, instance=instance, threads=threads)))
     label = f"{method.upper()}-{algo.upper().replace('TD3BC', 'TD3BC')}"
     ev = run.step(f"evaluate-{tag}", lambda: {"out": str(run.root / "eval" / tag), **_plain(evaluate(
-        tr["outputs"]["policy"], run.root / "eval" / tag, sizes.eval_episodes, world, label=label))})
+        tr["outputs"]["policy"], run.root / "eval" / tag, sizes.eval_episodes, world, label=label, instance=instance))})
     return {"method": method, "algo": algo, "seed": seed, "label": label, "policy": tr["outputs"]["policy"], "eval": ev}
 
 

@@ -13,11 +13,9 @@ from pathlib import Path
 
 import numpy as np
 
+from adapters.learning.metrics import auc_collision_vs_goal
 from services.job_service import JobConfig, JobService
 from services.runtime import ConfigError, opt
-
-SECOND_STEPS = 4  # 1 s at dt = 0.25 s
-
 
 @dataclasses.dataclass(frozen=True)
 class RewardLearnerConfig(JobConfig):
@@ -53,24 +51,6 @@ class RewardLearnerConfig(JobConfig):
             raise ConfigError("labels: give the preference dataset directory")
         if not (Path(self.labels) / "preferences.npz").exists():
             raise ConfigError(f"labels: {self.labels!r} holds no preferences.npz")
-
-
-def auc_collision_vs_goal(rewards: np.ndarray, arrays: dict[str, np.ndarray]) -> dict[str, float]:
-    """AUC of the reward at ranking the last second before reaching the goal above the last second before a collision."""
-    from adapters.learning.metrics import reward_auc
-
-    episode, outcome = np.asarray(arrays["episode"]), np.asarray(arrays["outcome"])
-    ends = np.flatnonzero(outcome != 0)
-    rows = np.arange(len(episode))
-    nxt = np.searchsorted(ends, rows)  # the first episode end at or after each row (rows are in episode order)
-    has_end = nxt < len(ends)
-    end_row = ends[np.minimum(nxt, len(ends) - 1)] if len(ends) else rows
-    near = has_end & (episode[end_row] == episode) & (end_row - rows < SECOND_STEPS)
-    end_outcome = np.where(near, outcome[end_row], 0)
-    goal, collision = end_outcome == 1, end_outcome == 2
-    return {"auc_collision_vs_goal": reward_auc(rewards, goal, collision),
-            "mean_reward_goal_approach": float(rewards[goal].mean()) if goal.any() else float("nan"),
-            "mean_reward_before_collision": float(rewards[collision].mean()) if collision.any() else float("nan")}
 
 
 class RewardLearnerService(JobService):

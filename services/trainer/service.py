@@ -57,6 +57,8 @@ class TrainerConfig(JobConfig):
     """World group of the simulator serving the periodic evaluations."""
     eval_profile: str = opt("reference", choices=("reference", "paper"))
     """World profile of the periodic evaluations."""
+    threads: int = opt(0, ge=0)
+    """CPU threads for torch (0: torch's default, all cores); ``splc compare`` with several workers sets 1 each."""
 
     def validate(self) -> None:
         if not self.dataset or not (Path(self.dataset) / "meta.json").exists():
@@ -137,6 +139,10 @@ class TrainerService(JobService):
         from adapters.learning.offline_rl.train import make_config, train
 
         cfg: TrainerConfig = self.config  # type: ignore[assignment]
+        if cfg.threads:
+            import torch
+
+            torch.set_num_threads(cfg.threads)
         arrays, meta = dataset_store.load(cfg.dataset)
         rewards = np.asarray(dataset_store.reward_column(arrays, meta, cfg.dataset, cfg.reward), dtype=np.float32)
         rl = make_config(cfg.algo, encoder=cfg.encoder, batch_size=cfg.batch_size, seed=cfg.seed, device=cfg.device,

@@ -1,0 +1,59 @@
+"""``splc compare``: Table III over methods, algorithms and seeds, next to the paper's numbers."""
+from __future__ import annotations
+
+import argparse
+import dataclasses
+from pathlib import Path
+
+from services.cli.common import add_json_flag, print_json
+
+
+def _names(text: str) -> tuple[str, ...]:
+    return tuple(t.strip() for t in text.split(",") if t.strip())
+
+
+def add_compare_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--methods", type=_names, default=("hr", "hpr", "rpr", "splc"), help="comma-separated rewards: hr,hpr,rpr,splc")
+    p.add_argument("--algos", type=_names, default=("iql", "td3bc"), help="comma-separated algorithms: iql,cql,td3bc")
+    p.add_argument("--seeds", type=lambda t: tuple(int(x) for x in _names(t)), default=(0, 1, 2), help="comma-separated RL seeds")
+    p.add_argument("--size", choices=("quick", "paper"), default="quick", help="base sizes (see splc pipeline)")
+    p.add_argument("--transitions", type=int, help="override: dataset transitions")
+    p.add_argument("--queries", type=int, help="override: preference queries per label set")
+    p.add_argument("--reward-steps", type=int, help="override: reward-model gradient steps")
+    p.add_argument("--rl-steps", type=int, help="override: offline RL gradient steps per cell")
+    p.add_argument("--encoder", choices=("attention", "mlp"), help="override: policy encoder")
+    p.add_argument("--episodes", type=int, help="override: test episodes per cell (the paper: 500)")
+    p.add_argument("--world", choices=("reference", "paper"), default="reference", help="world profile")
+    p.add_argument("--workers", type=int, default=1, help="cells trained at once (each its own processes on the bus)")
+    p.add_argument("--threads", type=int, default=0, help="torch threads per trainer (0: 1 with several workers)")
+    p.add_argument("--out", type=Path, help="run directory (default runs/compare/<size>__<time>)")
+    p.add_argument("--resume", action="store_true", help="reuse the finished steps and cells of an earlier run in --out")
+    add_json_flag(p)
+
+
+def run_compare(args: argparse.Namespace) -> int:
+    from services.cli.common import default_run_dir
+    from services.compare import CompareSpec, compare
+    from services.jobs import JobError
+    from services.pipeline import SIZES
+
+    overrides = {k: v for k, v in {"transitions": args.transitions, "queries": args.queries, "reward_steps": args.reward_steps,
+                                   "rl_steps": args.rl_steps, "encoder": args.encoder, "eval_episodes": args.episodes}.items() if v is not None}
+    try:
+        spec = CompareSpec(methods=args.methods, algos=args.algos, seeds=args.seeds, world=args.world, workers=args.workers,
+                           threads=args.threads, sizes=dataclasses.replace(SIZES[args.size], **overrides))
+    except ValueError as exc:
+        print(f"splc compare: {exc}")
+        return 2
+    out = args.out or default_run_dir("compare", args.size)
+    try:
+        results = compare(spec, out, args.resume, say=lambda s: print(f"compare | {s}", flush=True))
+    except JobError as exc:
+        print(f"splc compare: {exc} (run directory {out})")
+        return 1
+    if args.json:
+        print_json(results)
+    else:
+        print((out / "compare.md").read_text())
+        print(f"run directory: {out}")
+    return 1 if results["failed"] else 0

@@ -1,0 +1,39 @@
+"""``splc compare`` on a tiny dataset: shared data, two workers, Table III rows with intervals over seeds."""
+from __future__ import annotations
+
+import json
+import math
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from tests.conftest import REPO
+
+pytestmark = pytest.mark.e2e
+
+
+def test_compare_runs_the_matrix_on_shared_data(tmp_path: Path) -> None:
+    out = tmp_path / "cmp"
+    cmd = [sys.executable, "-m", "services.cli.main", "compare", "--methods", "hr,rpr,splc", "--algos", "iql", "--seeds", "0,1",
+           "--transitions", "4000", "--queries", "16", "--reward-steps", "20", "--rl-steps", "100", "--encoder", "mlp",
+           "--episodes", "6", "--workers", "2", "--out", str(out), "--json"]
+    p = subprocess.run(cmd, capture_output=True, text=True, cwd=tmp_path, timeout=900, env={**os.environ, "PYTHONPATH": str(REPO)})
+    assert p.returncode == 0, p.stdout[-3000:] + p.stderr[-3000:]
+    res = json.loads(p.stdout.strip().splitlines()[-1])
+    assert not res["failed"]
+    rows = {r["method"]: r for r in res["table"]}
+    assert set(rows) == {"HR-IQL", "RPR-IQL", "SPLC-IQL"}
+    for r in rows.values():
+        assert r["n"] == 2 and r["seeds"] == [0, 1] and 0.0 <= r["success"] <= 1.0 and "paper" in r
+        assert math.isfinite(r["collision_ci95"])  # two seeds give an interval
+    assert len(res["cells"]) == 6 and all(c["eval"]["episodes"] == 6 for c in res["cells"])
+    # one dataset and one relabelled copy for every cell, one label set per labelling method
+    steps = json.loads((out / "steps.json").read_text())
+    assert [k for k in steps if k.startswith("collect")] == ["collect"]
+    assert {k for k in steps if k.startswith("label-")} == {"label-splc", "label-hpr"}
+    assert {k for k in steps if k.startswith("reward-")} == {"reward-rpr", "reward-splc"}
+    assert set(res["rewards"]) == {"hr", "rpr", "splc"} and "auc_collision_vs_goal" in res["rewards"]["hr"]
+    assert "SPLC-IQL | 2 |" in (out / "compare.md").read_text()

@@ -1,0 +1,44 @@
+"""Table III aggregation of ``splc compare``: means and 95% intervals over seeds."""
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from services.compare import CompareSpec, aggregate, mean_ci95, table_markdown
+
+
+def test_ci_is_students_t_over_seeds() -> None:
+    mean, half = mean_ci95([0.90, 0.92, 0.94])
+    assert mean == pytest.approx(0.92)
+    assert half == pytest.approx(4.302653 * 0.02 / math.sqrt(3), rel=1e-5)  # t(0.975, 2) * s / sqrt(n)
+
+
+def test_one_seed_has_no_interval_and_missing_values_are_left_out() -> None:
+    assert mean_ci95([0.5])[0] == 0.5 and math.isnan(mean_ci95([0.5])[1])
+    assert mean_ci95([None, float("nan"), 0.25])[0] == 0.25
+    assert all(math.isnan(v) for v in mean_ci95([]))
+
+
+def _cell(method: str, algo: str, seed: int, success: float) -> dict:
+    label = f"{method.upper()}-{algo.upper()}"
+    return {"method": method, "algo": algo, "seed": seed, "label": label,
+            "eval": {"success": success, "collision": 1 - success, "timeout": 0.0, "nav_time_s": 11.0 + seed,
+                     "discomfort": 0.01, "min_separation_m": 0.3}}
+
+
+def test_rows_group_by_method_and_carry_the_papers_figures() -> None:
+    rows = aggregate([_cell("splc", "iql", 0, 0.9), _cell("splc", "iql", 1, 0.8), _cell("hr", "iql", 0, 0.7)])
+    by = {r["method"]: r for r in rows}
+    assert by["SPLC-IQL"]["n"] == 2 and by["SPLC-IQL"]["success"] == pytest.approx(0.85)
+    assert by["SPLC-IQL"]["paper"]["success"] == pytest.approx(0.946) and by["HR-IQL"]["paper"]["success"] == pytest.approx(0.934)
+    assert math.isnan(by["HR-IQL"]["success_ci95"])
+    md = table_markdown(rows, {"splc": {"auc_collision_vs_goal": 0.9}}, None)
+    assert "| SPLC-IQL | 2 | 85.0% ± " in md and "94.6%" in md and "0.900" in md
+
+
+@pytest.mark.parametrize("kwargs, field", [({"methods": ("splc", "xyz")}, "methods"), ({"algos": ()}, "algos"),
+                                           ({"seeds": (1, 1)}, "seeds"), ({"workers": 0}, "workers")])
+def test_bad_specs_name_the_field(kwargs: dict, field: str) -> None:
+    with pytest.raises(ValueError, match=field):
+        CompareSpec(**kwargs)
