@@ -43,11 +43,13 @@ def instanced(profile: Profile, overrides: dict[str, dict[str, Any]], instance: 
 
 def run_job(profile: str, overrides: dict[str, dict[str, Any]], out: Path, finished: type[F], finished_key: str,
             expected: Callable[[F, Bus], dict[str, int]], tick: Callable[[Bus], None] | None = None,
-            log: TextIO | None = None, timeout_s: float = 24 * 3600, instance: str = "") -> F:
+            log: TextIO | None = None, timeout_s: float = 24 * 3600, instance: str = "",
+            accept: Callable[[F], bool] | None = None) -> F:
     """Returns the finish message once the recorder holds ``expected(msg, bus)`` messages per key.
 
     ``instance`` renames the profile's services (see :func:`instanced`); the caller gives the run its
-    own robot namespace too, so that its streams do not mix with a concurrent run's.
+    own robot namespace too, so that its streams do not mix with a concurrent run's. ``accept``
+    filters finish messages (another job's on the same key is ignored, not taken for ours).
     """
     out.mkdir(parents=True, exist_ok=True)
     logfile = log or open(out / f"{profile}.log", "a")
@@ -58,7 +60,7 @@ def run_job(profile: str, overrides: dict[str, dict[str, Any]], out: Path, finis
         launcher.start()
         assert launcher.bus is not None
         bus = launcher.bus
-        bus.subscribe(finished, finished_key, lambda r: done.put(r.msg))
+        bus.subscribe(finished, finished_key, lambda r: done.put(r.msg) if accept is None or accept(r.msg) else None)
         if not launcher.wait_ready():
             raise JobError(launcher.failure)
         deadline = time.monotonic() + timeout_s

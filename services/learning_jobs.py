@@ -17,7 +17,9 @@ def _job(profile: str, service: str, config: dict[str, Any], out: Path, extra: d
     def expected(_m: JobFinished, _b: Bus) -> dict[str, int]:
         return {}
 
-    msg = run_job(profile, overrides, out, JobFinished, keys.stream(robot, JobFinished.STREAM), expected, instance=instance)
+    name = f"{service}-{instance}" if instance else service
+    msg = run_job(profile, overrides, out, JobFinished, keys.stream(robot, JobFinished.STREAM), expected, instance=instance,
+                  accept=lambda m: m.job == name)
     if not msg.ok:
         raise JobError(f"{service}: {msg.message}")
     return msg

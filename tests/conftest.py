@@ -24,6 +24,20 @@ def free_port() -> int:
         return int(s.getsockname()[1])
 
 
+@pytest.fixture(scope="session", autouse=True)
+def private_hub() -> Iterator[str]:
+    """Profiles the tests launch (``splc collect``, jobs, ``splc up``) meet on a hub of this session's own,
+    not on the default tcp/127.0.0.1:7447, where a user's pipeline may be running."""
+    hub = f"tcp/127.0.0.1:{free_port()}"
+    previous = os.environ.get("SPLC_HUB")
+    os.environ["SPLC_HUB"] = hub
+    yield hub
+    if previous is None:
+        os.environ.pop("SPLC_HUB", None)
+    else:
+        os.environ["SPLC_HUB"] = previous
+
+
 @pytest.fixture
 def bus_config() -> BusConfig:
     """An embedded-mesh config with its own hub port, so tests never meet each other."""

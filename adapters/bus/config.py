@@ -28,8 +28,9 @@ class BusConfig:
     """Endpoints to listen on; empty means the embedded default (claim the hub, else an ephemeral loopback port)."""
     connect: tuple[str, ...] = ()
     """Endpoints to connect to; empty means the hub endpoint in peer mode."""
-    hub: str = DEFAULT_HUB
-    """Hub endpoint of the embedded loopback mesh."""
+    hub: str = dataclasses.field(default_factory=lambda: os.environ.get("SPLC_HUB") or DEFAULT_HUB)
+    """Hub endpoint of the embedded loopback mesh (default: ``SPLC_HUB`` if set, else tcp/127.0.0.1:7447; two
+    independent runs on one machine, e.g. a pipeline and the test suite, never meet when their hubs differ)."""
     multicast: bool = False
     """Multicast scouting; off by default so nothing leaves loopback."""
     config_file: str = ""
@@ -46,6 +47,8 @@ class BusConfig:
             for ep in getattr(self, name):
                 if "/" not in ep:
                     raise BusConfigError(f"bus.{name}: {ep!r} is not a Zenoh endpoint like tcp/127.0.0.1:7447")
+        if "/" not in self.hub:
+            raise BusConfigError(f"bus.hub (or SPLC_HUB): {self.hub!r} is not a Zenoh endpoint like tcp/127.0.0.1:7447")
         for item in self.overrides:
             if ":" not in item:
                 raise BusConfigError(f"bus.overrides: {item!r} must be KEY:VALUE")
