@@ -3,7 +3,8 @@
 The simulator publishes ``WorldsState`` (everything a commanding service needs to
 act), waits for the ``ActionBatch`` of the same tick, steps, then publishes the
 ``TransitionBatch`` (the dataset stream) and ``EpisodeEvent``s. Arrays are
-indexed by world slot; B = number of active slots in this tick, N = pedestrians.
+indexed by world slot; B = number of active slots in this tick, N = pedestrians,
+K = LiDAR beams.
 """
 from __future__ import annotations
 
@@ -15,9 +16,9 @@ from contracts._base import Contract, contract
 from contracts._fields import Arr, F, Qos
 
 
-@contract("splc.WorldsState", version=1, stream="worlds/state", qos=Qos.LOSSLESS)
+@contract("splc.WorldsState", version=2, stream="worlds/state", qos=Qos.LOSSLESS)
 class WorldsState(Contract):
-    """State of every active world before the tick's step."""
+    """State of every active world before the tick's step (v2: optional LiDAR scans, perception in the loop)."""
 
     tick: Annotated[int, F(ge=0, doc="lockstep counter; the answer must carry the same tick")]
     stamp_ns: Annotated[int, F(unit="ns", ge=0)]
@@ -36,6 +37,14 @@ class WorldsState(Contract):
     ped_vel: Annotated[np.ndarray, Arr("float64", (None, None, 2), unit="m/s")]
     ped_goal: Annotated[np.ndarray, Arr("float64", (None, None, 2), unit="m")]
     obs: Annotated[np.ndarray, Arr("float32", (None, None), doc="robot-centric observation, 13 features per pedestrian")]
+    scans: Annotated[np.ndarray | None, Arr(
+        "float32", (None, None), unit="m", finite=False, ge=0,
+        doc="(B, K) LiDAR scan of each row's robot, rendered when the RunRequest asked for lidar (null otherwise): "
+            "beam i at scan_angle_min + i * scan_angle_increment in the robot frame (odom = world), +inf = no return")] = None
+    scan_angle_min: Annotated[float, F(unit="rad", doc="as LaserScan.angle_min")] = 0.0
+    scan_angle_increment: Annotated[float, F(unit="rad", ge=0, doc="as LaserScan.angle_increment")] = 0.0
+    scan_range_min: Annotated[float, F(unit="m", ge=0, doc="as LaserScan.range_min")] = 0.0
+    scan_range_max: Annotated[float, F(unit="m", ge=0, doc="as LaserScan.range_max")] = 0.0
 
 
 @contract("splc.ActionBatch", version=1, stream="worlds/action", qos=Qos.LOSSLESS)
@@ -97,9 +106,9 @@ class RunFinished(Contract):
     reason: Annotated[str, F()]
 
 
-@contract("splc.RunRequest", version=1, stream="run/request", qos=Qos.LOSSLESS)
+@contract("splc.RunRequest", version=2, stream="run/request", qos=Qos.LOSSLESS)
 class RunRequest(Contract):
-    """Ask a simulator serving requests to run a set of episodes (evaluation, periodic checks)."""
+    """Ask a simulator serving requests to run a set of episodes (evaluation, periodic checks; v2: lidar)."""
 
     stamp_ns: Annotated[int, F(unit="ns", ge=0)]
     run_id: Annotated[str, F()]
@@ -107,6 +116,7 @@ class RunRequest(Contract):
     seed_start: Annotated[int, F(ge=0, doc="first seed of a custom plan")]
     episodes: Annotated[int, F(ge=1)]
     worlds: Annotated[int, F(ge=1, le=4096)]
+    lidar: Annotated[bool, F(doc="render a LiDAR scan of every world each tick into WorldsState.scans (perception in the loop)")] = False
 
 
 @contract("splc.EvaluationFinished", version=1, stream="eval/finished", qos=Qos.LOSSLESS)

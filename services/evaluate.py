@@ -11,13 +11,18 @@ from services.jobs import run_job
 
 
 def evaluate(policy: str, out: Path, episodes: int = 500, world_profile: str = "reference", worlds: int = 500,
-             label: str = "", robot: str = "eval0", seed_plan: str = "test", seed_start: int = 0, device: str = "cpu", instance: str = "") -> dict[str, Any]:
-    """``instance`` runs it under its own service names and robot namespace (concurrent evaluations)."""
+             label: str = "", robot: str = "eval0", seed_plan: str = "test", seed_start: int = 0, device: str = "cpu", instance: str = "",
+             perception: str = "truth") -> dict[str, Any]:
+    """``instance`` runs it under its own service names and robot namespace (concurrent evaluations).
+
+    ``perception="tracker"``: the policy sees leg-tracker tracks from the simulator's LiDAR scans instead of the
+    true pedestrians (the evaluator asks the simulator for scans in its RunRequest)."""
     robot = f"eval{instance}" if instance else robot
     overrides = {
         "sim": {"robot": robot, "profile": world_profile, "worlds": worlds, "serve_requests": True},
         "evaluator": {"robot": robot, "profile": world_profile, "policy": policy, "episodes": episodes, "worlds": worlds,
-                      "out_dir": str(out), "label": label, "seed_plan": seed_plan, "seed_start": seed_start, "device": device},
+                      "out_dir": str(out), "label": label, "seed_plan": seed_plan, "seed_start": seed_start, "device": device,
+                      "perception": perception},
     }
 
     def expected(_m: EvaluationFinished, _b: Bus) -> dict[str, int]:

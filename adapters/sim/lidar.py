@@ -262,6 +262,70 @@ def render_scan(
     return render_scans(config, np.asarray(robot_pose, dtype=float)[None, :], circles_xy, circles_r, scene, rng)[0]
 
 
+def render_world_scans(
+    config: LidarConfig,
+    robot_poses: np.ndarray,
+    circles_xy: np.ndarray,
+    circles_r: np.ndarray,
+    rngs: list[np.random.Generator] | None,
+) -> np.ndarray:
+    """Scans of B robots each in its own world, (B, num_beams) float32, vectorised over worlds.
+
+    Robot ``b`` at world pose ``robot_poses[b]`` sees only its own world's
+    circles ``circles_xy[b]`` (M,2) / ``circles_r[b]`` (M,), and no static
+    scene (the lockstep crowd worlds have none). The numbers are those of
+    :func:`render_scan` called once per robot (same closed form, same beam
+    selection, same range limits), and robot ``b``'s noise is drawn from
+    ``rngs[b]`` exactly as :func:`render_scan` draws it, so a robot's scan
+    does not depend on which other worlds share the batch. ``rngs`` may be
+    None only when ``config.noise_std == 0``.
+    """
+    poses = np.asarray(robot_poses, dtype=float).reshape(-1, 3)
+    nb, k = len(poses), config.num_beams
+    centres = np.asarray(circles_xy, dtype=float).reshape(nb, -1, 2)
+    radii = np.broadcast_to(np.asarray(circles_r, dtype=float), centres.shape[:2])
+    if config.noise_std > 0 and (rngs is None or len(rngs) != nb):
+        raise ValueError("a noisy LiDAR needs one rng (numpy Generator) per robot")
+    lasers = sensor_pose(config, poses)
+    ranges = np.full((nb, k), np.inf)
+    if centres.shape[1]:
+        origin, yaw = lasers[:, :2], lasers[:, 2]
+        rel = centres - origin[:, None, :]  # (B,M,2) origin -> circle centre
+        dist2 = rel[..., 0] * rel[..., 0] + rel[..., 1] * rel[..., 1]
+        cc = dist2 - radii * radii  # > 0 outside the circle
+        blind = (cc <= 0.0).any(axis=1)  # origin inside a circle: it blinds every beam
+        dist = np.sqrt(dist2)
+        near = (dist - radii <= config.range_max) & ~blind[:, None]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            half = np.arcsin(np.minimum(radii / dist, 1.0))
+        bearing = np.arctan2(rel[..., 1], rel[..., 0]) - yaw[:, None]  # in the laser frame
+        inc = config.angle_increment
+        lo = np.floor((bearing - half - config.angle_min) / inc)
+        hi = np.ceil((bearing + half - config.angle_min) / inc)
+        sel = np.flatnonzero(near)  # (world, circle) pairs, flattened b * M + m
+        lo_i = lo.reshape(-1)[sel].astype(np.int64) - 1
+        count = np.minimum(hi.reshape(-1)[sel].astype(np.int64) + 1 - lo_i + 1, k)
+        pair = np.repeat(sel, count)
+        first = np.repeat(np.cumsum(count) - count, count)
+        beam = np.mod(np.repeat(lo_i, count) + (np.arange(len(pair)) - first), k)
+        world = pair // centres.shape[1]
+        angle = yaw[world] + config.angle_min + beam * inc
+        rx, ry = rel[..., 0].reshape(-1)[pair], rel[..., 1].reshape(-1)[pair]
+        b = -(np.cos(angle) * rx + np.sin(angle) * ry)  # < 0 when the circle is ahead along the beam
+        disc = b * b - cc.reshape(-1)[pair]
+        hit = (disc >= 0.0) & (b < 0.0)
+        # Near root -b - sqrt(disc) in the cancellation-free form (see ray_circle_ranges).
+        np.minimum.at(ranges.reshape(-1), world[hit] * k + beam[hit], cc.reshape(-1)[pair[hit]] / (np.sqrt(disc[hit]) - b[hit]))
+        ranges[blind] = 0.0
+    ranges[ranges > config.range_max] = np.inf
+    if config.noise_std > 0:
+        assert rngs is not None
+        for row, rng in zip(ranges, rngs):
+            row += rng.normal(0.0, config.noise_std, size=k)  # inf + x stays inf
+    ranges[(ranges < config.range_min) | (ranges > config.range_max)] = np.inf
+    return ranges.astype(np.float32)
+
+
 def scan_points(config: LidarConfig, scan: np.ndarray) -> np.ndarray:
     """Valid readings as points in the laser frame, (n,2): (r cos a, r sin a)."""
     angles = config.beam_angles()

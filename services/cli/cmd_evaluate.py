@@ -15,7 +15,9 @@ def add_evaluate_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--label", default="", help="method name in the results")
     p.add_argument("--out", type=Path, help="results directory (default runs/eval/<label>__<time>)")
     p.add_argument("--device", default="cpu", help="torch device of a learned policy")
-    p.add_argument("--perception", choices=("truth",), default="truth", help="what the policy sees: ground-truth pedestrians")
+    p.add_argument("--perception", choices=("truth", "tracker"), default="truth",
+                   help="what the policy sees: truth (the simulator's pedestrians) or tracker (leg-tracker tracks from simulated "
+                        "LiDAR scans, as on the robot; needs a checkpoint policy)")
     add_json_flag(p)
 
 
@@ -25,9 +27,13 @@ def run_evaluate(args: argparse.Namespace) -> int:
     from services.evaluator.service import results_markdown
     from services.jobs import JobError
 
+    if args.perception == "tracker" and args.policy in ("behaviour", "orca"):
+        print(f"splc evaluate: --perception tracker needs a checkpoint policy ({args.policy} reads the full state)")
+        return 2
     out = args.out or default_run_dir("eval", args.label or Path(args.policy).stem)
     try:
-        result = evaluate(args.policy, out, args.episodes, args.profile, args.worlds, args.label, device=args.device)
+        result = evaluate(args.policy, out, args.episodes, args.profile, args.worlds, args.label, device=args.device,
+                          perception=args.perception)
     except JobError as exc:
         print(f"splc evaluate: {exc} (logs in {out / 'run' / 'logs'})")
         return 1

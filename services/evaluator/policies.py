@@ -48,7 +48,16 @@ class ObservationPolicy:
     name: str
 
     def answer(self, s: WorldsState) -> np.ndarray:
-        return np.asarray(self.agent.act(np.asarray(s.obs), deterministic=True), dtype=np.float64)  # type: ignore[attr-defined]
+        return self.act(np.asarray(s.obs))
+
+    def act(self, obs: np.ndarray) -> np.ndarray:
+        """(B, 2) actions for (B, obs_dim) observations (perception in the loop builds its own)."""
+        return np.asarray(self.agent.act(obs, deterministic=True), dtype=np.float64)  # type: ignore[attr-defined]
+
+    @property
+    def num_peds(self) -> int:
+        """Pedestrians in the agent's observation (13 features each)."""
+        return int(self.agent.cfg.obs_dim) // 13  # type: ignore[attr-defined]
 
 
 def make_policy(spec: str, world: CrowdConfig, device: str = "cpu", safety_space: float = 0.05) -> StatePolicy:

@@ -4,6 +4,11 @@ The evaluator sends a RunRequest, answers every WorldsState of that run with
 its policy's actions, follows the TransitionBatch stream to trace every
 episode, and when RunFinished arrives writes results.json and results.md and
 publishes EvaluationFinished.
+
+``perception``: ``truth`` (default) feeds the policy the simulator's observation
+of the true pedestrians; ``tracker`` asks the simulator for LiDAR scans and
+builds the observation from leg-tracker tracks, as on the robot
+(:mod:`services.evaluator.perception`); results then carry ``tracking_*`` figures.
 """
 from __future__ import annotations
 
@@ -13,15 +18,19 @@ import queue
 import time
 import uuid
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from adapters.bus import Received
 from contracts import (ActionBatch, EvaluationFinished, RunFinished, RunRequest, TransitionBatch, WorldsState, keys)
-from services.evaluator.policies import make_policy
-from services.runtime import Service, opt
+from services.evaluator.policies import ObservationPolicy, make_policy
+from services.runtime import ConfigError, Service, opt
 from services.sim.world_options import WorldOptions, config_id
 from splc_domain.evaluation import EpisodeTrace, summarize
+
+if TYPE_CHECKING:
+    from services.evaluator.perception import TrackedPerception
 
 
 @dataclasses.dataclass(frozen=True)
@@ -48,6 +57,13 @@ class EvaluatorConfig(WorldOptions):
     """Exit after writing the results."""
     save_episodes: int = opt(3, ge=0)
     """Keep the transitions of the first K test episodes in out_dir/trajectories (a dataset, for figures)."""
+    perception: str = opt("truth", choices=("truth", "tracker"))
+    """What the policy sees: truth (the simulator's pedestrians) or tracker (leg-tracker tracks from simulated LiDAR, as on the robot)."""
+
+    def validate(self) -> None:
+        super().validate()
+        if self.perception == "tracker" and self.policy in ("behaviour", "orca"):
+            raise ConfigError("perception: tracker needs a learned policy (a checkpoint); behaviour and orca read the full state")
 
 
 class EvaluatorService(Service[EvaluatorConfig]):
@@ -61,6 +77,13 @@ class EvaluatorService(Service[EvaluatorConfig]):
         self.world = cfg.crowd_config()
         self.expected_id = config_id(self.world)
         self.policy = make_policy(cfg.policy, self.world, cfg.device)
+        self.perception: TrackedPerception | None = None
+        if cfg.perception == "tracker":
+            from services.evaluator.perception import TrackedPerception  # scipy, filterpy: only when tracking
+
+            assert isinstance(self.policy, ObservationPolicy)
+            self.perception = TrackedPerception(self.world, self.policy.num_peds)
+        self._last_answer: ActionBatch | None = None
         self.run_id = f"eval-{uuid.uuid4().hex[:8]}"
         self.traces: dict[int, EpisodeTrace] = {}
         self.kept: list[TransitionBatch] = []
@@ -79,8 +102,17 @@ class EvaluatorService(Service[EvaluatorConfig]):
         if s.config_id != self.expected_id:
             self.bus.ratelog.warning("config", "world %s is not the evaluator's %s", s.config_id, self.expected_id)
             return
-        actions = self.policy.answer(s)
-        self.action_pub.publish(ActionBatch(tick=s.tick, stamp_ns=time.time_ns(), slots=s.slots, actions=actions, source=self.policy.name))
+        last = self._last_answer
+        if last is not None and last.tick == s.tick and np.array_equal(last.slots, s.slots):
+            self.action_pub.publish(last)  # the simulator republished a state: same answer, trackers not fed twice
+            return
+        if self.perception is not None:
+            assert isinstance(self.policy, ObservationPolicy)
+            actions = self.policy.act(self.perception.observe(s))
+        else:
+            actions = self.policy.answer(s)
+        self._last_answer = ActionBatch(tick=s.tick, stamp_ns=time.time_ns(), slots=s.slots, actions=actions, source=self.policy.name)
+        self.action_pub.publish(self._last_answer)
         self.answered += 1
 
     def _on_transitions(self, r: Received[TransitionBatch]) -> None:
@@ -104,7 +136,8 @@ class EvaluatorService(Service[EvaluatorConfig]):
             return
         t0 = time.perf_counter()
         self.request_pub.publish(RunRequest(stamp_ns=time.time_ns(), run_id=self.run_id, seed_plan=cfg.seed_plan,
-                                            seed_start=cfg.seed_start, episodes=cfg.episodes, worlds=cfg.worlds))
+                                            seed_start=cfg.seed_start, episodes=cfg.episodes, worlds=cfg.worlds,
+                                            lidar=self.perception is not None))
         while not self.stopping.is_set():
             try:
                 self.finished.get(timeout=0.2)
@@ -122,9 +155,10 @@ class EvaluatorService(Service[EvaluatorConfig]):
     def write_results(self, wall: float) -> dict[str, float]:
         cfg = self.config
         metrics = summarize(list(self.traces.values()), self.world.dt)
-        label = cfg.label or self.policy.name
-        result = {"method": label, "policy": cfg.policy, "profile": cfg.profile, "seed_plan": cfg.seed_plan,
-                  **metrics, "eval_wall_s": wall, "eval_episodes_per_s": metrics["episodes"] / wall}
+        label = cfg.label or (self.policy.name if cfg.perception == "truth" else f"{self.policy.name} [{cfg.perception}]")
+        result = {"method": label, "policy": cfg.policy, "profile": cfg.profile, "seed_plan": cfg.seed_plan, "perception": cfg.perception,
+                  **metrics, **(self.perception.metrics() if self.perception is not None else {}),
+                  "eval_wall_s": wall, "eval_episodes_per_s": metrics["episodes"] / wall}
         out = Path(cfg.out_dir)
         out.mkdir(parents=True, exist_ok=True)
         clean = {k: (None if isinstance(v, float) and not np.isfinite(v) else v) for k, v in result.items()}
@@ -156,7 +190,11 @@ class EvaluatorService(Service[EvaluatorConfig]):
                             "note": "first test episodes of an evaluation (episode id = test case k, seed 1000 + k)"})
 
     def detail(self) -> dict[str, float]:
-        return {"answered": float(getattr(self, "answered", 0)), "episodes_traced": float(len(getattr(self, "traces", {})))}
+        out = {"answered": float(getattr(self, "answered", 0)), "episodes_traced": float(len(getattr(self, "traces", {})))}
+        perception = getattr(self, "perception", None)
+        if perception is not None:
+            out["tracked_scans"] = float(perception.tally.frames)
+        return out
 
 
 def results_markdown(rows: list[dict[str, object]]) -> str:

@@ -4,6 +4,12 @@ tick t: publish WorldsState(t) -> wait for ActionBatch(t) -> step every active
 world -> publish TransitionBatch(t) and EpisodeEvents -> reset finished worlds
 with the scheduler's next episodes. Collection is bound by simulation, not by
 per-message overhead, because one message carries every world.
+
+With a LiDAR (a RunRequest asking for ``lidar``) every WorldsState also carries one
+scan per active world, rendered before the step with the realtime simulator's sensor
+model (two swinging legs per pedestrian, RPLIDAR A1-like ranges and noise;
+:class:`adapters.sim.world_scans.WorldScanner`). Outcomes are still judged on the
+true state.
 """
 from __future__ import annotations
 
@@ -13,6 +19,8 @@ import time
 import numpy as np
 
 from adapters.bus import Bus
+from adapters.sim.lidar import LidarConfig
+from adapters.sim.world_scans import WorldScanner
 from contracts import ActionBatch, EpisodeEvent, RunFinished, TransitionBatch, WorldsState, keys
 from splc_domain.crowd import HOLONOMIC_MAX, UNICYCLE_OMEGA_MAX, UNICYCLE_V_MAX, CrowdBatch, CrowdConfig, Outcome
 from splc_domain.episodes import EpisodeMetrics, EpisodeScheduler
@@ -46,13 +54,14 @@ class LockstepStreams:
 
 class LockstepRunner:
     def __init__(self, streams: LockstepStreams, world: CrowdConfig, slots: int, scheduler: EpisodeScheduler,
-                 log: object, answer_timeout_s: float = 5.0, run_id: str = "config") -> None:
+                 log: object, answer_timeout_s: float = 5.0, run_id: str = "config", lidar: LidarConfig | None = None) -> None:
         self.world, self.scheduler, self.log, self.run_id = world, scheduler, log, run_id
         self.answer_timeout_s = answer_timeout_s
         self.config_id = config_id(world)
         self.lo, self.hi = action_bounds(world)
         self.batch = CrowdBatch(world, [0] * slots)
         self.metrics = EpisodeMetrics(slots)
+        self.scanner = WorldScanner(slots, world.num_peds, lidar) if lidar is not None else None
         self.active = np.zeros(slots, dtype=bool)
         self.episode = np.zeros(slots, dtype=np.int64)
         self.tick = 0
@@ -74,6 +83,8 @@ class LockstepRunner:
         ep, seed = nxt
         self.batch.reset(slot, seed)
         self.metrics.reset(slot)
+        if self.scanner is not None:
+            self.scanner.reset(slot, seed, self.batch.ped_velocities[slot])
         self.active[slot], self.episode[slot] = True, ep
         self.event_pub.publish(EpisodeEvent(stamp_ns=time.time_ns(), event="start", slot=slot, episode=ep, seed=seed,
                                             outcome="running", steps=0, time_s=0.0, metrics={}))
@@ -87,12 +98,20 @@ class LockstepRunner:
     # -- one tick -------------------------------------------------------------------
     def _state(self, rows: np.ndarray, obs: np.ndarray) -> WorldsState:
         b = self.batch
+        scan: dict[str, object] = {}
+        if self.scanner is not None:
+            lc = self.scanner.lidar
+            pose = np.column_stack([b.robot_position[rows], b.robot_theta[rows]])
+            scan = dict(scans=self.scanner.render(rows, pose, b.ped_positions[rows], b.ped_velocities[rows]),
+                        scan_angle_min=lc.angle_min, scan_angle_increment=lc.angle_increment,
+                        scan_range_min=lc.range_min, scan_range_max=lc.range_max)
         return WorldsState(
             tick=self.tick, stamp_ns=time.time_ns(), config_id=self.config_id, slots=rows.astype(np.int32),
             episode=self.episode[rows], seed=b.seeds[rows], step=b.step_index[rows].astype(np.int32),
             reset_draws=b.reset_draws[rows], time_s=b.global_time[rows], robot_pos=b.robot_position[rows],
             robot_vel=b.robot_velocity[rows], robot_theta=b.robot_theta[rows], robot_goal=b.robot_goal[rows],
-            ped_pos=b.ped_positions[rows], ped_vel=b.ped_velocities[rows], ped_goal=b.ped_goals[rows], obs=obs[rows])
+            ped_pos=b.ped_positions[rows], ped_vel=b.ped_velocities[rows], ped_goal=b.ped_goals[rows], obs=obs[rows],
+            **scan)  # type: ignore[arg-type]
 
     def _await_answer(self, state: WorldsState, stopping: object) -> ActionBatch | None:
         while not stopping.is_set():  # type: ignore[attr-defined]
@@ -130,6 +149,8 @@ class LockstepRunner:
         before = b.robot_position.copy()
         steps = b.step_index.copy()
         res = b.step(actions)
+        if self.scanner is not None:
+            self.scanner.advance(b.ped_velocities, self.world.dt)
         next_obs = b.observe()
         after = b.robot_position
         goal_dist = np.linalg.norm(after - b.robot_goal, axis=1)

@@ -39,7 +39,7 @@ class SimConfig(WorldOptions):
     realtime_speed: float = opt(1.0, gt=0, le=100)
     """Realtime mode: simulated seconds per wall second (1 = real time)."""
     lidar_noise_m: float = opt(0.01, ge=0)
-    """Realtime mode: LiDAR range noise std, m."""
+    """LiDAR range noise std, m (realtime mode, and lockstep runs whose RunRequest asks for lidar)."""
     lidar_hz: float = opt(5.5, ge=1, le=10)
     """Realtime mode: LiDAR scan rate (RPLIDAR A1: 5.5 Hz)."""
 
@@ -141,9 +141,15 @@ class SimService(Service[SimConfig]):
                 sched = EpisodeScheduler("custom", req.seed_start, req.episodes)
             else:
                 sched = EpisodeScheduler(req.seed_plan, None, req.episodes)
+            lidar = None
+            if req.lidar:
+                from adapters.sim.lidar import LidarConfig
+
+                lidar = LidarConfig(noise_std=cfg.lidar_noise_m)  # one scan per tick, at the state before the step
             self.runner = LockstepRunner(self.streams, cfg.crowd_config(), min(req.worlds, cfg.worlds), sched, self.log,
-                                         cfg.answer_timeout_s, run_id=req.run_id)
-            self.log.info("run %s: %d %s episodes on %d worlds", req.run_id, req.episodes, req.seed_plan, min(req.worlds, cfg.worlds))
+                                         cfg.answer_timeout_s, run_id=req.run_id, lidar=lidar)
+            self.log.info("run %s: %d %s episodes on %d worlds%s", req.run_id, req.episodes, req.seed_plan, min(req.worlds, cfg.worlds),
+                          " with LiDAR scans" if req.lidar else "")
             self._run_once("request done")
 
     def detail(self) -> dict[str, float]:

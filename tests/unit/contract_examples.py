@@ -41,7 +41,9 @@ EXAMPLES.update({
         seed=np.array([2004, 2005]), step=np.array([2, 0], dtype=np.int32), reset_draws=np.array([14, 16]),
         time_s=np.array([0.5, 0.0]), robot_pos=_a((2, 2), "float64"), robot_vel=_a((2, 2), "float64"),
         robot_theta=np.array([1.5, 1.5]), robot_goal=_a((2, 2), "float64", 4.0), ped_pos=_a((2, 3, 2), "float64"),
-        ped_vel=_a((2, 3, 2), "float64"), ped_goal=_a((2, 3, 2), "float64", -1.0), obs=_a((2, 39), "float32")),
+        ped_vel=_a((2, 3, 2), "float64"), ped_goal=_a((2, 3, 2), "float64", -1.0), obs=_a((2, 39), "float32"),
+        scans=np.array([[1.0, np.inf, 2.5, 0.2], [np.inf, 3.0, 0.5, 11.5]], dtype=np.float32), scan_angle_min=-np.pi,
+        scan_angle_increment=np.pi / 2, scan_range_min=0.15, scan_range_max=12.0),
     "splc.ActionBatch": lambda: c.ActionBatch(
         tick=3, stamp_ns=16, slots=np.array([0, 1], dtype=np.int32), actions=_a((2, 2), "float64", -0.5), source="orca"),
     "splc.TransitionBatch": lambda: c.TransitionBatch(
@@ -54,7 +56,8 @@ EXAMPLES.update({
         stamp_ns=18, event="end", slot=1, episode=5, seed=2005, outcome="success", steps=44, time_s=11.0,
         metrics={"return": 0.9, "path_length_m": 8.4}),
     "splc.RunFinished": lambda: c.RunFinished(stamp_ns=19, run_id="config", episodes=10, transitions=500, reason="transition budget"),
-    "splc.RunRequest": lambda: c.RunRequest(stamp_ns=21, run_id="eval-3", seed_plan="test", seed_start=0, episodes=500, worlds=100),
+    "splc.RunRequest": lambda: c.RunRequest(stamp_ns=21, run_id="eval-3", seed_plan="test", seed_start=0, episodes=500, worlds=100,
+                                                   lidar=True),
 })
 EXAMPLES["splc.NavGoal"] = lambda: c.NavGoal(stamp_ns=20, frame_id="odom", x=0.0, y=4.0, tolerance=0.3, episode=2)
 EXAMPLES["splc.PreferenceQuery"] = lambda: c.PreferenceQuery(

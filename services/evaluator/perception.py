@@ -1,0 +1,122 @@
+"""Perception in the loop: the policy's observation from tracked pedestrians instead of ground truth.
+
+With ``perception = "tracker"`` the evaluator asks the simulator for LiDAR scans
+(``RunRequest.lidar``) and answers each WorldsState with observations built the
+way the robot builds them: one :class:`~splc_domain.tracking.LegTracker` per world
+slot (reset when an episode starts in that slot) takes the slot's scan with the
+robot's pose (odom = world frame in the simulator) and the world's time as its
+stamp, and its confirmed tracks (position, velocity, the world's nominal
+pedestrian radius) go through :func:`splc_domain.control.observation_for_policy`,
+the function the policy service uses on the TurtleBot, with the same rule for a
+count other than the policy's: the nearest ``num_peds`` tracks are kept, missing
+pedestrians become stationary dummies ``pad_distance`` behind the robot. The
+robot's own state (position, velocity, heading, goal) is odometry, exact here as
+in the realtime simulator. Collisions and success stay the simulator's, judged
+on the true state.
+
+Tracking quality is scored per scan against the true pedestrians with the
+scorer of ``splc bench tracker`` (:mod:`services.bench.tracker_bench`: CLEAR MOT
+within 3 m of the robot, matches up to 0.5 m), so the figures compare with it.
+Pedestrians the LiDAR cannot see (occluded, too far) count as misses: that is
+what the policy faces on the robot.
+"""
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from contracts import WorldsState
+from services.bench.tracker_bench import _score, _Tally
+from splc_domain.control import observation_for_policy
+from splc_domain.crowd import CrowdConfig
+from splc_domain.tracking import LegTracker, Track, TrackerConfig
+
+
+def observation_from_pedestrians(world: CrowdConfig, s: WorldsState, row: int, peds_xy: np.ndarray, peds_vel: np.ndarray,
+                                 num_peds: int, pad_distance: float = 10.0) -> np.ndarray:
+    """Row ``row``'s observation with these pedestrians, as the policy service builds it (odom = world)."""
+    return observation_for_policy(s.robot_pos[row], s.robot_vel[row], float(s.robot_theta[row]), s.robot_goal[row], peds_xy, peds_vel,
+                                  world.kinematics, num_peds=num_peds, radius=world.robot_radius, v_pref=world.robot_v_pref,
+                                  ped_radius=world.ped_radius, pad_distance=pad_distance)
+
+
+class TrackedPerception:
+    """One leg tracker per world slot; observations from its tracks; tracking figures over the run."""
+
+    def __init__(self, world: CrowdConfig, num_peds: int, tracker: TrackerConfig | None = None, pad_distance: float = 10.0) -> None:
+        self.world, self.num_peds, self.pad_distance = world, num_peds, pad_distance
+        self.tracker_config = tracker or TrackerConfig()
+        self.trackers: dict[int, LegTracker] = {}
+        self.episode_of: dict[int, int] = {}
+        self.last_id: dict[int, dict[int, int]] = {}
+        self.tally = _Tally()
+        self.tracks_seen = 0
+        self.padded = 0
+        self.differs = 0
+        self.feature_abs_err = 0.0
+        self.scan_ms: list[float] = []
+
+    def _tracker(self, slot: int, episode: int, step: int) -> LegTracker:
+        """The slot's tracker, reset when a new episode starts there."""
+        tr = self.trackers.get(slot)
+        if tr is None:
+            tr = self.trackers[slot] = LegTracker(self.tracker_config)
+        if step == 0 or self.episode_of.get(slot) != episode:
+            tr.reset()
+            self.episode_of[slot] = episode
+            self.last_id[slot] = {}
+        return tr
+
+    def observe(self, s: WorldsState) -> np.ndarray:
+        """(B, 13 * num_peds) float32 observations of the state's rows, from their scans."""
+        if s.scans is None:
+            raise ValueError("WorldsState without scans: the simulator did not render LiDAR (RunRequest.lidar)")
+        n = len(s.slots)
+        obs = np.empty((n, 13 * self.num_peds), dtype=np.float32)
+        for i in range(n):
+            slot = int(s.slots[i])
+            tr = self._tracker(slot, int(s.episode[i]), int(s.step[i]))
+            pose = (float(s.robot_pos[i, 0]), float(s.robot_pos[i, 1]), float(s.robot_theta[i]))
+            t0 = time.perf_counter()
+            tracks = tr.update(s.scans[i], s.scan_angle_min, s.scan_angle_increment, s.scan_range_min, s.scan_range_max,
+                               robot_pose=pose, stamp_s=float(s.time_s[i]))
+            self.scan_ms.append((time.perf_counter() - t0) * 1e3)
+            xy = np.array([t.position for t in tracks], dtype=np.float64).reshape(-1, 2)
+            vel = np.array([t.velocity for t in tracks], dtype=np.float64).reshape(-1, 2)
+            obs[i] = observation_from_pedestrians(self.world, s, i, xy, vel, self.num_peds, self.pad_distance)
+            self._score(s, i, slot, tracks, obs[i])
+        return obs
+
+    def _score(self, s: WorldsState, i: int, slot: int, tracks: list[Track], obs: np.ndarray) -> None:
+        _score(self.tally, tracks, np.asarray(s.ped_pos[i]), np.asarray(s.ped_vel[i]), np.asarray(s.robot_pos[i]), self.last_id[slot])
+        self.tally.sim_s += self.world.dt
+        self.tracks_seen += len(tracks)
+        self.padded += max(self.num_peds - len(tracks), 0)
+        if obs.shape == s.obs[i].shape:  # the ground-truth observation the policy would have seen
+            err = np.abs(obs - s.obs[i])
+            self.feature_abs_err += float(err.mean())
+            self.differs += bool(err.max() > 1e-6)
+
+    def metrics(self) -> dict[str, float]:
+        """Tracking figures over every scan of the run (``tracking_*``), NaN where undefined."""
+        t = self.tally
+        frames = max(t.frames, 1)
+        nan = float("nan")
+        ms = np.asarray(self.scan_ms or [nan])
+        return {
+            "tracking_scans": float(t.frames),
+            "tracking_tracks_per_step": self.tracks_seen / frames,
+            "tracking_truth_within_3m_per_step": t.gt / frames,
+            "tracking_recall_3m": 1.0 - t.fn / t.gt if t.gt else nan,
+            "tracking_false_positives_per_step": t.fp / frames,
+            "tracking_mota": 1.0 - (t.fn + t.fp + t.idsw) / t.gt if t.gt else nan,
+            "tracking_id_switches_per_min": t.idsw / (t.sim_s / 60.0) if t.sim_s else nan,
+            "tracking_position_rmse_m": float(np.sqrt(np.mean(t.pos_sq))) if t.pos_sq else nan,
+            "tracking_velocity_rmse_mps": float(np.sqrt(np.mean(t.vel_sq))) if t.vel_sq else nan,
+            "tracking_padded_peds_per_step": self.padded / frames,
+            "tracking_obs_differs": self.differs / frames,
+            "tracking_obs_mae": self.feature_abs_err / frames,
+            "tracker_scan_ms_p50": float(np.percentile(ms, 50)),
+            "tracker_scan_ms_p99": float(np.percentile(ms, 99)),
+        }
