@@ -2,6 +2,13 @@
 
 The same loop serves the simulated robot (``services.sim --stepping realtime``)
 and the TurtleBot adapter, so the rest of the system cannot tell them apart.
+
+Streams are polled at their rates (a simulated robot renders a reading when
+asked). A port whose readings arrive on their own (the TurtleBot: /scan and
+/odom over Zenoh) calls :meth:`RobotBridge.notify` on arrival instead, and the
+loop publishes that reading at once: polling a 5.5 Hz scan at 5.5 Hz would add
+up to a whole scan period (182 ms) of delay before the tracker saw it. A
+reading is never published twice (same stamp), whichever way it was found.
 """
 from __future__ import annotations
 
@@ -38,11 +45,20 @@ class RobotBridge:
         self.published = {"odom": 0, "scan": 0, "peds": 0, "goal": 0}
         self._episode = 0
         self._last_stamp: dict[str, float] = {}  # a real robot's reading may not have changed since the last poll
+        self._wake = threading.Event()
+        self._pending: set[str] = set()
+        self._pending_lock = threading.Lock()
 
     def _on_cmd(self, r: Received[VelocityCommand]) -> None:
         c = r.msg
         self.port.command(Twist2D(c.linear_x, c.linear_y, c.angular_z))
         self.commands += 1
+
+    def notify(self, what: str) -> None:
+        """A new ``odom`` or ``scan`` reading has arrived (any thread): the loop publishes it at once."""
+        with self._pending_lock:
+            self._pending.add(what)
+        self._wake.set()
 
     def set_episode(self, episode: int) -> None:
         self._episode = episode
@@ -85,14 +101,21 @@ class RobotBridge:
         return False
 
     def run(self, stopping: threading.Event) -> None:
-        """Publish each stream at its rate until ``stopping`` is set."""
+        """Publish each stream at its rate, and each notified reading at once, until ``stopping`` is set."""
         periods = {"odom": 1 / self.rates.odom_hz, "scan": 1 / self.rates.scan_hz,
                    "peds": 1 / self.rates.peds_hz, "goal": 1 / self.rates.goal_hz}
         due = {k: time.monotonic() for k in periods}
         while not stopping.is_set():
+            with self._pending_lock:
+                pending, self._pending = self._pending, set()
+            for what in periods:  # odometry before the scan: the tracker pairs a scan with the newest odometry
+                if what in pending:
+                    self._publish(what)
             now = time.monotonic()
             for what, t in due.items():
                 if now >= t:
                     self._publish(what)
                     due[what] = max(t + periods[what], now)  # never burst to catch up
-            stopping.wait(max(0.0, min(due.values()) - time.monotonic()))
+            # woken by notify() or the next poll; at least every 0.1 s to see ``stopping``
+            if self._wake.wait(min(0.1, max(0.0, min(due.values()) - time.monotonic()))):
+                self._wake.clear()

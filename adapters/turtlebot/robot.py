@@ -18,7 +18,10 @@ drive: ``linear_y`` is not sent (counted as ``lateral_dropped``).
 Readings: decoded on Zenoh's callback thread; a sample that does not decode is
 counted (``decode_errors/<topic>``) and dropped, never raised into Zenoh.
 Stamps come from the message headers (the robot's clock) or, with
-``stamp_source = "receipt"``, from this machine's clock at arrival.
+``stamp_source = "receipt"``, from this machine's clock at arrival. After
+each new reading is stored, ``on_reading("scan" | "odom")`` is called (when
+set; on the Zenoh thread, so it must be quick), e.g. to forward the reading
+at once instead of at the next poll.
 A real robot has no ground truth: ``pedestrians()`` is None.
 """
 from __future__ import annotations
@@ -27,6 +30,7 @@ import math
 import threading
 import time
 from dataclasses import dataclass, field
+from typing import Callable
 
 import zenoh
 
@@ -126,6 +130,8 @@ class TurtleBotRobot(RobotPort):
         self.lateral_dropped = 0
         self.nonfinite = 0
         self.ignored = 0
+        self.on_reading: Callable[[str], None] | None = None
+        """Called with "scan" or "odom" after each new reading (on the Zenoh callback thread)."""
 
     @classmethod
     def open(cls, config: TurtleBotConfig, bus_config: BusConfig) -> TurtleBotRobot:
@@ -209,11 +215,15 @@ class TurtleBotRobot(RobotPort):
         s = self.codec.decode_scan(payload, self._stamp(received_ns), self.config.laser_yaw)
         with self._lock:
             self._scan, self._scan_rx = s, time.monotonic()
+        if self.on_reading is not None:
+            self.on_reading("scan")
 
     def _on_odom(self, payload: bytes, _att: RmwAttachment | None, received_ns: int) -> None:
         o = self.codec.decode_odometry(payload, self._stamp(received_ns))
         with self._lock:
             self._odom, self._odom_rx = o, time.monotonic()
+        if self.on_reading is not None:
+            self.on_reading("odom")
 
     # -- health ---------------------------------------------------------------------
     def age_s(self, what: str) -> float:

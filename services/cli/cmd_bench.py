@@ -1,11 +1,11 @@
-"""``splc bench bus``."""
+"""``splc bench bus|sim|tracker|watchdog|latency|reward|train``."""
 from __future__ import annotations
 
 import argparse
 
 from services.cli.common import add_json_flag, print_json
 
-TARGETS = ("bus", "sim", "tracker", "watchdog", "reward", "train")
+TARGETS = ("bus", "sim", "tracker", "watchdog", "latency", "reward", "train")
 
 
 def add_bench_arguments(p: argparse.ArgumentParser) -> None:
@@ -13,6 +13,8 @@ def add_bench_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--quick", action="store_true", help="smaller counts (CI smoke)")
     p.add_argument("--batch-size", type=int, default=256, help="sim: worlds per batch")
     p.add_argument("--collect", type=int, default=0, metavar="N", help="sim: also time collecting N transitions through bus and recorder")
+    p.add_argument("--duration", type=float, default=60.0, metavar="S",
+                   help="latency: seconds of scans per mapping (--quick: 8)")
     add_json_flag(p)
 
 
@@ -25,6 +27,10 @@ def run_bench(args: argparse.Namespace) -> int:
         from services.bench.watchdog_bench import run as run_watchdog
 
         result = run_watchdog(trials=10 if args.quick else 100, quick=args.quick)
+    elif args.target == "latency":
+        from services.bench.latency_bench import run as run_latency
+
+        result = run_latency(duration_s=args.duration, quick=args.quick)
     elif args.target == "reward":
         from adapters.learning.reward_bench import run as run_reward
 

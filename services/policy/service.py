@@ -23,6 +23,12 @@ the zero-order hold between a change in the world and the response (0.1 s
 instead of 0.25 s). And the actuation watchdog must see outputs more often
 than its timeout (0.2 s), which 4 Hz could not give.
 
+**Trigger.** With ``tick_on_perception`` a tick also runs as soon as a new
+pedestrian message arrives (the leg tracker publishes one per scan), and the
+timer restarts from it, so a scan's tracks reach the actuation service
+without waiting up to a whole period, and outputs are still never more than
+``1 / rate_hz`` apart (the watchdog's floor).
+
 **Frame.** A holonomic policy's action is a world-frame velocity and a
 unicycle's ``theta`` feature depends on the absolute heading, both learnt in
 worlds where the goal lies straight up (+y) from the start. With
@@ -68,6 +74,8 @@ class PolicyConfig(ServiceConfig):
     """Pedestrians from the simulator's ground truth (peds/truth) or the leg tracker (peds/tracked)."""
     rate_hz: float = opt(10.0, ge=1, le=100)
     """Policy rate; faster than the 4 Hz training step is fine (a memoryless feedback law) and the watchdog needs it."""
+    tick_on_perception: bool = False
+    """Also tick at once on each new pedestrian message (the timer restarts from it): lowest scan-to-action latency."""
     kinematics: str = opt("holonomic", choices=KINEMATICS)
     """Kinematics of the goal heuristic's action (a checkpoint's own kinematics always wins)."""
     goal_speed: float = opt(1.0, gt=0, le=1.0)
@@ -122,11 +130,14 @@ class PolicyService(Service[PolicyConfig]):
         self.at_goal = 0
         self.skipped: dict[str, int] = {"no_input": 0, "stale_input": 0, "non_finite": 0, "error": 0}
         self.infer_ms: list[float] = []
+        self.perception_ticks = 0
+        self._wake = threading.Event()
         self.pub = self.bus.publisher(PolicyAction, keys.stream(cfg.robot, PolicyAction.STREAM))
         self.bus.subscribe(Odometry, keys.stream(cfg.robot, Odometry.STREAM), self._on_odom)
         self.bus.subscribe(NavGoal, keys.stream(cfg.robot, NavGoal.STREAM), self._on_goal)
         self.bus.subscribe(Pedestrians, keys.stream(cfg.robot, PERCEPTION_STREAMS[cfg.perception]), self._on_peds)
-        self.message = f"policy {self.policy.name} ({self.policy.kinematics}) on {cfg.perception} at {cfg.rate_hz:g} Hz"
+        self.message = (f"policy {self.policy.name} ({self.policy.kinematics}) on {cfg.perception} at {cfg.rate_hz:g} Hz"
+                        + (" and on each pedestrian message" if cfg.tick_on_perception else ""))
         self.log.info("%s", self.message)
 
     def _load_policy(self) -> Policy:
@@ -154,22 +165,37 @@ class PolicyService(Service[PolicyConfig]):
     def _on_peds(self, r: Received[Pedestrians]) -> None:
         with self._lock:
             self._peds = (r.msg, time.monotonic())
+        if self.config.tick_on_perception:
+            self._wake.set()
 
     # -- loop -------------------------------------------------------------------------
     def run(self) -> None:
         period = 1.0 / self.config.rate_hz
+        on_perception = self.config.tick_on_perception
         next_t = time.monotonic()
         while not self.stopping.is_set():
-            try:
-                self.tick()
-            except Exception as exc:  # a policy bug must not kill the service; the actuation watchdog stops the robot
-                self.skipped["error"] += 1
-                self.bus.ratelog.warning("tick", "policy tick failed: %r", exc)
-            next_t += period
             now = time.monotonic()
-            if next_t < now:
-                next_t = now
-            self.stopping.wait(next_t - now)
+            woken = on_perception and self._wake.is_set()
+            if woken or now >= next_t:
+                if woken:
+                    self._wake.clear()  # before the tick: a message arriving during it wakes the next one
+                    self.perception_ticks += 1
+                try:
+                    self.tick()
+                except Exception as exc:  # a policy bug must not kill the service; the actuation watchdog stops the robot
+                    self.skipped["error"] += 1
+                    self.bus.ratelog.warning("tick", "policy tick failed: %r", exc)
+                if woken:
+                    next_t = now + period  # the timer restarts from a perception tick
+                else:
+                    next_t += period
+                    if next_t < now:
+                        next_t = now
+            wait = max(0.0, next_t - time.monotonic())
+            if on_perception:
+                self._wake.wait(min(wait, 0.1))  # at least every 0.1 s to see ``stopping``
+            else:
+                self.stopping.wait(wait)
 
     def tick(self) -> PolicyAction | None:
         """One policy step; returns what was published (None: nothing)."""
@@ -220,6 +246,7 @@ class PolicyService(Service[PolicyConfig]):
         lat = np.asarray(getattr(self, "infer_ms", []) or [0.0])
         out = {"published": float(getattr(self, "published", 0)), "at_goal": float(getattr(self, "at_goal", 0)),
                "frame_rotation_rad": float(getattr(self, "rotation", 0.0)),
+               "perception_ticks": float(getattr(self, "perception_ticks", 0)),
                "infer_ms_p50": float(np.percentile(lat, 50)), "infer_ms_p99": float(np.percentile(lat, 99)),
                "checkpoint": float(isinstance(getattr(self, "policy", None), CheckpointPolicy))}
         out.update({f"skipped/{k}": float(v) for k, v in getattr(self, "skipped", {}).items()})

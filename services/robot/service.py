@@ -36,10 +36,12 @@ class RobotConfig(RosOptions):
     """Optional fixed navigation goal y in the odom frame (m)."""
     goal_tolerance: float = opt(0.3, ge=0)
     """Goal tolerance (m)."""
+    forward_on_arrival: bool = True
+    """Publish each new odom and scan on the SPLC bus as soon as it arrives (false: only at odom_hz / scan_hz polls)."""
     odom_hz: float = opt(20.0, gt=0, le=100)
-    """Rate at which the newest odometry is published on the SPLC bus."""
+    """Rate at which the newest odometry is polled and published on the SPLC bus (besides forward_on_arrival)."""
     scan_hz: float = opt(5.5, gt=0, le=40)
-    """Rate at which the newest scan is published on the SPLC bus (the RPLIDAR A1 turns at 5.5 Hz)."""
+    """Rate at which the newest scan is polled and published on the SPLC bus (the RPLIDAR A1 turns at 5.5 Hz)."""
     odom_frame: str = "odom"
     """frame_id of the SPLC Odometry stream."""
     laser_frame: str = "laser"
@@ -89,6 +91,8 @@ class RobotService(Service[RobotConfig]):
         self.robot.start()
         self.bridge = RobotBridge(self.bus, self.robot, cfg.robot, BridgeRates(odom_hz=cfg.odom_hz, scan_hz=cfg.scan_hz),
                                   odom_frame=cfg.odom_frame, laser_frame=cfg.laser_frame)
+        if cfg.forward_on_arrival:
+            self.robot.on_reading = self.bridge.notify  # polling a 5.5 Hz scan at 5.5 Hz would delay it by up to 182 ms
         self.message = f"{cfg.ros_mapping} mapping on {where}; cmd_vel {self.robot.keys()['cmd_vel']}"
         self.log.info("%s", self.message)
 

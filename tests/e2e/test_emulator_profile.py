@@ -24,7 +24,8 @@ def test_up_turtlebot_emulated_bridges_odom_scan_and_cmd_vel(tmp_path: Path, map
     hub, ros = f"tcp/127.0.0.1:{free_port()}", f"tcp/127.0.0.1:{free_port()}"
     profile = tmp_path / "tb4.toml"  # the shipped profile, on ports of its own
     profile.write_text(f'extends = "turtlebot-emulated"\n[bus]\nhub = "{hub}"\n')
-    sets = [f'emulator.ros_listen=["{ros}"]', f'robot.ros_connect=["{ros}"]']
+    sets = [f'emulator.ros_listen=["{ros}"]', f'robot.ros_connect=["{ros}"]',
+            "actuation.start_stopped=true", "actuation.stop_pub_timeout_s=0"]  # the test commands the robot, not the robot path
     for svc in ("emulator", "robot"):
         sets += [f"{svc}.ros_mapping={mapping}", f"{svc}.cmd_vel_type={cmd_type}"]
     lines: list[str] = []
@@ -40,7 +41,7 @@ def test_up_turtlebot_emulated_bridges_odom_scan_and_cmd_vel(tmp_path: Path, map
         bus.subscribe(LaserScan, keys.stream("tb4", "scan"), lambda r: got["scan"].append(r.msg))
         bus.subscribe(Pedestrians, keys.stream("tb4", "peds/truth"), lambda r: got["peds"].append(r.msg))
         bus.subscribe(NavGoal, keys.stream("tb4", "goal"), lambda r: got["goal"].append(r.msg))
-        wait_for(lambda: any("all 2 services healthy" in l for l in lines) or up.poll() is not None, 90, "splc up ready")
+        wait_for(lambda: any("all 5 services healthy" in l for l in lines) or up.poll() is not None, 90, "splc up ready")
         assert up.poll() is None, "\n".join(lines)
         wait_healthy(bus, "robot", 10)
         wait_for(lambda: len(got["odom"]) > 5 and len(got["scan"]) > 1 and got["peds"] and got["goal"], 15, "SPLC streams")
@@ -67,4 +68,5 @@ def test_up_turtlebot_emulated_bridges_odom_scan_and_cmd_vel(tmp_path: Path, map
         up.send_signal(signal.SIGINT)
         code = up.wait(timeout=60)
     assert code == 0, "\n".join(lines)
-    wait_for(lambda: all(any(f"{n} stopped (exit 0)" in l for l in lines) for n in ("emulator", "robot")), 5, "clean exits")
+    wait_for(lambda: all(any(f"{n} stopped (exit 0)" in l for l in lines) for n in ("emulator", "robot", "actuation")), 5,
+             "clean exits")

@@ -1,0 +1,388 @@
+"""Scan-to-command latency of the robot path through the emulated TurtleBot 4, for both ROS-over-Zenoh mappings.
+
+Setup, per mapping (``rmw_zenoh`` with TwistStamped, ``bridge`` with Twist):
+the shipped ``turtlebot-emulated`` profile through the launcher (``splc up``;
+five processes: emulator, robot bridge, leg tracker, policy on tracked
+pedestrians, actuation), on loopback ports of its own (multicast scouting
+off), with one override: ``actuation.always_publish = true``, so that a robot
+held at zero (a pedestrian inside the stop radius, the goal reached) still
+commands every cycle and every scan has a command to be measured on. The
+bench process is a client of the emulator's ROS-side router (it sees
+``/scan`` and ``/cmd_vel`` as the robot's own ROS nodes would, CDR over
+Zenoh) and a peer of the SPLC bus (tracks, policy actions, velocity
+commands). It publishes nothing.
+
+**Definition.** For each ``/scan`` the emulator publishes: the time from
+its arrival at the bench on the ROS side (t0; the emulator's put plus one
+loopback hop, the same hop the robot bridge sees) to the arrival at the bench
+of the first ROS ``/cmd_vel`` computed from it (t5). "Computed from it" is
+traced, not guessed by timing alone:
+
+1. scan -> tracks: the leg tracker stamps its ``Pedestrians`` with the scan's
+   stamp, which is the ``/scan`` header stamp (``stamp_source = "header"``
+   in the emulated profile), so the tracks of scan s are the message whose
+   ``stamp_ns`` equals s's header stamp (exactly: both sides compute it from
+   the same decoded float);
+2. tracks -> action: the policy copies the tracks' stamp into
+   ``PolicyAction.perception_stamp_ns``; the first action carrying it;
+3. action -> command: the actuation service does not name the action a
+   command came from. Its ``VelocityCommand.stamp_ns`` is the cycle's start
+   (after it read its inputs); the first command whose cycle started at or
+   after the action's arrival is the first that can have used it. The
+   action's arrival at the actuation process is taken as its arrival at the
+   bench: both receive the same publication over loopback, a fraction of a
+   millisecond after it was put (``action_hop_ms``), but not at the same
+   instant, so a trace whose cycle started between the two arrivals is
+   credited to the neighbouring 20 ms cycle (a few per cent of traces at
+   most, either way);
+4. command -> ROS ``/cmd_vel``: the robot bridge forwards commands in order
+   (its subscription keeps only the newest, so under a stall it may skip
+   one). A command is answered by the first ROS command that arrived after
+   the command was published (a copy cannot come earlier), preferring,
+   among the next few, one with the same (v, w); a command the bridge
+   skipped is thereby answered by the next one it forwarded, which is what
+   the robot got.
+
+A scan none of whose steps can be traced is counted in ``..._untraced``, not
+dropped silently. Every time is a wall-clock reading of this one machine
+(``time.time_ns``; receipt times are taken in the Zenoh callback, before
+decoding), so cross-process stamps compare without clock offsets.
+
+**Figures** (``<mapping>_...``, ms, p50 / p99 / max over the traced scans):
+
+* ``scan_to_cmd_ms``: t5 - t0, the end-to-end figure;
+* ``actuation_hold_ms``: cycle start - action arrival, the time the newest
+  action waits for the next 50 Hz actuation cycle (0-20 ms, about uniform);
+* ``processing_ms``: ``scan_to_cmd`` minus that hold: the pure processing
+  and transport chain (bridge in, tracker, policy, actuation cycle, bridge
+  out, five loopback hops);
+* ``scan_to_action_ms``: t0 to the action's arrival (what the actuation
+  service has in hand, before its hold);
+* stages, which add up to ``scan_to_cmd``; their ends are publish times
+  (the bus attachment's stamp, taken by the publishing process just before
+  its put) so that they do not carry the bench's own receive delays:
+  ``bridge_in_ms`` (t0 -> the robot bridge publishes ``splc/tb4/scan``),
+  ``tracker_ms`` (-> ``peds/tracked`` published: one hop, the leg tracker),
+  ``policy_ms`` (-> ``policy/action`` published: one hop, the policy's
+  tick; with ``tick_on_perception`` it computes on each tracks message),
+  ``action_hop_ms`` (-> the action's arrival), ``actuation_hold_ms``, and
+  ``cmd_out_ms`` (cycle start -> ROS ``/cmd_vel`` at the bench: the cycle,
+  the SPLC hop, the bridge's clamp, CDR encoding and its put);
+* ``emulator_scan_ms``: header stamp -> t0, the emulator rendering and
+  encoding the scan (not our stack; informational);
+* ``scan_to_cmd_count`` traced scans of ``scans`` in the window,
+  ``untraced/<step>`` where a trace broke, ``ambiguous_cmd_pairing``
+  (traced commands with no ROS command between them and the previous one:
+  a skip or a stall in the robot bridge, where step 4 may be off by a
+  cycle), and a few counters from the services' status.
+
+The bench is itself a Python process: an arrival it stamps may wait for
+its GIL (about a millisecond at worst here), which is the resolution of
+every figure that starts or ends at the bench.
+
+**What is not measured.** The LiDAR's own latency (a real RPLIDAR stamps a
+scan when its revolution ends, ~182 ms after its first beam) and the
+robot's network hop (Wi-Fi to the RPi) and its DDS republisher; the emulator
+is on loopback. Nor what happens after ``/cmd_vel`` (the Create 3 executes
+it at its own 0.9 m/s^2).
+
+**The 20 ms target.** With a fixed-rate 50 Hz actuation loop the end-to-end
+figure includes the hold, up to one 20 ms period: p99 ``scan_to_cmd`` is at
+least ~19.8 ms before any processing, so "p99 < 20 ms end to end" cannot be
+met by this design as defined; ``processing_ms`` (and ``scan_to_action_ms``)
+is what can be held to it. Waking the actuation cycle on each new action
+would remove the hold (it already wakes on a stop command). The policy's
+own 10 Hz timer would add up to another 100 ms: the profiles set
+``policy.tick_on_perception = true`` for this reason. Measured on the 2-core
+development machine (README, "The robot path"): end to end p50 / p99 about
+15-16 / 25-26 ms for either mapping, the processing chain 5 / 9-10 ms.
+
+Numbers depend on the machine's load: five Python services and the bench
+share its cores, and the bench's own receipt times carry its GIL.
+"""
+from __future__ import annotations
+
+import bisect
+import math
+import os
+import signal
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from adapters.bus import Bus, BusConfig, RawSample
+from adapters.bus.stamps import parse_stamp
+from adapters.turtlebot.cdr import CMD_VEL_TYPES, LASER_SCAN, RosCodec
+from adapters.turtlebot.link import RosSubscriber
+from adapters.turtlebot.ros_keys import RmwAttachment, RosMapping
+from contracts import LaserScan, Pedestrians, PolicyAction, Qos, ServiceStatus, VelocityCommand, keys
+
+ROBOT = "tb4"
+SERVICES = ("emulator", "robot", "leg_tracker", "policy", "actuation")
+MAPPINGS = {"rmw_zenoh": "TwistStamped", "bridge": "Twist"}
+TARGET_P99_MS = 20.0
+REPO = Path(__file__).resolve().parents[2]
+STAGES = ("scan_to_cmd", "processing", "scan_to_action", "actuation_hold", "bridge_in", "tracker", "policy", "action_hop",
+          "cmd_out", "emulator_scan")
+
+
+def _free_port() -> int:
+    import socket
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+@dataclass
+class _Log:
+    """Everything the bench saw, raw, with receipt times (decoded after the run)."""
+
+    lock: threading.Lock = field(default_factory=threading.Lock)
+    ros_scans: list[tuple[int, bytes]] = field(default_factory=list)
+    ros_cmds: list[tuple[int, bytes]] = field(default_factory=list)
+    splc: dict[str, list[RawSample]] = field(default_factory=lambda: {"scan": [], "tracked": [], "action": [], "cmd": []})
+    recording: bool = False
+
+    def ros(self, which: list[tuple[int, bytes]]) -> Any:
+        def handler(payload: bytes, _att: RmwAttachment | None, rx_ns: int) -> None:
+            if self.recording:
+                with self.lock:
+                    which.append((rx_ns, payload))
+        return handler
+
+    def raw(self, name: str) -> Any:
+        def handler(raw: RawSample) -> None:
+            if self.recording:
+                with self.lock:
+                    self.splc[name].append(raw)
+        return handler
+
+
+def _pct(xs: list[float]) -> dict[str, float]:
+    a = np.asarray(xs if xs else [math.nan], dtype=np.float64)
+    return {"p50": float(np.percentile(a, 50)), "p99": float(np.percentile(a, 99)), "max": float(a.max())}
+
+
+def _published(raw: RawSample) -> int:
+    st = parse_stamp(raw.attachment)
+    return st.stamp_ns if st is not None else raw.received_ns
+
+
+def trace(log: _Log, distro: str, cmd_vel_type: str, window: tuple[int, int]) -> tuple[dict[str, list[float]], dict[str, int]]:
+    """Per-scan stage times (ms) of the scans that arrived within ``window`` (ns), and the counts; see the module docstring."""
+    codec = RosCodec(distro)
+    msgtype = CMD_VEL_TYPES[cmd_vel_type]
+    scans = [(rx, int(codec.decode_scan(p).stamp_s * 1e9)) for rx, p in log.ros_scans]  # as the robot bridge stamps it
+    # SPLC messages: (publish time from the bus attachment, arrival at the bench)
+    splc_scan: dict[int, tuple[int, int]] = {}
+    for raw in log.splc["scan"]:
+        splc_scan.setdefault(LaserScan.decode(raw.payload).stamp_ns, (_published(raw), raw.received_ns))
+    tracked: dict[int, tuple[int, int]] = {}
+    for raw in log.splc["tracked"]:
+        tracked.setdefault(Pedestrians.decode(raw.payload).stamp_ns, (_published(raw), raw.received_ns))
+    first_action: dict[int, tuple[int, int]] = {}
+    for raw in log.splc["action"]:
+        first_action.setdefault(PolicyAction.decode(raw.payload).perception_stamp_ns, (_published(raw), raw.received_ns))
+    cmds = []
+    for raw in log.splc["cmd"]:
+        c = VelocityCommand.decode(raw.payload)
+        st = parse_stamp(raw.attachment)
+        cmds.append((c.stamp_ns, st.stamp_ns if st else raw.received_ns, c.linear_x, c.angular_z, st.seq if st else -1))
+    cmds.sort(key=lambda c: c[4])  # publication order
+    ros_cmds = []
+    for rx, p in sorted(log.ros_cmds, key=lambda x: x[0]):
+        t = codec.decode_twist(p, msgtype)
+        ros_cmds.append((rx, t.linear_x, t.angular_z))
+    ros_rx = [r[0] for r in ros_cmds]
+    # SPLC command i -> the first ROS command that arrived after i was published (a copy cannot be earlier),
+    # preferring, among the next few, one with i's values; a command the bridge skipped (its subscription
+    # keeps only the newest) is thereby answered by the next one it forwarded, as the robot sees it.
+    ros_of: list[int | None] = []
+    ambiguous: list[bool] = []
+    prev_idx = -1
+    for _stamp, pub, v, w, _seq in cmds:
+        idx = bisect.bisect_right(ros_rx, pub)
+        k = next((n for n in range(idx, min(idx + 5, len(ros_cmds))) if ros_cmds[n][1] == v and ros_cmds[n][2] == w), idx)
+        ros_of.append(k if k < len(ros_cmds) else None)
+        ambiguous.append(idx == prev_idx)  # no ROS command came between the previous command and this one
+        prev_idx = idx
+    order = sorted(range(len(cmds)), key=lambda i: cmds[i][0])  # by cycle start (a clock re-anchor may reorder stamps)
+    sorted_stamps = [cmds[i][0] for i in order]
+    out: dict[str, list[float]] = {k: [] for k in STAGES}
+    counts = {"scans": 0, "traced": 0, "no_tracks": 0, "no_action": 0, "no_cmd": 0, "no_ros_cmd": 0, "ambiguous": 0,
+              "splc_cmds": len(cmds), "ros_cmds": len(ros_cmds)}
+    ms = 1e-6
+    for t0, header in scans:
+        if not window[0] <= t0 <= window[1]:
+            continue
+        counts["scans"] += 1
+        tr = tracked.get(header)
+        if tr is None:
+            counts["no_tracks"] += 1
+            continue
+        act = first_action.get(header)
+        if act is None:
+            counts["no_action"] += 1
+            continue
+        p_act, t_act = act
+        pos = bisect.bisect_left(sorted_stamps, t_act)
+        if pos >= len(order):
+            counts["no_cmd"] += 1
+            continue
+        i = order[pos]
+        k = ros_of[i]
+        if k is None:
+            counts["no_ros_cmd"] += 1
+            continue
+        cycle, t5 = cmds[i][0], ros_cmds[k][0]
+        counts["traced"] += 1
+        counts["ambiguous"] += int(ambiguous[i])
+        out["scan_to_cmd"].append((t5 - t0) * ms)
+        out["actuation_hold"].append((cycle - t_act) * ms)
+        out["processing"].append(((t5 - t0) - (cycle - t_act)) * ms)
+        out["scan_to_action"].append((t_act - t0) * ms)
+        sc = splc_scan.get(header)
+        if sc is not None:
+            out["bridge_in"].append((sc[0] - t0) * ms)
+            out["tracker"].append((tr[0] - sc[0]) * ms)
+        out["policy"].append((p_act - tr[0]) * ms)
+        out["action_hop"].append((t_act - p_act) * ms)
+        out["cmd_out"].append((t5 - cycle) * ms)
+        out["emulator_scan"].append((t0 - header) * ms)
+    return out, counts
+
+
+class _Up:
+    """``splc up`` of the emulated profile on ports of its own; output drained and kept."""
+
+    def __init__(self, run_dir: Path, mapping: str, cmd_vel_type: str, sets: tuple[str, ...]) -> None:
+        self.hub, self.ros = f"tcp/127.0.0.1:{_free_port()}", f"tcp/127.0.0.1:{_free_port()}"
+        profile = run_dir / "tb4-latency.toml"
+        profile.write_text(f'extends = "turtlebot-emulated"\n[bus]\nhub = "{self.hub}"\n')
+        args = [f'emulator.ros_listen=["{self.ros}"]', f'robot.ros_connect=["{self.ros}"]', "actuation.always_publish=true"]
+        for svc in ("emulator", "robot"):
+            args += [f"{svc}.ros_mapping={mapping}", f"{svc}.cmd_vel_type={cmd_vel_type}"]
+        args += list(sets)
+        self.lines: list[str] = []
+        cmd = [sys.executable, "-m", "services.cli.main", "up", str(profile), "--run-dir", str(run_dir / "run")]
+        self.p = subprocess.Popen([*cmd, *[a for s in args for a in ("--set", s)]],
+                                  cwd=run_dir, env={**os.environ, "PYTHONPATH": str(REPO), "PYTHONUNBUFFERED": "1"},
+                                  stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+        threading.Thread(target=self._drain, daemon=True).start()
+
+    def _drain(self) -> None:
+        assert self.p.stdout is not None
+        for line in self.p.stdout:
+            self.lines.append(line.rstrip())
+
+    def wait_ready(self, timeout_s: float) -> None:
+        deadline = time.monotonic() + timeout_s
+        while not any(f"all {len(SERVICES)} services healthy" in line for line in self.lines):
+            if self.p.poll() is not None or time.monotonic() > deadline:
+                raise RuntimeError("splc up turtlebot-emulated did not become ready:\n" + "\n".join(self.lines[-40:]))
+            time.sleep(0.05)
+
+    def stop(self) -> int:
+        if self.p.poll() is None:
+            self.p.send_signal(signal.SIGINT)
+            try:
+                return self.p.wait(timeout=60)
+            except subprocess.TimeoutExpired:
+                self.p.kill()
+        return self.p.wait()
+
+
+def measure(mapping: str, duration_s: float, warmup_s: float = 2.0, sets: tuple[str, ...] = (), log: bool = False
+            ) -> dict[str, float]:
+    """One mapping: figures as in the module docstring, keys prefixed ``<mapping>_``."""
+    cmd_vel_type = MAPPINGS[mapping]
+    distro = "jazzy"
+    with tempfile.TemporaryDirectory(prefix="splc-latency-") as tmp:
+        up = _Up(Path(tmp), mapping, cmd_vel_type, sets)
+        rec = _Log()
+        splc = ros = None
+        status: dict[str, dict[str, float]] = {}
+        try:
+            up.wait_ready(180)
+            # the ROS side first, so that every command the bench sees on the SPLC side is also seen forwarded
+            ros = Bus.open(BusConfig(mode="client", connect=(up.ros,), require_peers_s=10.0))
+            rmap = RosMapping(mapping, 0, "", distro)
+            RosSubscriber(ros.session, rmap, "/scan", LASER_SCAN, rec.ros(rec.ros_scans))
+            RosSubscriber(ros.session, rmap, "/cmd_vel", CMD_VEL_TYPES[cmd_vel_type], rec.ros(rec.ros_cmds))
+            time.sleep(0.5)
+            splc = Bus.open(BusConfig(hub=up.hub))
+            for name, stream in (("scan", "scan"), ("tracked", "peds/tracked"), ("action", "policy/action"), ("cmd", "cmd_vel")):
+                splc.subscribe_raw(keys.stream(ROBOT, stream), rec.raw(name), qos=Qos.LOSSLESS)
+            time.sleep(0.5)
+            rec.recording = True
+            t_start = time.time_ns()
+            if log:
+                print(f"[latency-bench] {mapping}: recording {warmup_s + duration_s:.0f} s", file=sys.stderr, flush=True)
+            time.sleep(warmup_s + duration_s + 0.5)
+            rec.recording = False
+            t_end = time.time_ns()
+            for name in SERVICES:
+                replies = splc.query(keys.service_query(name, "status"), timeout_s=3.0)
+                if replies:
+                    status[name] = ServiceStatus.decode(replies[0][1]).detail
+        finally:
+            for b in (splc, ros):
+                if b is not None:
+                    b.close()
+            code = up.stop()
+        if code != 0:
+            raise RuntimeError(f"splc up exited {code}:\n" + "\n".join(up.lines[-40:]))
+    window = (t_start + int(warmup_s * 1e9), t_end - int(0.5e9))
+    with rec.lock:
+        stages, counts = trace(rec, distro, cmd_vel_type, window)
+    out: dict[str, float] = {}
+    for stage, xs in stages.items():
+        for k, v in _pct(xs).items():
+            out[f"{mapping}_{stage}_ms_{k}"] = v
+    out[f"{mapping}_scan_to_cmd_count"] = float(counts["traced"])
+    out[f"{mapping}_scans"] = float(counts["scans"])
+    out[f"{mapping}_untraced"] = float(counts["scans"] - counts["traced"])
+    for k in ("no_tracks", "no_action", "no_cmd", "no_ros_cmd"):
+        out[f"{mapping}_untraced/{k}"] = float(counts[k])
+    out[f"{mapping}_ambiguous_cmd_pairing"] = float(counts["ambiguous"])
+    out[f"{mapping}_splc_cmds"], out[f"{mapping}_ros_cmds"] = float(counts["splc_cmds"]), float(counts["ros_cmds"])
+    for svc, key in (("leg_tracker", "scan_ms_p99"), ("policy", "infer_ms_p99"), ("policy", "perception_ticks"),
+                     ("actuation", "cycle_ms_p99"), ("actuation", "overruns"), ("emulator", "cmd_rejected")):
+        if key in status.get(svc, {}):
+            out[f"{mapping}_{svc}/{key}"] = status[svc][key]
+    return out
+
+
+def run(duration_s: float = 60.0, quick: bool = False, mappings: tuple[str, ...] = tuple(MAPPINGS), sets: tuple[str, ...] = (),
+        log: bool = False) -> dict[str, float]:
+    """Both mappings one after the other, ``duration_s`` of scans each (``quick``: 8 s)."""
+    t0 = time.monotonic()
+    seconds = min(duration_s, 8.0) if quick else duration_s
+    out: dict[str, float] = {"duration_s": seconds, "target_p99_ms": TARGET_P99_MS}
+    for m in mappings:
+        if m not in MAPPINGS:
+            raise ValueError(f"mapping {m!r} is not one of {list(MAPPINGS)}")
+        out.update(measure(m, seconds, sets=sets, log=log))
+    out["wall_s"] = time.monotonic() - t0
+    return out
+
+
+if __name__ == "__main__":
+    import argparse
+    import json
+
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--duration", type=float, default=60.0, help="seconds of scans per mapping")
+    ap.add_argument("--quick", action="store_true")
+    ap.add_argument("--mapping", action="append", choices=tuple(MAPPINGS), help="only this mapping (repeatable)")
+    ap.add_argument("--set", action="append", default=[], metavar="SERVICE.KEY=VALUE", help="extra profile override")
+    a = ap.parse_args()
+    print(json.dumps(run(a.duration, a.quick, tuple(a.mapping or MAPPINGS), tuple(a.set), log=True), sort_keys=True))
