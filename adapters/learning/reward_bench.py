@@ -12,6 +12,12 @@ kept; relabelling reports the best of ``repeats`` runs and lists all of them.
 
 Targets (2-core CPU): 10,000 steps in 15 min = 11.1 steps/s for the configured ensemble;
 500,000 transitions relabelled in 2 min = 4,167 transitions/s.
+
+The ``roofline`` entry says what the training target asks of the machine: the FLOPs of one
+training step of one member at batch 256 (forward and backward, counted by torch's
+``FlopCounterMode``, not estimated by hand) and this CPU's measured float32 matmul rate on
+the model's own largest product, so ``roofline_steps_per_s`` is the rate the machine could
+reach if every FLOP ran at matmul speed (an upper bound).
 """
 from __future__ import annotations
 
@@ -87,6 +93,34 @@ def _relabel_rate(ensemble: int, data: dict[str, np.ndarray], window: str, fast:
             "cpu_share": cpu / dt}
 
 
+def roofline(queries: PreferenceQueries, batch: int = 256, repeats: int = 5) -> dict[str, Any]:
+    """FLOPs of one PT training step (one member) and the best matmul rate of this machine."""
+    from torch.utils.flop_counter import FlopCounterMode
+
+    from adapters.learning.reward_training import _scores, _tensors, preference_loss
+
+    cfg = RewardTrainConfig(ensemble=1, batch_size=batch)
+    with torch.random.fork_rng(devices=[]):
+        torch.manual_seed(0)
+        member = build_reward_model(cfg, OBS_DIM, ACT_DIM).members[0].train()  # type: ignore[union-attr]
+    b = {k: v[:batch] for k, v in _tensors(queries, torch.device("cpu")).items()}
+    counter = FlopCounterMode(display=False)
+    with counter:
+        s0, s1 = _scores(member, b)
+        preference_loss(s0, s1, b["y"]).backward()
+    flops = counter.get_total_flops()
+    tokens, dim, ffn = 2 * batch * 2 * LENGTH, cfg.embed_dim, 4 * cfg.embed_dim  # both segments, state + action tokens
+    x, w = torch.randn(tokens, dim), torch.randn(dim, ffn)
+    best = float("inf")
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        x @ w
+        best = min(best, time.perf_counter() - t0)
+    gflops = 2 * tokens * dim * ffn / best / 1e9
+    return {"gflop_per_step": flops / 1e9, "matmul_gflops": gflops, "matmul_shape": [tokens, dim, ffn],
+            "roofline_steps_per_s": gflops / (flops / 1e9), "batch": batch}
+
+
 def run(quick: bool = False) -> dict[str, Any]:
     """Measure and return the figures (quick: a few steps and 10k transitions, for smoke tests)."""
     threads = torch.get_num_threads()
@@ -102,7 +136,10 @@ def run(quick: bool = False) -> dict[str, Any]:
         small = {k: v[: n // 10] for k, v in data.items()}
         relab = [_relabel_rate(1, data, "sliding", True, reps), _relabel_rate(3, data, "sliding", True, reps),
                  _relabel_rate(1, small, "sliding", False, reps), _relabel_rate(3, data, "episode", True, reps)]
-        return {"torch": torch.__version__, "threads": torch.get_num_threads(), "cpu_count": os.cpu_count(),
+        roof = roofline(queries)
+        return {"train_steps_per_s": train[0]["steps_per_s"], "train_steps_per_s_ensemble3": train[1]["steps_per_s"],
+                "relabel_transitions_per_s": relab[0]["transitions_per_s"], "roofline": roof,
+                "torch": torch.__version__, "threads": torch.get_num_threads(), "cpu_count": os.cpu_count(),
                 "load_average_before": load_before, "load_average_after": os.getloadavg(),
                 "targets": {"train_steps_per_s": TARGET_STEPS_PER_S, "relabel_transitions_per_s": TARGET_TRANSITIONS_PER_S},
                 "train": train, "relabel": relab, "quick": quick}

@@ -13,7 +13,7 @@ from typing import Sequence
 # subcommand -> (module with add_arguments(parser) and run(args) -> int, one-line help)
 COMMANDS: dict[str, tuple[str, str]] = {
     "pipeline": ("services.cli.cmd_pipeline", "the main job: collect, label, reward, relabel, train, evaluate, each as service processes"),
-    "compare": ("services.cli.cmd_compare", "Table III: {HR, HPR, RPR, SPLC} x {IQL, CQL, TD3+BC} x seeds, shared data, mean ± 95% CI"),
+    "compare": ("services.cli.cmd_compare", "Table III: {HR, HPR, RPR, SPLC} x {IQL, CQL, TD3+BC} x seeds, shared data, mean and 95-percent interval over seeds"),
     "up": ("services.cli.cmd_up", "start a deploy profile's services and supervise them"),
     "status": ("services.cli.cmd_status", "list running services and their health"),
     "recover": ("services.cli.cmd_recordings", "salvage an MCAP file left by a killed recorder"),

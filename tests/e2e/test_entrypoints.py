@@ -48,3 +48,23 @@ def test_bench_bus_quick_prints_the_figures(tmp_path: Path) -> None:
     for key in ("rtt_p50_us", "rtt_p99_us", "small_msgs_per_s", "large_msgs_per_s", "recorder_msgs_per_s", "recorder_lost"):
         assert key in figures
     assert figures["recorder_lost"] == 0 and figures["small_received"] == 20_000
+
+
+@pytest.mark.parametrize("target, keys", [
+    ("reward", ("train_steps_per_s", "relabel_transitions_per_s")),
+    ("train", ("iql_steps_per_s", "cql_steps_per_s", "td3bc_steps_per_s", "eval_episodes_per_s")),
+])
+def test_learning_benches_print_the_interface_keys(target: str, keys: tuple[str, ...]) -> None:
+    """The keys outside checks read (issues #4 and #5), positive and finite."""
+    import json
+    import math
+
+    out = subprocess.run([sys.executable, "-m", "services.cli.main", "bench", target, "--json", "--quick"],
+                         capture_output=True, text=True, cwd=REPO, timeout=600)
+    assert out.returncode == 0, out.stdout[-2000:] + out.stderr[-2000:]
+    figures = json.loads(out.stdout.strip().splitlines()[-1])
+    for key in keys:
+        assert math.isfinite(figures[key]) and figures[key] > 0, key
+    if target == "reward":
+        roof = figures["roofline"]
+        assert roof["gflop_per_step"] > 1.0 and roof["roofline_steps_per_s"] > 0
