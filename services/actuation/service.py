@@ -3,12 +3,41 @@
 Inputs: ``PolicyAction`` (``splc/<robot>/policy/action``), odometry, the
 pedestrians (``peds/truth`` or ``peds/tracked``: for the stop radius and the
 perception watchdog) and ``StopCommand`` on ``splc/control/<robot>/stop``.
-A control loop at ``control_hz`` converts the newest action to a base twist
+A cycle converts the newest action to a base twist
 (:func:`splc_domain.control.action_to_twist`: unicycle directly, holonomic by
 the heading controller on a differential drive, speeds scaled so policy 1 m/s
 = ``max_linear``), runs the :class:`~splc_domain.control.SafetyGovernor`
 (watchdog, NaN/Inf, speed and acceleration limits, stop radius, latched stop)
 and publishes a ``VelocityCommand`` whose ``source`` is ``<name>:<reason>``.
+
+**Cycles.** One worker thread (the service's loop) runs every cycle, so the
+governor's state is never updated by two cycles at once (``cycle`` also holds
+a lock of its own, for callers outside the loop). A cycle runs
+
+* on the **tick**, at a fixed ``control_hz`` (50 Hz): the watchdog and steady
+  republishing, whatever arrives or not;
+* on a **new, valid PolicyAction** (``react_to_actions``, default on): at
+  once, so the action reaches ``cmd_vel`` without waiting up to a period for
+  the next tick. "Valid" is two finite components and a known kinematics (an
+  invalid one is still stored, and the next tick's governor rejects it);
+  "new" is not an exact repeat of the previous action. These cycles are
+  **rate-limited**: at most one per ``action_min_interval_s`` (10 ms). An
+  action arriving sooner waits for the next tick or the end of the interval,
+  whichever comes first, and is counted in ``actions_rate_limited``; every
+  action that did not get a cycle of its own (a newer one arrived first, or
+  a tick or stop cycle took it) is counted in ``actions_coalesced``. So a
+  hostile publisher at 1 kHz gets the base at most ``control_hz + 1 /
+  action_min_interval_s`` commands per second (150 Hz with the defaults).
+  The tick's phase is not moved by the other cycles;
+* on a **StopCommand** (stop or release): at once.
+
+Every cycle applies every rule. The acceleration limit is against the
+previous cycle's output over the real (monotonic) time since that cycle,
+which is the previous *published* command whenever that one was non-zero
+(only zeros go unpublished, see below), and the command's stamp is that same
+monotonic time, so extra cycles between ticks share the bound rather than
+add to it: over any interval the change is at most ``max_linear_accel``
+times its length, whatever the number of commands in it.
 
 **Timing.** Zero must be commanded within 300 ms of losing the policy or
 fresh perception. With the defaults the command turns zero at most
@@ -18,12 +47,12 @@ newest perception message. Perception age is by default the *older* of
 receipt time and message stamp (``perception_clock = "stamp"``), so tracks
 that arrive late count as stale ("no motion on stale tracks"); use
 ``receipt`` when the perception source's clock is not synchronised with this
-machine. A stop command is handled at once (it wakes the loop), not at the
-next tick.
+machine.
 
-**Publishing.** While moving, every cycle publishes. While the output is zero
-it keeps publishing zeros for ``stop_pub_timeout_s`` and then goes quiet, as
-Nav2's collision monitor and velocity smoother do, so that another commander
+**Publishing.** Every cycle, whatever started it, follows the same rules.
+While moving, every cycle publishes. While the output is zero it keeps
+publishing zeros for ``stop_pub_timeout_s`` and then goes quiet, as Nav2's
+collision monitor and velocity smoother do, so that another commander
 (teleoperation) may take over a stopped robot; the base's own command timeout
 (Create 3: ~0.5 s) holds it at zero meanwhile. ``always_publish`` keeps the
 zeros coming instead. On shutdown one zero is sent.
@@ -34,6 +63,7 @@ import dataclasses
 import math
 import threading
 import time
+from collections import deque
 
 import numpy as np
 
@@ -44,6 +74,7 @@ from splc_domain.control import (
     BASES,
     DIFF_DRIVE,
     HOLONOMIC,
+    KINEMATICS,
     ZERO,
     GovernorConfig,
     SafetyGovernor,
@@ -54,6 +85,9 @@ from splc_domain.control import (
 from splc_domain.robot_port import Twist2D
 
 PERCEPTION_STREAMS = {"truth": "peds/truth", "tracker": "peds/tracked"}
+TICK, ACTION, STOP = "tick", "action", "stop"
+"""What started a cycle: the control loop's timer, a new policy action, a stop command (or release)."""
+TRIGGERS = (TICK, ACTION, STOP)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -64,6 +98,10 @@ class ActuationConfig(ServiceConfig):
     """diff_drive (TurtleBot 4 / Create 3, the simulator's unicycle robot) or holonomic (the simulator's reference robot)."""
     control_hz: float = opt(50.0, ge=5, le=200)
     """Control loop rate: one governor step and (while not quiet) one command per cycle."""
+    react_to_actions: bool = True
+    """Also run a cycle at once on each new, valid policy action (rate-limited), instead of only at the next tick."""
+    action_min_interval_s: float = opt(0.01, ge=0.002, le=1.0)
+    """Rate limit of the action-triggered cycles: at most one per this many s (the base then gets at most control_hz + 1/this commands per second)."""
     max_linear: float = opt(0.306, gt=0, le=1.0)
     """Top speed, m/s (TurtleBot 4 / Create 3 without safety_override: 0.306); the policy's 1 m/s maps to it."""
     max_reverse: float = opt(0.0, ge=0, le=1.0)
@@ -106,6 +144,35 @@ class ActuationConfig(ServiceConfig):
                               odometry_timeout_s=self.odometry_timeout_s, stop_radius_m=self.stop_radius_m,
                               holonomic=self.base == HOLONOMIC, max_step_s=2.5 / self.control_hz)
 
+    def max_command_rate_hz(self) -> float:
+        """The most commands per second the base can get: the ticks plus the rate-limited action cycles."""
+        return self.control_hz + (1.0 / self.action_min_interval_s if self.react_to_actions else 0.0)
+
+
+def valid_action(msg: PolicyAction) -> bool:
+    """Two finite components and a known kinematics: worth a cycle of its own (anything else waits for the tick)."""
+    try:
+        a = np.asarray(msg.action, dtype=np.float64)
+        return msg.kinematics in KINEMATICS and a.shape == (2,) and bool(np.isfinite(a).all())
+    except (TypeError, ValueError):
+        return False
+
+
+def next_trigger(now: float, next_tick: float, stop_pending: bool, action_pending: bool, action_ready_at: float
+                 ) -> tuple[str | None, float]:
+    """The loop's decision: (the trigger of the cycle to run now or None, when to look again if None).
+
+    A due tick comes first (it takes whatever is pending), then a stop
+    command, then a pending action once the rate limit allows it.
+    """
+    if now >= next_tick:
+        return TICK, now
+    if stop_pending:
+        return STOP, now
+    if action_pending and now >= action_ready_at:
+        return ACTION, now
+    return None, min(next_tick, action_ready_at) if action_pending else next_tick
+
 
 class ActuationService(Service[ActuationConfig]):
     """Safety governor in front of the base: watchdog, limits, stop radius, stop command."""
@@ -116,21 +183,35 @@ class ActuationService(Service[ActuationConfig]):
     def setup(self) -> None:
         cfg = self.config
         self.governor = SafetyGovernor(cfg.governor_config())
-        self._lock = threading.Lock()
+        self._lock = threading.Lock()  # inputs, counters and the governor's counts (callbacks, detail)
+        self._cycle_lock = threading.RLock()  # one cycle at a time, in time order
         self._wake = threading.Event()
         self._action: tuple[PolicyAction, float] | None = None
         self._odom: tuple[Odometry, float] | None = None
         self._peds: tuple[Pedestrians, float] | None = None
         self._stop_latched = cfg.start_stopped
+        self._stop_pending = False
+        self._pending_actions = 0  # new, valid actions no cycle has taken yet
+        self._action_ready_at = -math.inf  # monotonic time from which the rate limit allows the next action cycle
+        self._action_seq = 0  # actions received
+        self._seq_used = 0  # the newest action a cycle has taken
         self._zero_since: float | None = None
         self.published = 0
+        self.cycles = {t: 0 for t in TRIGGERS}
+        self.published_by = {t: 0 for t in TRIGGERS}
+        self.actions = 0
+        self.actions_invalid = 0
+        self.actions_repeated = 0
+        self.actions_coalesced = 0
+        self.actions_rate_limited = 0
         self.out_of_range = 0
         self.stop_commands = 0
         self.releases = 0
         self.overruns = 0
         self.reanchors = 0
         self._wall_offset_ns = time.time_ns() - time.monotonic_ns()
-        self.cycle_ms: list[float] = []
+        self.cycle_ms: deque[float] = deque(maxlen=2500)
+        self.action_wait_ms: deque[float] = deque(maxlen=2500)  # receipt of a new action -> start of the cycle taking it
         self.reason = "starting"
         slack = 0.3 - (max(cfg.policy_timeout_s, cfg.perception_timeout_s) + 1.0 / cfg.control_hz)
         if slack < 0:
@@ -151,9 +232,26 @@ class ActuationService(Service[ActuationConfig]):
         return rx
 
     def _on_action(self, r: Received[PolicyAction]) -> None:
+        msg, rx = r.msg, time.monotonic()
+        valid = valid_action(msg)
+        wake = False
         with self._lock:
-            self._action = (r.msg, time.monotonic())
-        if clip_to_policy_box(r.msg.action, r.msg.kinematics)[2]:
+            prev = self._action[0] if self._action is not None else None
+            self._action = (msg, rx)
+            self._action_seq += 1
+            self.actions += 1
+            if not valid:
+                self.actions_invalid += 1
+            elif prev is not None and _same_action(prev, msg):
+                self.actions_repeated += 1
+            elif self.config.react_to_actions:
+                wake = self._pending_actions == 0  # else the loop knows already: a flood costs no extra wake-ups
+                self._pending_actions += 1
+                if rx < self._action_ready_at:
+                    self.actions_rate_limited += 1
+        if wake:
+            self._wake.set()
+        if clip_to_policy_box(msg.action, msg.kinematics)[2]:
             self.out_of_range += 1  # counted per message; the conversion clips it into the policy's box
 
     def _on_odom(self, r: Received[Odometry]) -> None:
@@ -169,6 +267,7 @@ class ActuationService(Service[ActuationConfig]):
     def _on_stop(self, r: Received[StopCommand]) -> None:
         with self._lock:
             self._stop_latched = r.msg.stop
+            self._stop_pending = True
         if r.msg.stop:
             self.stop_commands += 1
         else:
@@ -178,21 +277,28 @@ class ActuationService(Service[ActuationConfig]):
 
     # -- loop -------------------------------------------------------------------------
     def run(self) -> None:
+        """The one worker: ticks at ``control_hz``, stop and (rate-limited) action cycles in between."""
         period = 1.0 / self.config.control_hz
-        next_t = time.monotonic()
+        next_tick = time.monotonic()
         while not self.stopping.is_set():
-            t0 = time.perf_counter()
-            self.cycle()
-            self.cycle_ms.append((time.perf_counter() - t0) * 1e3)
-            if len(self.cycle_ms) > 5000:
-                del self.cycle_ms[:2500]
-            next_t += period
+            self._wake.clear()  # before looking, so that a wake-up from now on is not lost
             now = time.monotonic()
-            if next_t < now - period:
-                self.overruns += 1
-                next_t = now
-            if self._wake.wait(max(0.0, next_t - now)):
-                self._wake.clear()
+            with self._lock:
+                stop_pending, action_pending = self._stop_pending, self._pending_actions > 0
+                ready_at = self._action_ready_at
+            trigger, until = next_trigger(now, next_tick, stop_pending, action_pending, ready_at)
+            if trigger is None:
+                self._wake.wait(max(0.0, until - now))
+                continue
+            t0 = time.perf_counter()
+            self.cycle(trigger)
+            self.cycle_ms.append((time.perf_counter() - t0) * 1e3)
+            if trigger == TICK:
+                next_tick += period
+                after = time.monotonic()
+                if next_tick < after - period:
+                    self.overruns += 1
+                    next_tick = after
 
     def proposal(self, action: PolicyAction | None, odom: Odometry | None) -> Twist2D | None:
         """The base twist the newest policy action asks for (before the governor)."""
@@ -204,31 +310,50 @@ class ActuationService(Service[ActuationConfig]):
                                speed_scale=cfg.max_linear / cfg.policy_max_speed, angular_scale=cfg.angular_scale,
                                heading_gain=cfg.heading_gain, max_angular=cfg.max_angular)
 
-    def cycle(self) -> tuple[Twist2D, str]:
+    def cycle(self, trigger: str = TICK) -> tuple[Twist2D, str]:
+        """One governor step on the newest inputs, published by the rules above; ``trigger``: what started it."""
         cfg = self.config
-        with self._lock:
-            action, odom, peds, latched = self._action, self._odom, self._peds, self._stop_latched
-        mono_ns = time.monotonic_ns()
-        now, stamp_ns = mono_ns / 1e9, self._stamp(mono_ns)
-        proposed = self.proposal(action[0] if action else None, odom[0] if odom else None)
-        clearance = math.inf
-        if odom is not None and peds is not None:
-            clearance = nearest_clearance((odom[0].x, odom[0].y), cfg.robot_radius_m, peds[0].position, peds[0].radius)
-        with self._lock:
-            twist, reason = self.governor.step(now, proposed, action[1] if action else None, peds[1] if peds else None,
-                                               clearance, latched, last_odom_s=odom[1] if odom else None)
-        if reason != self.reason:
-            self.message = f"output: {reason}"
-        self.reason = reason
-        if twist != ZERO:
-            self._zero_since = None
-            self._publish(twist, reason, stamp_ns)
-        else:
-            if self._zero_since is None:
-                self._zero_since = now
-            if cfg.always_publish or now - self._zero_since <= cfg.stop_pub_timeout_s:
-                self._publish(twist, reason, stamp_ns)
-        return twist, reason
+        with self._cycle_lock:
+            with self._lock:
+                action, odom, peds, latched = self._action, self._odom, self._peds, self._stop_latched
+                pending, self._pending_actions = self._pending_actions, 0
+                seq, new_action = self._action_seq, self._action_seq > self._seq_used
+                self._seq_used = seq
+                self._stop_pending = False  # any cycle reads the newest latch
+            mono_ns = time.monotonic_ns()  # after reading the inputs: the governor's time and the command's stamp
+            now, stamp_ns = mono_ns / 1e9, self._stamp(mono_ns)
+            if new_action and action is not None:
+                self.action_wait_ms.append(max(0.0, now - action[1]) * 1e3)
+            try:
+                proposed = self.proposal(action[0] if action else None, odom[0] if odom else None)
+            except (TypeError, ValueError):  # a malformed action: no proposal, the governor stops
+                proposed = Twist2D(math.nan, math.nan, math.nan)
+            clearance = math.inf
+            if odom is not None and peds is not None:
+                clearance = nearest_clearance((odom[0].x, odom[0].y), cfg.robot_radius_m, peds[0].position,
+                                              peds[0].radius)
+            with self._lock:
+                twist, reason = self.governor.step(now, proposed, action[1] if action else None,
+                                                   peds[1] if peds else None, clearance, latched,
+                                                   last_odom_s=odom[1] if odom else None)
+                self.cycles[trigger] += 1
+                if trigger == ACTION:
+                    self.actions_coalesced += max(0, pending - 1)
+                    self._action_ready_at = now + cfg.action_min_interval_s
+                else:
+                    self.actions_coalesced += pending
+            if reason != self.reason:
+                self.message = f"output: {reason}"
+            self.reason = reason
+            if twist != ZERO:
+                self._zero_since = None
+                self._publish(twist, reason, stamp_ns, trigger)
+            else:
+                if self._zero_since is None:
+                    self._zero_since = now
+                if cfg.always_publish or now - self._zero_since <= cfg.stop_pub_timeout_s:
+                    self._publish(twist, reason, stamp_ns, trigger)
+            return twist, reason
 
     def _stamp(self, mono_ns: int) -> int:
         """Wall-clock stamp of the governor's (monotonic) cycle time.
@@ -247,16 +372,19 @@ class ActuationService(Service[ActuationConfig]):
             stamp = wall
         return stamp
 
-    def _publish(self, twist: Twist2D, reason: str, stamp_ns: int) -> None:
+    def _publish(self, twist: Twist2D, reason: str, stamp_ns: int, trigger: str | None = None) -> None:
         self.pub.publish(VelocityCommand(stamp_ns=stamp_ns, linear_x=twist.linear_x, linear_y=twist.linear_y,
                                          angular_z=twist.angular_z, source=f"{self.name}:{reason}"))
         self.published += 1
+        if trigger is not None:
+            self.published_by[trigger] += 1
 
     def teardown(self) -> None:
         pub = getattr(self, "pub", None)
         if pub is not None:
             try:
-                self._publish(ZERO, "shutdown", time.time_ns())
+                with self._cycle_lock:
+                    self._publish(ZERO, "shutdown", time.time_ns())
             except Exception:
                 pass
 
@@ -268,14 +396,35 @@ class ActuationService(Service[ActuationConfig]):
             counts = dict(gov.counts)
             last_stop = gov.last_stop
             latched = self._stop_latched
-        lat = np.asarray(self.cycle_ms[-1000:] or [0.0])
+            cycles, published_by = dict(self.cycles), dict(self.published_by)
+            actions = (self.actions, self.actions_invalid, self.actions_repeated, self.actions_coalesced,
+                       self.actions_rate_limited)
+        lat = np.asarray(list(self.cycle_ms)[-1000:] or [0.0])
+        wait = np.asarray(list(self.action_wait_ms)[-1000:] or [math.nan])
         out = {k: float(v) for k, v in counts.items()}
         out.update({"published": float(self.published), "policy_out_of_range": float(self.out_of_range),
                     "stop_latched": float(latched), "stop_commands": float(self.stop_commands),
                     "stop_releases": float(self.releases), "overruns": float(self.overruns),
                     "clock_reanchors": float(self.reanchors),
                     "cycle_ms_p50": float(np.percentile(lat, 50)), "cycle_ms_p99": float(np.percentile(lat, 99))})
+        out.update({f"cycles/{t}": float(n) for t, n in cycles.items()})
+        out.update({f"published/{t}": float(n) for t, n in published_by.items()})
+        out.update({"actions": float(actions[0]), "actions_invalid": float(actions[1]),
+                    "actions_repeated": float(actions[2]), "actions_coalesced": float(actions[3]),
+                    "actions_rate_limited": float(actions[4]),
+                    "max_command_rate_hz": self.config.max_command_rate_hz(),
+                    "action_wait_ms_p50": float(np.percentile(wait, 50)),
+                    "action_wait_ms_p99": float(np.percentile(wait, 99))})
         if last_stop is not None:
             out["last_stop_base_time_s"] = last_stop.base_stop_time_s
             out["last_stop_base_distance_m"] = last_stop.base_stop_distance_m
         return out
+
+
+def _same_action(a: PolicyAction, b: PolicyAction) -> bool:
+    """``b`` repeats ``a`` exactly (a duplicate delivery): no reason for a cycle of its own."""
+    try:
+        return (a.stamp_ns == b.stamp_ns and a.kinematics == b.kinematics
+                and bool(np.array_equal(np.asarray(a.action), np.asarray(b.action))))
+    except (TypeError, ValueError):
+        return False

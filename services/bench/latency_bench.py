@@ -28,13 +28,22 @@ traced, not guessed by timing alone:
 3. action -> command: the actuation service does not name the action a
    command came from. Its ``VelocityCommand.stamp_ns`` is the cycle's start
    (after it read its inputs); the first command whose cycle started at or
-   after the action's arrival is the first that can have used it. The
+   after the action was *published* (the bus attachment's stamp, taken by
+   the policy just before its put: no process can have it earlier) is the
+   first that can have used it. The actuation service runs a cycle as soon
+   as a new action arrives (``react_to_actions``), a fraction of a
+   millisecond after the put, often before the bench's own copy arrives, so
+   the bench's arrival time would pair it with the *next* tick. A cycle
+   that started between the put and the action's arrival at the actuation
+   process is credited although it did not use the action; with the
+   action-triggered cycle that one follows at once (well under a
+   millisecond later), with the fixed loop alone
+   (``--set actuation.react_to_actions=false``) the trace is then one 20 ms
+   cycle short (at most the hop's share of the period: about 1 %). The
    action's arrival at the actuation process is taken as its arrival at the
-   bench: both receive the same publication over loopback, a fraction of a
-   millisecond after it was put (``action_hop_ms``), but not at the same
-   instant, so a trace whose cycle started between the two arrivals is
-   credited to the neighbouring 20 ms cycle (a few per cent of traces at
-   most, either way);
+   bench, or the cycle's start where that came first (the actuation process
+   had it by then): both receive the same publication over loopback, a
+   fraction of a millisecond after it was put;
 4. command -> ROS ``/cmd_vel``: the robot bridge forwards commands in order
    (its subscription keeps only the newest, so under a stall it may skip
    one). A command is answered by the first ROS command that arrived after
@@ -51,8 +60,13 @@ decoding), so cross-process stamps compare without clock offsets.
 **Figures** (``<mapping>_...``, ms, p50 / p99 / max over the traced scans):
 
 * ``scan_to_cmd_ms``: t5 - t0, the end-to-end figure;
-* ``actuation_hold_ms``: cycle start - action arrival, the time the newest
-  action waits for the next 50 Hz actuation cycle (0-20 ms, about uniform);
+* ``actuation_hold_ms``: cycle start - action arrival (step 3), the time
+  the newest action waits for the actuation cycle that takes it: 0-20 ms,
+  about uniform, with the fixed 50 Hz loop alone; about zero with the
+  action-triggered cycle;
+* ``action_to_cycle_ms``: cycle start - the action's publication
+  (``action_hop_ms + actuation_hold_ms``; it does not depend on the
+  bench's receipt time);
 * ``processing_ms``: ``scan_to_cmd`` minus that hold: the pure processing
   and transport chain (bridge in, tracker, policy, actuation cycle, bridge
   out, five loopback hops);
@@ -65,7 +79,8 @@ decoding), so cross-process stamps compare without clock offsets.
   ``tracker_ms`` (-> ``peds/tracked`` published: one hop, the leg tracker),
   ``policy_ms`` (-> ``policy/action`` published: one hop, the policy's
   tick; with ``tick_on_perception`` it computes on each tracks message),
-  ``action_hop_ms`` (-> the action's arrival), ``actuation_hold_ms``, and
+  ``action_hop_ms`` (-> the action's arrival, step 3), ``actuation_hold_ms``,
+  and
   ``cmd_out_ms`` (cycle start -> ROS ``/cmd_vel`` at the bench: the cycle,
   the SPLC hop, the bridge's clamp, CDR encoding and its put);
 * ``emulator_scan_ms``: header stamp -> t0, the emulator rendering and
@@ -74,7 +89,16 @@ decoding), so cross-process stamps compare without clock offsets.
   ``untraced/<step>`` where a trace broke, ``ambiguous_cmd_pairing``
   (traced commands with no ROS command between them and the previous one:
   a skip or a stall in the robot bridge, where step 4 may be off by a
-  cycle), and a few counters from the services' status.
+  cycle; a tick and an action-triggered cycle can come well under a
+  millisecond apart, and the bridge then often forwards only the newer,
+  which is what the robot got), ``cmd_rate_hz`` and ``cmd_gap_ms_min`` (SPLC commands per second
+  in the window, and the shortest gap between two of them by their stamps:
+  the action-triggered cycles are rate-limited, the base sees at most
+  ``actuation/max_command_rate_hz``), and a few counters from the services'
+  status (``actuation/cycles/action``: action-triggered cycles,
+  ``actuation/actions_coalesced``, ``actuation/actions_rate_limited``,
+  ``actuation/action_wait_ms_p99``: the service's own receipt-to-cycle
+  time).
 
 The bench is itself a Python process: an arrival it stamps may wait for
 its GIL (about a millisecond at worst here), which is the resolution of
@@ -86,16 +110,17 @@ robot's network hop (Wi-Fi to the RPi) and its DDS republisher; the emulator
 is on loopback. Nor what happens after ``/cmd_vel`` (the Create 3 executes
 it at its own 0.9 m/s^2).
 
-**The 20 ms target.** With a fixed-rate 50 Hz actuation loop the end-to-end
-figure includes the hold, up to one 20 ms period: p99 ``scan_to_cmd`` is at
-least ~19.8 ms before any processing, so "p99 < 20 ms end to end" cannot be
-met by this design as defined; ``processing_ms`` (and ``scan_to_action_ms``)
-is what can be held to it. Waking the actuation cycle on each new action
-would remove the hold (it already wakes on a stop command). The policy's
-own 10 Hz timer would add up to another 100 ms: the profiles set
-``policy.tick_on_perception = true`` for this reason. Measured on the 2-core
-development machine (README, "The robot path"): end to end p50 / p99 about
-15-16 / 25-26 ms for either mapping, the processing chain 5 / 9-10 ms.
+**The 20 ms target.** With a fixed-rate 50 Hz actuation loop alone the
+end-to-end figure includes the hold, up to one 20 ms period: p99
+``scan_to_cmd`` is at least ~19.8 ms before any processing, so "p99 < 20 ms
+end to end" cannot be met that way (measured: p50 / p99 about 15 / 26-29
+ms, the processing chain 5-6 / 10-12 ms). The actuation service therefore
+also runs a cycle on each new action (``react_to_actions``, rate-limited by
+``action_min_interval_s``), which removes the hold; the 50 Hz tick stays
+for the watchdog and steady republishing. The policy's own 10 Hz timer
+would add up to another 100 ms: the profiles set
+``policy.tick_on_perception = true`` for this reason. Figures measured on
+the 2-core development machine are in the README ("The robot path").
 
 Numbers depend on the machine's load: five Python services and the bench
 share its cores, and the bench's own receipt times carry its GIL.
@@ -129,8 +154,8 @@ SERVICES = ("emulator", "robot", "leg_tracker", "policy", "actuation")
 MAPPINGS = {"rmw_zenoh": "TwistStamped", "bridge": "Twist"}
 TARGET_P99_MS = 20.0
 REPO = Path(__file__).resolve().parents[2]
-STAGES = ("scan_to_cmd", "processing", "scan_to_action", "actuation_hold", "bridge_in", "tracker", "policy", "action_hop",
-          "cmd_out", "emulator_scan")
+STAGES = ("scan_to_cmd", "processing", "scan_to_action", "actuation_hold", "action_to_cycle", "bridge_in", "tracker",
+          "policy", "action_hop", "cmd_out", "emulator_scan")
 
 
 def _free_port() -> int:
@@ -218,7 +243,11 @@ def trace(log: _Log, distro: str, cmd_vel_type: str, window: tuple[int, int]) ->
     sorted_stamps = [cmds[i][0] for i in order]
     out: dict[str, list[float]] = {k: [] for k in STAGES}
     counts = {"scans": 0, "traced": 0, "no_tracks": 0, "no_action": 0, "no_cmd": 0, "no_ros_cmd": 0, "ambiguous": 0,
-              "splc_cmds": len(cmds), "ros_cmds": len(ros_cmds)}
+              "splc_cmds": len(cmds), "ros_cmds": len(ros_cmds), "window_cmds": 0, "cmd_gap_ns_min": -1}
+    in_window = [s for s in sorted_stamps if window[0] <= s <= window[1]]
+    counts["window_cmds"] = len(in_window)
+    if len(in_window) > 1:
+        counts["cmd_gap_ns_min"] = int(np.diff(np.asarray(in_window, dtype=np.int64)).min())
     ms = 1e-6
     for t0, header in scans:
         if not window[0] <= t0 <= window[1]:
@@ -233,7 +262,7 @@ def trace(log: _Log, distro: str, cmd_vel_type: str, window: tuple[int, int]) ->
             counts["no_action"] += 1
             continue
         p_act, t_act = act
-        pos = bisect.bisect_left(sorted_stamps, t_act)
+        pos = bisect.bisect_left(sorted_stamps, p_act)  # the first cycle that can have had it (step 3)
         if pos >= len(order):
             counts["no_cmd"] += 1
             continue
@@ -243,10 +272,12 @@ def trace(log: _Log, distro: str, cmd_vel_type: str, window: tuple[int, int]) ->
             counts["no_ros_cmd"] += 1
             continue
         cycle, t5 = cmds[i][0], ros_cmds[k][0]
+        t_act = min(t_act, cycle)  # the actuation process had the action by the cycle's start (step 3)
         counts["traced"] += 1
         counts["ambiguous"] += int(ambiguous[i])
         out["scan_to_cmd"].append((t5 - t0) * ms)
         out["actuation_hold"].append((cycle - t_act) * ms)
+        out["action_to_cycle"].append((cycle - p_act) * ms)
         out["processing"].append(((t5 - t0) - (cycle - t_act)) * ms)
         out["scan_to_action"].append((t_act - t0) * ms)
         sc = splc_scan.get(header)
@@ -354,8 +385,14 @@ def measure(mapping: str, duration_s: float, warmup_s: float = 2.0, sets: tuple[
         out[f"{mapping}_untraced/{k}"] = float(counts[k])
     out[f"{mapping}_ambiguous_cmd_pairing"] = float(counts["ambiguous"])
     out[f"{mapping}_splc_cmds"], out[f"{mapping}_ros_cmds"] = float(counts["splc_cmds"]), float(counts["ros_cmds"])
+    span_s = (window[1] - window[0]) / 1e9
+    out[f"{mapping}_cmd_rate_hz"] = counts["window_cmds"] / span_s if span_s > 0 else math.nan
+    out[f"{mapping}_cmd_gap_ms_min"] = counts["cmd_gap_ns_min"] / 1e6 if counts["cmd_gap_ns_min"] >= 0 else math.nan
     for svc, key in (("leg_tracker", "scan_ms_p99"), ("policy", "infer_ms_p99"), ("policy", "perception_ticks"),
-                     ("actuation", "cycle_ms_p99"), ("actuation", "overruns"), ("emulator", "cmd_rejected")):
+                     ("actuation", "cycle_ms_p99"), ("actuation", "overruns"), ("emulator", "cmd_rejected"),
+                     ("actuation", "cycles/action"), ("actuation", "cycles/tick"), ("actuation", "actions_coalesced"),
+                     ("actuation", "actions_rate_limited"), ("actuation", "action_wait_ms_p50"),
+                     ("actuation", "action_wait_ms_p99"), ("actuation", "max_command_rate_hz")):
         if key in status.get(svc, {}):
             out[f"{mapping}_{svc}/{key}"] = status[svc][key]
     return out

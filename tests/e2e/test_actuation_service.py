@@ -19,7 +19,7 @@ import numpy as np
 import pytest
 
 from adapters.bus import Bus, BusConfig
-from contracts import Odometry, Pedestrians, StopCommand, keys
+from contracts import Odometry, Pedestrians, PolicyAction, ServiceStatus, StopCommand, keys
 from services.bench.watchdog_bench import Limits, Monitor, audit_commands, reason_of
 from tests.conftest import free_port, start_service, wait_for, wait_healthy
 
@@ -137,7 +137,10 @@ def test_cutting_perception_commands_zero_within_300_ms(rig: Rig) -> None:
         if trial == 1:  # zeros repeat for stop_pub_timeout_s (1 s), then the service goes quiet (Nav2 behaviour)
             time.sleep(1.4)
             zeros = [rx for rx, c in rig.mon.cmds if rx >= t_zero]
-            assert 40 <= len(zeros) <= 55 and zeros[-1] - t_zero < 1.1
+            # 50 Hz ticks, plus one action-triggered zero per policy action still arriving (the policy publishes
+            # for max_input_age_s = 0.5 s after its last pedestrians)
+            late_actions = sum(1 for rx in list(rig.mon.actions) if t_zero <= rx <= zeros[-1])
+            assert 40 <= len(zeros) <= 55 + late_actions and zeros[-1] - t_zero < 1.1
         rig.feeding.set()
 
 
@@ -168,6 +171,32 @@ def test_a_pedestrian_inside_the_stop_radius_stops_the_robot(rig: Rig) -> None:
     rig.peds_near = lambda o: np.array([[o.x + 1.0, o.y]])  # 0.4 m clearance: clear again
     rig.wait_moving(5.0)
     rig.peds_near = None
+
+
+def test_a_flood_of_actions_gets_the_base_a_bounded_command_rate(rig: Rig) -> None:
+    rig.wait_moving()
+    pub = rig.bus.publisher(PolicyAction, keys.stream(ROBOT, PolicyAction.STREAM))
+    t0, n = time.monotonic(), 0
+    while time.monotonic() - t0 < 1.0:  # a hostile publisher as fast as this thread goes (~1 kHz), sign flips
+        n += 1
+        pub.publish(PolicyAction(stamp_ns=time.time_ns(), kinematics="unicycle",
+                                 action=np.array((1.0, 1.0) if n % 2 else (0.0, -1.0)), perception_stamp_ns=0,
+                                 policy="flood"))
+        time.sleep(0.001)
+    t1 = time.monotonic()
+    time.sleep(0.3)
+    flood = [c for rx, c in list(rig.mon.cmds) if t0 <= rx <= t1]
+    assert len(flood) > 10
+    span_s = (flood[-1].stamp_ns - flood[0].stamp_ns) / 1e9
+    assert len(flood) <= span_s * (50 + 100) + 2, (len(flood), span_s)  # control_hz + 1 / action_min_interval_s
+    replies = rig.bus.query(keys.service_query("actuation", "status"), timeout_s=3.0)
+    assert replies
+    detail = ServiceStatus.decode(replies[0][1]).detail
+    assert detail["actions_coalesced"] > 0 and detail["actions_rate_limited"] > 0 and detail["cycles/action"] > 0
+    assert detail["max_command_rate_hz"] == 150.0
+    audit = audit_commands(flood, Limits())
+    assert audit["over_accel"] == audit["over_angular_accel"] == audit["over_speed"] == 0, audit
+    rig.wait_moving(10.0)  # the policy drives again
 
 
 def test_no_command_was_ever_non_finite_or_over_a_limit(rig: Rig) -> None:

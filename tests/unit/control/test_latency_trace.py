@@ -61,7 +61,7 @@ def test_each_stage_is_traced_through_the_stamps() -> None:
     assert counts["scans"] == counts["traced"] == 1 and counts["ambiguous"] == 0
     # the action (t0 + 5) is first used by the cycle at t0 + 22, forwarded copy arrives at t0 + 23.5
     assert stages["scan_to_cmd"] == pytest.approx([23.5])
-    assert stages["actuation_hold"] == pytest.approx([17.0])
+    assert stages["actuation_hold"] == pytest.approx([17.0]) and stages["action_to_cycle"] == pytest.approx([17.2])
     assert stages["processing"] == pytest.approx([6.5])
     assert stages["scan_to_action"] == pytest.approx([5.0])
     # stages end at publish times (attachments): scan 0.8, tracks 2.8, action 4.8 ms after t0
@@ -87,3 +87,19 @@ def test_scans_outside_the_window_or_without_tracks_are_counted() -> None:
     log.splc["tracked"].clear()
     stages, counts = trace(log, "jazzy", "Twist", (t0 - MS, t0 + MS))
     assert counts["no_tracks"] == 1 and counts["traced"] == 0 and stages["scan_to_cmd"] == []
+
+
+def test_an_action_triggered_cycle_that_starts_before_the_bench_sees_the_action_is_credited() -> None:
+    """The actuation service reacts to the action (published t0 + 4.8) at t0 + 4.9, before the bench's copy (t0 + 5)."""
+    log, t0 = _traffic()
+    cycle = t0 + 49 * MS // 10
+    log.splc["cmd"].append(_raw(VelocityCommand(stamp_ns=cycle, linear_x=0.5, linear_y=0.0, angular_z=0.0,
+                                                source="actuation:ok").encode(), cycle + MS, Stamp(PUB, 100, cycle + MS // 2)))
+    log.ros_cmds.append((cycle + 3 * MS // 2, CODEC.encode_twist(Twist2D(0.5, 0.0, 0.0), TWIST)))
+    stages, counts = trace(log, "jazzy", "Twist", (t0 - MS, t0 + MS))
+    assert counts["traced"] == 1
+    assert stages["scan_to_cmd"] == pytest.approx([6.4])  # not the next tick's copy at t0 + 23.5
+    assert stages["actuation_hold"] == pytest.approx([0.0])  # the actuation process had it by its cycle's start
+    assert stages["action_to_cycle"] == pytest.approx([0.1]) and stages["action_hop"] == pytest.approx([0.1])
+    parts = ("bridge_in", "tracker", "policy", "action_hop", "actuation_hold", "cmd_out")
+    assert sum(stages[k][0] for k in parts) == pytest.approx(stages["scan_to_cmd"][0])
