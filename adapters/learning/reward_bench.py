@@ -127,7 +127,7 @@ def run(quick: bool = False) -> dict[str, Any]:
     torch.set_num_threads(2)
     try:
         load_before = os.getloadavg()
-        queries = synthetic_queries(2000)
+        queries = synthetic_queries(300 if quick else 2000)  # quick: the final evaluations dominate otherwise
         train = [_train_rate(1, 3 if quick else 20, queries), _train_rate(3, 2 if quick else 10, queries),
                  _train_rate(3, 2 if quick else 10, queries, batch=64)]   # the reference's batch
         n = 10_000 if quick else 100_000

@@ -36,76 +36,26 @@ import time
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.optimize import linear_sum_assignment
 
 from adapters.sim.gait import advance_phase, initial_phase, leg_circles, leg_positions, walking_heading
 from adapters.sim.lidar import LidarConfig, render_scan
 from splc_domain.crowd import CrowdWorld, get_profile
-from splc_domain.tracking import LegTracker, Track, TrackerConfig
+from splc_domain.tracking import LegTracker, TrackerConfig
+from splc_domain.tracking.mot_metrics import MotTally, score_scan
 
 SEEDS = tuple(range(1000, 1010))
 QUICK_SEEDS = tuple(range(1000, 1003))
 ROBOT_SPEED = 0.5
 REPULSION_RANGE_M = 1.5
 REPULSION_GAIN = 2.0
-EVAL_RADIUS_M = 3.0
-MATCH_THRESHOLD_M = 0.5
 
 
 @dataclass
-class _Tally:
-    gt: int = 0
-    fn: int = 0
-    fp: int = 0
-    idsw: int = 0
-    frames: int = 0
-    pos_sq: list[float] = field(default_factory=list)
-    vel_sq: list[float] = field(default_factory=list)
+class _Tally(MotTally):
+    """CLEAR-MOT counts plus this bench's timings."""
+
     scan_s: list[float] = field(default_factory=list)
     scan_cpu_s: list[float] = field(default_factory=list)
-    sim_s: float = 0.0
-
-
-def _score(tally: _Tally, tracks: list[Track], truth_xy: np.ndarray, truth_v: np.ndarray,
-           robot_xy: np.ndarray, last_id: dict[int, int]) -> None:
-    """Add one scan's CLEAR-MOT counts to ``tally``; ``last_id`` maps pedestrian -> last matched track id."""
-    inside = np.hypot(*(truth_xy - robot_xy).T) <= EVAL_RADIUS_M
-    track_xy = np.array([t.position for t in tracks]).reshape(-1, 2)
-    track_in = np.hypot(*(track_xy - robot_xy).T) <= EVAL_RADIUS_M
-    matched_gt: dict[int, int] = {}
-    if len(tracks):
-        dist = np.hypot(*(truth_xy[:, None, :] - track_xy[None, :, :]).transpose(2, 0, 1))
-        # CLEAR MOT: a correspondence from the previous scan that is still
-        # within the threshold is kept; only the rest is matched afresh.
-        index_of = {t.id: k for k, t in enumerate(tracks)}
-        for g, tid in last_id.items():
-            k = index_of.get(tid)
-            if k is not None and dist[g, k] <= MATCH_THRESHOLD_M and k not in matched_gt.values():
-                matched_gt[g] = k
-        rest_g = [g for g in range(len(truth_xy)) if g not in matched_gt]
-        taken = set(matched_gt.values())
-        rest_t = [k for k in range(len(tracks)) if k not in taken]
-        if rest_g and rest_t:
-            sub = dist[np.ix_(rest_g, rest_t)]
-            rows, cols = linear_sum_assignment(np.where(sub <= MATCH_THRESHOLD_M, sub, 1e6))
-            for r, c in zip(rows.tolist(), cols.tolist()):
-                if sub[r, c] <= MATCH_THRESHOLD_M:
-                    matched_gt[rest_g[r]] = rest_t[c]
-    matched_tracks = set(matched_gt.values())
-    tally.frames += 1
-    tally.gt += int(inside.sum())
-    tally.fp += int(sum(1 for k in range(len(tracks)) if track_in[k] and k not in matched_tracks))
-    for g in np.flatnonzero(inside).tolist():
-        k = matched_gt.get(g)
-        if k is None:
-            tally.fn += 1
-            continue
-        tid = tracks[k].id
-        if g in last_id and last_id[g] != tid:
-            tally.idsw += 1
-        last_id[g] = tid
-        tally.pos_sq.append(float(np.sum((tracks[k].position - truth_xy[g]) ** 2)))
-        tally.vel_sq.append(float(np.sum((tracks[k].velocity - truth_v[g]) ** 2)))
 
 
 def _robot_action(world: CrowdWorld) -> np.ndarray:
@@ -143,7 +93,7 @@ def _episode(seed: int, config: TrackerConfig, lidar: LidarConfig, tally: _Tally
                                 lidar.range_max, pose, world.global_time)
         tally.scan_s.append(time.perf_counter() - t0)
         tally.scan_cpu_s.append(time.process_time() - c0)
-        _score(tally, tracks, ped_xy, ped_v, pose[:2], last_id)
+        score_scan(tally, tracks, ped_xy, ped_v, pose[:2], last_id)
         tally.sim_s += dt
         step = world.step(_robot_action(world))
         heading = walking_heading(world.ped_velocities, heading)
@@ -161,7 +111,7 @@ def run(quick: bool = False, config: TrackerConfig | None = None) -> dict[str, f
         _episode(seed, cfg, lidar, tally)
     ms = np.array(tally.scan_s) * 1e3
     cpu_ms = np.array(tally.scan_cpu_s) * 1e3
-    mota = 1.0 - (tally.fn + tally.fp + tally.idsw) / tally.gt if tally.gt else float("nan")
+    mota = tally.mota
     return {
         "position_rmse_m": float(np.sqrt(np.mean(tally.pos_sq))) if tally.pos_sq else float("nan"),
         "velocity_rmse_mps": float(np.sqrt(np.mean(tally.vel_sq))) if tally.vel_sq else float("nan"),

@@ -27,10 +27,10 @@ import time
 import numpy as np
 
 from contracts import WorldsState
-from services.bench.tracker_bench import _score, _Tally
 from splc_domain.control import observation_for_policy
 from splc_domain.crowd import CrowdConfig
 from splc_domain.tracking import LegTracker, Track, TrackerConfig
+from splc_domain.tracking.mot_metrics import MotTally, score_scan
 
 
 def observation_from_pedestrians(world: CrowdConfig, s: WorldsState, row: int, peds_xy: np.ndarray, peds_vel: np.ndarray,
@@ -50,7 +50,7 @@ class TrackedPerception:
         self.trackers: dict[int, LegTracker] = {}
         self.episode_of: dict[int, int] = {}
         self.last_id: dict[int, dict[int, int]] = {}
-        self.tally = _Tally()
+        self.tally = MotTally()
         self.tracks_seen = 0
         self.padded = 0
         self.differs = 0
@@ -89,7 +89,7 @@ class TrackedPerception:
         return obs
 
     def _score(self, s: WorldsState, i: int, slot: int, tracks: list[Track], obs: np.ndarray) -> None:
-        _score(self.tally, tracks, np.asarray(s.ped_pos[i]), np.asarray(s.ped_vel[i]), np.asarray(s.robot_pos[i]), self.last_id[slot])
+        score_scan(self.tally, tracks, np.asarray(s.ped_pos[i]), np.asarray(s.ped_vel[i]), np.asarray(s.robot_pos[i]), self.last_id[slot])
         self.tally.sim_s += self.world.dt
         self.tracks_seen += len(tracks)
         self.padded += max(self.num_peds - len(tracks), 0)
@@ -110,7 +110,7 @@ class TrackedPerception:
             "tracking_truth_within_3m_per_step": t.gt / frames,
             "tracking_recall_3m": 1.0 - t.fn / t.gt if t.gt else nan,
             "tracking_false_positives_per_step": t.fp / frames,
-            "tracking_mota": 1.0 - (t.fn + t.fp + t.idsw) / t.gt if t.gt else nan,
+            "tracking_mota": t.mota,
             "tracking_id_switches_per_min": t.idsw / (t.sim_s / 60.0) if t.sim_s else nan,
             "tracking_position_rmse_m": float(np.sqrt(np.mean(t.pos_sq))) if t.pos_sq else nan,
             "tracking_velocity_rmse_mps": float(np.sqrt(np.mean(t.vel_sq))) if t.vel_sq else nan,
