@@ -17,6 +17,7 @@ def add_reward_arguments(p: argparse.ArgumentParser) -> None:
     t.add_argument("--dataset", type=Path, help="the offline dataset, for the collision-vs-goal AUC")
     t.add_argument("--steps", type=int, default=10_000, help="gradient steps (Table II: 10,000)")
     t.add_argument("--ensemble", type=int, default=1, help="ensemble members")
+    t.add_argument("--batch-size", type=int, default=256, help="query pairs per gradient step (Table II: 256; the reference code: 64)")
     t.add_argument("--seed", type=int, default=0)
     t.add_argument("--device", default="cpu")
     t.add_argument("--out", type=Path, help="output directory (default runs/reward/<method>__<time>)")
@@ -43,7 +44,7 @@ def run_reward(args: argparse.Namespace) -> int:
             out = args.out or default_run_dir("reward", args.method)
             dataset = resolve_dataset(args.dataset) if args.dataset else None
             msg = train_reward(args.labels, out, args.method, dataset, steps=args.steps, ensemble=args.ensemble,
-                               seed=args.seed, device=args.device)
+                               batch_size=args.batch_size, seed=args.seed, device=args.device)
         else:
             if args.column != "hr" and args.model is None:
                 print("splc reward relabel: --model is needed unless --column hr")
