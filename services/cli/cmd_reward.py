@@ -20,6 +20,7 @@ def add_reward_arguments(p: argparse.ArgumentParser) -> None:
     t.add_argument("--batch-size", type=int, default=256, help="query pairs per gradient step (Table II: 256; the reference code: 64)")
     t.add_argument("--seed", type=int, default=0)
     t.add_argument("--device", default="cpu")
+    t.add_argument("--threads", type=int, default=0, help="torch CPU threads (0: torch's default)")
     t.add_argument("--out", type=Path, help="output directory (default runs/reward/<method>__<time>)")
     add_json_flag(t)
     r = sub.add_parser("relabel", help="give every transition a reward column (a relabel process)")
@@ -44,7 +45,7 @@ def run_reward(args: argparse.Namespace) -> int:
             out = args.out or default_run_dir("reward", args.method)
             dataset = resolve_dataset(args.dataset) if args.dataset else None
             msg = train_reward(args.labels, out, args.method, dataset, steps=args.steps, ensemble=args.ensemble,
-                               batch_size=args.batch_size, seed=args.seed, device=args.device)
+                               batch_size=args.batch_size, seed=args.seed, device=args.device, threads=args.threads)
         else:
             if args.column != "hr" and args.model is None:
                 print("splc reward relabel: --model is needed unless --column hr")

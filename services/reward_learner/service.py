@@ -45,6 +45,8 @@ class RewardLearnerConfig(JobConfig):
     """Seed of the split, the initialisation and the minibatches."""
     device: str = "cpu"
     """Torch device (cpu, cuda)."""
+    threads: int = opt(0, ge=0)
+    """CPU threads for torch (0: torch's default). Two 2-thread trainings on 2 cores slow each other far more than 2x."""
 
     def validate(self) -> None:
         if not self.labels:
@@ -70,6 +72,8 @@ class RewardLearnerService(JobService):
         preset = {"splc": RewardTrainConfig.paper, "hpr": RewardTrainConfig.hpr, "rpr": RewardTrainConfig.rpr}[cfg.method]
         common: dict[str, object] = dict(ensemble=cfg.ensemble, steps=cfg.steps, batch_size=cfg.batch_size,
                                          heldout_fraction=cfg.heldout_fraction, seed=cfg.seed, device=cfg.device)
+        if cfg.threads:
+            common["num_threads"] = cfg.threads
         if cfg.model:
             common["model"] = cfg.model
         if cfg.lr is not None:
