@@ -40,3 +40,22 @@ def test_extends_replaces_and_appends(tmp_path: Path) -> None:
     names = [s.name for s in prof.services]
     assert "recorder" in names and names[-1] == "router"
     assert prof.bus_for(prof.services[-1]).mode == "router"
+
+
+def test_instanced_profile_renames_every_service_and_its_overrides() -> None:
+    """Concurrent runs of one job profile (splc compare --workers) must not share health tokens or status queries."""
+    from services.jobs import instanced
+
+    base = load_profile("train")
+    spec, overrides = instanced(base, {"trainer": {"steps": 5}, "train-sim": {"robot": "trainc1"}}, "c1")
+    assert [s.name for s in spec.services] == [f"{s.name}-c1" for s in base.services]
+    assert overrides == {"trainer-c1": {"steps": 5}, "train-sim-c1": {"robot": "trainc1"}}
+    assert instanced(base, {"trainer": {}}, "") == (base, {"trainer": {}})
+
+
+def test_splc_hub_moves_the_embedded_hub(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setenv("SPLC_HUB", "tcp/127.0.0.1:7999")
+    assert load_profile("train").bus.hub == "tcp/127.0.0.1:7999"
+    monkeypatch.setenv("SPLC_HUB", "not-an-endpoint")
+    with pytest.raises(ProfileError, match="SPLC_HUB"):
+        load_profile("train")
