@@ -123,7 +123,7 @@ def compare(spec: CompareSpec, out: Path, resume: bool = False, say: Callable[[s
     data_dir = Path(shared["data"])
     rewards: dict[str, dict[str, float]] = {}
     for m in spec.methods:
-        metrics = dict(shared["columns"][m].get("metrics", shared["columns"][m]))
+        metrics = dict(shared["columns"][m]["metrics"])
         if m in ("hpr", "rpr", "splc"):
             metrics["heldout_accuracy"] = run.steps[f"reward-{m}"]["metrics"].get("heldout_accuracy", float("nan"))
         rewards[m] = {k: float(v) for k, v in metrics.items() if isinstance(v, (int, float))}

@@ -126,7 +126,7 @@ def shared_data(run: Run, sizes: PipelineSizes, world: str, methods: list[str], 
     columns = {}
     for m in methods:
         if m == "hr":
-            r = run.step("relabel-hr", lambda: {"out": str(data_dir), **_plain(relabel(dataset, data_dir, "hr").metrics)})
+            r = run.step("relabel-hr", lambda: _job_result(relabel(dataset, data_dir, "hr")))
             columns[m] = r
             continue
         label_set, reward_method = METHOD_LABELS[m]
