@@ -219,13 +219,15 @@ def test_allowed_publisher_reaches_allowed_subscriber(policy: Any, inbox: Inbox)
 
 def test_allowed_queryable_and_liveliness(policy: Any, base: Any) -> None:
     watcher = Inbox()
-    lsub = base.liveliness().declare_subscriber("splc/health/**", watcher)
+    # history: a token declared before the router has the subscriber's interest would
+    # otherwise be missed (a race CI once lost at 3 s on a loaded machine).
+    lsub = base.liveliness().declare_subscriber("splc/health/**", watcher, history=True)
     queryable = policy.declare_queryable(
         "splc/svc/policy/status", lambda q: q.reply(q.key_expr, b"ok")
     )
     token = policy.liveliness().declare_token("splc/health/policy")
     try:
-        assert _wait_until(lambda: "PUT" in watcher.kinds("splc/health/policy"), 3.0)
+        assert _wait_until(lambda: "PUT" in watcher.kinds("splc/health/policy"), 10.0)
         listed = [str(r.ok.key_expr) for r in base.liveliness().get("splc/health/**", timeout=1.0)
                   if r.ok is not None]
         assert "splc/health/policy" in listed
@@ -315,7 +317,9 @@ def test_denied_subscription_token_and_queryable(
     stolen = Inbox()
     spy = labeller.declare_subscriber(CMD_VEL, stolen)
     watcher = Inbox()
-    lsub = base.liveliness().declare_subscriber("splc/health/**", watcher)
+    # history: a token declared before the router has the subscriber's interest would
+    # otherwise be missed (a race CI once lost at 3 s on a loaded machine).
+    lsub = base.liveliness().declare_subscriber("splc/health/**", watcher, history=True)
     own_token = labeller.liveliness().declare_token("splc/health/labeller")
     fake_token = labeller.liveliness().declare_token("splc/health/policy-impostor")
     own_q = labeller.declare_queryable("splc/svc/labeller/status",
@@ -326,7 +330,7 @@ def test_denied_subscription_token_and_queryable(
         tag = b"spy:"
         _put_all(policy, CMD_VEL, _msgs(tag, N), matched=True)
         assert _wait_until(lambda: len(inbox.payloads(CMD_VEL, tag)) == N)
-        assert _wait_until(lambda: "PUT" in watcher.kinds("splc/health/labeller"), 3.0)
+        assert _wait_until(lambda: "PUT" in watcher.kinds("splc/health/labeller"), 10.0)
         own = [r.ok.payload.to_bytes() for r in base.get("splc/svc/labeller/status", timeout=1.0)
                if r.ok is not None]
         assert own == [b"l"]
