@@ -44,9 +44,10 @@ SIZES = {
     # Fits the 20-minute budget on a 2-core machine (see the README for the measured run).
     # The reward model follows the reference's recipe there (batch 64, a few hundred steps): the Table II
     # batch of 256 runs at about 1 step/s on 2 cores.
-    # The policy uses the MLP encoder there: the attention encoder trains at about 7 steps/s on 2 cores.
-    "quick": PipelineSizes(transitions=200_000, queries=800, reward_steps=300, reward_ensemble=1, rl_steps=20_000,
-                           reward_batch=64, encoder="mlp"),
+    # The policy uses the DeepSets encoder there (IQL about 28 steps/s on 2 cores; the attention encoder
+    # about 7), and learns its actions in the goal frame (the trainer's default; README, "Action frame").
+    "quick": PipelineSizes(transitions=200_000, queries=800, reward_steps=300, reward_ensemble=1, rl_steps=15_000,
+                           reward_batch=64, encoder="deepsets"),
     # The paper's sizes (Table II and Experiments): 500k transitions, 2,000 queries, 10,000 reward steps, 100,000 RL steps.
     "paper": PipelineSizes(transitions=500_000, queries=2000, reward_steps=10_000, reward_ensemble=1, rl_steps=100_000,
                            eval_every=5000),

@@ -21,7 +21,7 @@ def add_compare_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--queries", type=int, help="override: preference queries per label set")
     p.add_argument("--reward-steps", type=int, help="override: reward-model gradient steps")
     p.add_argument("--rl-steps", type=int, help="override: offline RL gradient steps per cell")
-    p.add_argument("--encoder", choices=("attention", "mlp"), help="override: policy encoder")
+    p.add_argument("--encoder", choices=("attention", "deepsets", "mlp"), help="override: policy encoder")
     p.add_argument("--episodes", type=int, help="override: test episodes per cell (the paper: 500)")
     p.add_argument("--world", choices=("reference", "paper"), default="reference", help="world profile")
     p.add_argument("--workers", type=int, default=1, help="cells trained at once (each its own processes on the bus)")

@@ -12,7 +12,10 @@ def add_train_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--algo", choices=("iql", "cql", "td3bc"), default="iql")
     p.add_argument("--reward", choices=("env", "hr", "hpr", "rpr", "splc"), default="splc", help="reward column")
     p.add_argument("--steps", type=int, default=100_000, help="gradient steps (the reference: 100,000)")
-    p.add_argument("--encoder", choices=("attention", "mlp"), default="attention")
+    p.add_argument("--encoder", choices=("attention", "deepsets", "mlp"), default="attention",
+                   help="attention: the reference's; deepsets: per-pedestrian MLP, mean pooled (fast on a CPU); mlp: plain")
+    p.add_argument("--action-frame", choices=("goal", "world"), default="goal",
+                   help="learn holonomic actions in the observation's goal frame (default) or the world frame (the reference)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--device", default="cpu", help="cpu or cuda")
     p.add_argument("--world", choices=("reference", "paper"), default="reference", help="world profile (action space)")
@@ -30,7 +33,8 @@ def run_train(args: argparse.Namespace) -> int:
     out = args.out or default_run_dir("train", f"{args.reward}-{args.algo}")
     try:
         msg = train_policy(resolve_dataset(args.dataset), out, args.algo, args.reward, args.steps, args.eval_every,
-                           args.world, encoder=args.encoder, seed=args.seed, device=args.device)
+                           args.world, encoder=args.encoder, seed=args.seed, device=args.device,
+                           action_frame=args.action_frame)
     except JobError as exc:
         print(f"splc train: {exc}")
         return 1

@@ -12,6 +12,7 @@ from typing import Protocol
 import numpy as np
 
 from contracts import WorldsState
+from splc_domain.control.action_frame import goal_bearing
 from splc_domain.crowd import BehaviourPolicy, CrowdConfig
 from splc_domain.crowd.behaviour import EpisodeNoise, behaviour_from_state
 
@@ -48,11 +49,17 @@ class ObservationPolicy:
     name: str
 
     def answer(self, s: WorldsState) -> np.ndarray:
-        return self.act(np.asarray(s.obs))
+        return self.act(np.asarray(s.obs), s)
 
-    def act(self, obs: np.ndarray) -> np.ndarray:
-        """(B, 2) actions for (B, obs_dim) observations (perception in the loop builds its own)."""
-        return np.asarray(self.agent.act(obs, deterministic=True), dtype=np.float64)  # type: ignore[attr-defined]
+    def act(self, obs: np.ndarray, s: WorldsState) -> np.ndarray:
+        """(B, 2) world-frame actions for (B, obs_dim) observations of the worlds of ``s``.
+
+        Perception in the loop builds its own observations; the goal's bearing,
+        which a goal-frame policy needs to turn its action into the world frame,
+        comes from the robot's pose and goal in ``s``.
+        """
+        bearing = goal_bearing(s.robot_pos, s.robot_goal)
+        return np.asarray(self.agent.act(obs, deterministic=True, bearing=bearing), dtype=np.float64)  # type: ignore[attr-defined]
 
     @property
     def num_peds(self) -> int:

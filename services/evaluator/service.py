@@ -108,7 +108,7 @@ class EvaluatorService(Service[EvaluatorConfig]):
             return
         if self.perception is not None:
             assert isinstance(self.policy, ObservationPolicy)
-            actions = self.policy.act(self.perception.observe(s))
+            actions = self.policy.act(self.perception.observe(s), s)
         else:
             actions = self.policy.answer(s)
         self._last_answer = ActionBatch(tick=s.tick, stamp_ns=time.time_ns(), slots=s.slots, actions=actions, source=self.policy.name)

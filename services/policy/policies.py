@@ -20,7 +20,7 @@ from typing import Protocol
 
 import numpy as np
 
-from splc_domain.control import KINEMATICS, goal_action, observation_for_policy
+from splc_domain.control import KINEMATICS, goal_action, goal_bearing, observation_for_policy
 
 ARTIFACT_PREFIX = "artifact:"
 
@@ -79,7 +79,9 @@ class CheckpointPolicy:
 
     def act(self, state: LiveState) -> np.ndarray:
         obs = self.observation(state)
-        out = self.agent.act(obs[None, :], deterministic=True)  # type: ignore[attr-defined]
+        # The bearing lets a goal-frame policy turn its action back into this state's frame.
+        bearing = goal_bearing(state.robot_xy, state.goal_xy)
+        out = self.agent.act(obs[None, :], deterministic=True, bearing=bearing)  # type: ignore[attr-defined]
         return np.asarray(out, dtype=np.float64).reshape(-1, 2)[0]
 
 

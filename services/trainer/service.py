@@ -24,6 +24,7 @@ from adapters.bus import Received
 from contracts import ActionBatch, RunFinished, RunRequest, TransitionBatch, WorldsState, keys
 from services.job_service import JobConfig, JobService
 from services.runtime import ConfigError, opt
+from splc_domain.control.action_frame import goal_bearing
 from splc_domain.evaluation import EpisodeTrace, summarize
 
 EVAL_SEED_START = 22000
@@ -37,8 +38,10 @@ class TrainerConfig(JobConfig):
     """Reward column: env (the simulator's), hr (handcrafted), hpr, rpr, splc (learned)."""
     algo: str = opt("iql", choices=("iql", "cql", "td3bc"))
     """Offline RL algorithm (CORL defaults)."""
-    encoder: str = opt("attention", choices=("attention", "mlp"))
-    """Network encoder: the reference's per-pedestrian attention, or a plain MLP."""
+    encoder: str = opt("attention", choices=("attention", "deepsets", "mlp"))
+    """Network encoder: the reference's per-pedestrian attention, a per-pedestrian MLP with mean pooling (DeepSets), or a plain MLP."""
+    action_frame: str = opt("goal", choices=("goal", "world"))
+    """Frame of holonomic actions while learning: the observation's goal frame (rotated back on acting) or, as the reference, the world frame."""
     steps: int = opt(100_000, ge=1)
     """Gradient steps (the reference: 100,000)."""
     batch_size: int = opt(256, ge=1)
@@ -71,7 +74,7 @@ class PeriodicEvaluator:
     def __init__(self, service: "TrainerService", robot: str) -> None:
         self.bus, self.log = service.bus, service.log
         self.robot = robot
-        self.policy: Callable[[np.ndarray], np.ndarray] | None = None
+        self.policy: Callable[[np.ndarray, np.ndarray], np.ndarray] | None = None
         self.traces: dict[int, EpisodeTrace] = {}
         self.done: queue.SimpleQueue[RunFinished] = queue.SimpleQueue()
         self.run_id = ""
@@ -90,7 +93,8 @@ class PeriodicEvaluator:
             return
         s = r.msg
         self.act_pub.publish(ActionBatch(tick=s.tick, stamp_ns=time.time_ns(), slots=s.slots,
-                                         actions=np.asarray(policy(np.asarray(s.obs)), dtype=np.float64), source="trainer"))
+                                         actions=np.asarray(policy(np.asarray(s.obs), goal_bearing(s.robot_pos, s.robot_goal)),
+                                                            dtype=np.float64), source="trainer"))
 
     def _on_trans(self, r: Received[TransitionBatch]) -> None:
         t = r.msg
@@ -98,7 +102,7 @@ class PeriodicEvaluator:
             self.traces.setdefault(ep, EpisodeTrace(seed=ep)).add_step(
                 t.robot_pos[i], t.next_robot_pos[i], float(t.dmin[i]), bool(t.danger[i]), float(t.reward[i]), int(t.outcome[i]))
 
-    def __call__(self, policy: Callable[[np.ndarray], np.ndarray], step: int, episodes: int, timeout_s: float = 300) -> dict[str, Any]:
+    def __call__(self, policy: Callable[[np.ndarray, np.ndarray], np.ndarray], step: int, episodes: int, timeout_s: float = 300) -> dict[str, Any]:
         if not self.req.wait_for_subscribers(5.0):
             return {"skipped": 1.0}
         self.traces = {}
@@ -146,7 +150,7 @@ class TrainerService(JobService):
         arrays, meta = dataset_store.load(cfg.dataset)
         rewards = np.asarray(dataset_store.reward_column(arrays, meta, cfg.dataset, cfg.reward), dtype=np.float32)
         rl = make_config(cfg.algo, encoder=cfg.encoder, batch_size=cfg.batch_size, seed=cfg.seed, device=cfg.device,
-                         kinematics=cfg.kinematics, max_steps=cfg.steps)
+                         kinematics=cfg.kinematics, max_steps=cfg.steps, action_frame=cfg.action_frame)
         evaluator = PeriodicEvaluator(self, cfg.eval_robot) if cfg.eval_every else None
         from tqdm import tqdm
 
@@ -162,7 +166,7 @@ class TrainerService(JobService):
             bar.refresh()
             self.message = f"step {step}/{cfg.steps} ({record.get('steps_per_s', 0):.0f} steps/s)"
 
-        def periodic(policy: Callable[[np.ndarray], np.ndarray], step: int) -> dict[str, Any]:
+        def periodic(policy: Callable[[np.ndarray, np.ndarray], np.ndarray], step: int) -> dict[str, Any]:
             assert evaluator is not None
             return evaluator(policy, step, cfg.eval_episodes)
 

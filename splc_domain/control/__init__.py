@@ -5,9 +5,12 @@ policy action -> base twist, and the safety governor in front of the base.
   78-feature observation (6 pedestrians; fewer or more by a documented rule).
 * :func:`action_to_twist`: holonomic or unicycle action -> base-frame twist
   (heading controller on a differential drive), scaled to the robot's speed.
+* :func:`goal_to_world` / :func:`world_to_goal`: a holonomic action in the
+  observation's goal frame or the world frame (see :mod:`.action_frame`).
 * :class:`SafetyGovernor`: watchdog, NaN/Inf rejection, speed and
   acceleration limits, stop radius, latched stop; see :mod:`.governor`.
 """
+from splc_domain.control.action_frame import ACTION_FRAMES, goal_bearing, goal_to_world, world_to_goal
 from splc_domain.control.governor import (
     NON_FINITE,
     NOT_CHECKED,
@@ -51,6 +54,7 @@ from splc_domain.control.twist import (
 )
 
 __all__ = [
+    "ACTION_FRAMES", "goal_bearing", "goal_to_world", "world_to_goal",
     "BASES", "DIFF_DRIVE", "FEATURES", "HOLONOMIC", "HOLONOMIC_MAX", "KINEMATICS", "NON_FINITE", "NOT_CHECKED",
     "ODOMETRY_TIMEOUT", "OK", "PERCEPTION_TIMEOUT", "POLICY_TIMEOUT", "REASONS", "STOP_COMMAND", "STOP_RADIUS",
     "STOP_REASONS", "TRAINING_GOAL_BEARING", "UNICYCLE", "UNICYCLE_OMEGA_MAX", "UNICYCLE_V_MAX", "ZERO",

@@ -7,9 +7,13 @@ module on first use.
     from adapters.learning.offline_rl import IQLConfig
     from adapters.learning.offline_rl.train import train
     agent, history = train("iql", arrays, arrays["rewards"], IQLConfig(), steps=100_000)
-    action = agent.act(obs)                        # (2,) in the robot's bounds
+    action = agent.act(obs, bearing=goal_bearing(robot_xy, goal_xy))  # (2,) world frame, robot's bounds
 
-Modules: ``encoders`` (ST attention / MLP), ``networks`` (actor, critic and
+Holonomic actions are learned in the observation's goal frame by default
+(``action_frame``), so ``act`` needs the goal's bearing
+(``splc_domain.control.goal_bearing``) to return a world-frame velocity.
+
+Modules: ``encoders`` (ST attention / DeepSets / MLP), ``networks`` (actor, critic and
 value heads), ``common`` (configs, bounds, buffer, checkpoints), ``iql``,
 ``cql``, ``td3bc``, ``train`` (the loop), ``bench`` (gradient steps/s).
 ``train`` the function is not re-exported here: the package attribute of
@@ -25,7 +29,7 @@ _LAZY = {
     "IQLConfig": "common", "CQLConfig": "common", "TD3BCConfig": "common", "OfflineRLConfig": "common",
     "Batch": "common", "ReplayBuffer": "common", "ActionSpace": "common", "action_bounds": "common",
     "save_checkpoint": "common", "load_checkpoint": "common", "set_seed": "common",
-    "STEncoder": "encoders", "MLPEncoder": "encoders", "make_encoder": "encoders",
+    "STEncoder": "encoders", "DeepSetsEncoder": "encoders", "MLPEncoder": "encoders", "make_encoder": "encoders",
     "make_agent": "train", "make_config": "train", "make_buffer": "train",
 }
 

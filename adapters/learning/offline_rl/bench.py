@@ -70,7 +70,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--quick", action="store_true", help="few steps: a smoke run, not a measurement")
     p.add_argument("--threads", type=int, default=2, help="torch.set_num_threads")
     p.add_argument("--device", default="cpu", help="torch device, e.g. cpu or cuda")
-    p.add_argument("--encoder", default="attention", choices=["attention", "mlp"])
+    p.add_argument("--encoder", default="attention", choices=["attention", "deepsets", "mlp"])
     p.add_argument("--json", action="store_true", help="print one JSON object")
     a = p.parse_args(argv)
     res = run(quick=a.quick, threads=a.threads, device=a.device, encoder=a.encoder)

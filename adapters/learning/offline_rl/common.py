@@ -30,7 +30,8 @@ import numpy as np
 import torch
 from torch import nn
 
-from adapters.learning.offline_rl.encoders import make_encoder
+from adapters.learning.offline_rl.encoders import ENCODERS, make_encoder
+from splc_domain.control.action_frame import ACTION_FRAMES, GOAL_FRAME_HALF_RANGE, goal_bearing, goal_to_world, world_to_goal
 
 Kinematics = Literal["holonomic", "unicycle"]
 CHECKPOINT_FORMAT = "splc-offline-rl/1"
@@ -47,13 +48,19 @@ class OfflineRLConfig:
     obs_dim: int = 78                      # 6 pedestrians x 13 features
     action_dim: int = 2
     kinematics: Kinematics = "holonomic"   # holonomic (vx, vy) in [-1,1]^2; unicycle v in [0,1], omega in [-1,1]
+    action_frame: Literal["world", "goal"] = "goal"  # holonomic: learn (vx, vy) in the observation's goal frame
+    #                                        (rotated back on acting; splc_domain.control.action_frame) or, as the
+    #                                        reference, in the world frame. Unicycle (v, omega) is frame-free.
     # -- networks --
-    encoder: Literal["attention", "mlp"] = "attention"  # reference ST encoder, or CORL's plain MLP on the raw state
+    encoder: Literal["attention", "deepsets", "mlp"] = "attention"  # reference ST encoder, per-pedestrian
+    #                                        MLP + mean (DeepSets), or CORL's plain MLP on the raw state
     num_peds: int = 6                      # attention encoder: rows of the observation
     ped_features: int = 13                 # attention encoder: features per row
     enc_width: int = 128                   # attention encoder: token width
     enc_heads: int = 4
     enc_ffn: int = 512                     # attention encoder: feed-forward inner width
+    set_width: int = 128                   # deepsets encoder: per-pedestrian MLP width
+    set_layers: int = 2                    # deepsets encoder: per-pedestrian MLP layers
     mlp_enc_layers: int = 0                # mlp encoder: trunk layers before the heads; 0 = identity (CORL MLPs exactly)
     mlp_enc_hidden: int = 256
     hidden: int = 256                      # head width
@@ -77,8 +84,15 @@ class OfflineRLConfig:
     def __post_init__(self) -> None:
         if self.kinematics not in ("holonomic", "unicycle"):
             raise ValueError(f"kinematics must be holonomic or unicycle, got {self.kinematics!r}")
-        if self.encoder not in ("attention", "mlp"):
-            raise ValueError(f"encoder must be attention or mlp, got {self.encoder!r}")
+        if self.encoder not in ENCODERS:
+            raise ValueError(f"encoder must be one of {ENCODERS}, got {self.encoder!r}")
+        if self.action_frame not in ACTION_FRAMES:
+            raise ValueError(f"action_frame must be one of {ACTION_FRAMES}, got {self.action_frame!r}")
+
+    @property
+    def goal_frame(self) -> bool:
+        """Whether actions are learned in the goal frame (holonomic only: (v, omega) needs no rotation)."""
+        return self.action_frame == "goal" and self.kinematics == "holonomic"
         if self.action_dim != 2:
             raise ValueError("both kinematics have 2-dimensional actions")
 
@@ -163,11 +177,15 @@ class ActionSpace:
     """Affine map between the robot's box and [-1, 1]^A (a tanh output's range).
 
     Written as centre + half-width * y so that the holonomic box, already
-    [-1, 1]^2, maps exactly to itself (bit for bit).
+    [-1, 1]^2, maps exactly to itself (bit for bit). ``goal_frame`` widens the
+    holonomic box to +-sqrt(2): every world action, rotated into the goal frame,
+    lies inside it.
     """
 
-    def __init__(self, kinematics: Kinematics, device: torch.device | str = "cpu") -> None:
+    def __init__(self, kinematics: Kinematics, device: torch.device | str = "cpu", goal_frame: bool = False) -> None:
         low, high = action_bounds(kinematics)
+        if goal_frame and kinematics == "holonomic":
+            low, high = (low * GOAL_FRAME_HALF_RANGE).astype(np.float32), (high * GOAL_FRAME_HALF_RANGE).astype(np.float32)
         self.kinematics = kinematics
         self.low_np, self.high_np = low, high
         self.low = torch.as_tensor(low, device=device)
@@ -180,6 +198,18 @@ class ActionSpace:
 
     def from_unit(self, y: torch.Tensor) -> torch.Tensor:
         return torch.clamp(self.centre + self.half * y, self.low, self.high)
+
+
+def dataset_actions(arrays: Mapping[str, np.ndarray], cfg: "OfflineRLConfig") -> np.ndarray:
+    """The dataset's actions in the frame the agent learns in (goal frame: rotated by -bearing per row)."""
+    actions = np.asarray(arrays["actions"], dtype=np.float32)
+    if not cfg.goal_frame:
+        return actions
+    missing = [k for k in ("robot_pos", "robot_goal") if k not in arrays]
+    if missing:
+        raise ValueError(f"action_frame 'goal' needs the dataset fields {missing} (or use action_frame 'world')")
+    bearing = goal_bearing(np.asarray(arrays["robot_pos"]), np.asarray(arrays["robot_goal"]))
+    return world_to_goal(actions, bearing).astype(np.float32)
 
 
 # ============================================================================
@@ -340,7 +370,7 @@ class OfflineAgent:
             raise TypeError(f"{type(self).__name__} needs a {self.config_cls.__name__}, got {type(cfg).__name__}")
         self.cfg = cfg
         self.device = torch.device(cfg.device)
-        self.space = ActionSpace(cfg.kinematics, self.device)
+        self.space = ActionSpace(cfg.kinematics, self.device, cfg.goal_frame)
         self.normalizer = ObsNormalizer(cfg.obs_dim, cfg.normalize_obs).to(self.device)
         self.generator = torch.Generator(device=self.device).manual_seed(int(cfg.seed) + 1)
         self.total_it = 0
@@ -357,7 +387,8 @@ class OfflineAgent:
     def _encoder(self) -> nn.Module:
         c = self.cfg
         return make_encoder(c.encoder, c.obs_dim, num_peds=c.num_peds, feat=c.ped_features, width=c.enc_width,
-                            heads=c.enc_heads, ffn=c.enc_ffn, mlp_hidden=c.mlp_enc_hidden, mlp_layers=c.mlp_enc_layers)
+                            heads=c.enc_heads, ffn=c.enc_ffn, mlp_hidden=c.mlp_enc_hidden, mlp_layers=c.mlp_enc_layers,
+                            set_width=c.set_width, set_layers=c.set_layers)
 
     def _adam(self, module: nn.Module, lr: float) -> torch.optim.Adam:
         return make_adam(module.parameters(), lr, self.cfg.fused_adam)
@@ -383,14 +414,25 @@ class OfflineAgent:
         raise NotImplementedError
 
     @torch.no_grad()
-    def act(self, obs: np.ndarray, deterministic: bool = True) -> np.ndarray:
-        """Action(s) in the robot's bounds for one observation (obs_dim,) or a batch (B, obs_dim)."""
+    def act(self, obs: np.ndarray, deterministic: bool = True, bearing: np.ndarray | float | None = None) -> np.ndarray:
+        """World-frame action(s) in the robot's bounds for one observation (obs_dim,) or a batch (B, obs_dim).
+
+        ``bearing``: the goal's bearing from the robot, rad, per row (see
+        ``splc_domain.control.action_frame.goal_bearing``); required when the
+        policy acts in the goal frame, since the observation does not hold it.
+        """
         x = torch.as_tensor(np.asarray(obs, dtype=np.float32), device=self.device)
         single = x.dim() == 1
         if single:
             x = x.unsqueeze(0)
         a = self.space.from_unit(self._act_unit(self.normalizer(x), deterministic))
         out = a.cpu().numpy()
+        if self.cfg.goal_frame:
+            if bearing is None:
+                raise ValueError("this policy acts in the goal frame: act() needs the goal's bearing "
+                                 "(splc_domain.control.action_frame.goal_bearing(robot_xy, goal_xy))")
+            low, high = action_bounds(self.cfg.kinematics)
+            out = np.clip(goal_to_world(out, bearing), low, high).astype(np.float32)
         return out[0] if single else out
 
     # -- state --
@@ -429,6 +471,7 @@ def load_checkpoint(path: str | Path, device: str | None = None) -> OfflineAgent
     if blob.get("format") != CHECKPOINT_FORMAT:
         raise ValueError(f"{path}: format {blob.get('format')!r}, expected {CHECKPOINT_FORMAT!r}")
     config = dict(blob["config"])
+    config.setdefault("action_frame", "world")  # checkpoints from before the option acted in the world frame
     if device is not None:
         config["device"] = device
     cfg = CONFIGS[blob["algo"]](**config)
@@ -443,7 +486,7 @@ def checkpoint_extra(path: str | Path) -> dict[str, Any]:
 
 
 __all__ = [
-    "ActionSpace", "Batch", "CONFIGS", "CQLConfig", "IQLConfig", "Kinematics", "ObsNormalizer", "OfflineAgent",
+    "ActionSpace", "Batch", "dataset_actions", "CONFIGS", "CQLConfig", "IQLConfig", "Kinematics", "ObsNormalizer", "OfflineAgent",
     "OfflineRLConfig", "ReplayBuffer", "TD3BCConfig", "action_bounds", "checkpoint_extra", "dones_from",
     "load_checkpoint", "make_adam", "optimizer_step", "save_checkpoint", "set_seed", "soft_update", "tensor_stats", "with_device",
 ]

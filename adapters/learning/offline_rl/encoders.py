@@ -7,6 +7,11 @@ pedestrian, flattened to ``num_peds * feat`` (6 x 13 = 78).
   per-pedestrian embedding, one self-attention block with a feed-forward
   sub-layer (post-norm), then a mean over pedestrians, so the output does not
   depend on the order in which the pedestrians are listed.
+* ``DeepSetsEncoder`` (Zaheer et al. 2017): one small MLP applied to every
+  pedestrian's row, mean pooled, with the robot's own features appended. Also
+  order-free, and several times cheaper than the attention block on a CPU; on
+  the quick dataset it imitated the behaviour policy far better than the plain
+  MLP in closed loop (README, "Encoders").
 * ``MLPEncoder`` is the plain-MLP alternative. With ``layers=0`` (the default)
   it is the identity, so a head MLP on top of it is exactly CORL's MLP on the
   raw observation.
@@ -22,7 +27,10 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-EncoderKind = Literal["attention", "mlp"]
+EncoderKind = Literal["attention", "deepsets", "mlp"]
+ENCODERS = ("attention", "deepsets", "mlp")
+ROBOT_FEATURES = 6
+"""Leading features of every row that describe the robot (dg, v_pref, theta, r, vx, vy)."""
 
 
 class STEncoder(nn.Module):
@@ -103,6 +111,27 @@ class _SmallAttention(torch.autograd.Function):
         return torch.bmm(ds, k), torch.bmm(ds.transpose(1, 2), q), dv, None
 
 
+class DeepSetsEncoder(nn.Module):
+    """(B, num_peds*feat) -> (B, width + robot features): mean over pedestrians of MLP(row), then the robot part."""
+
+    def __init__(self, num_peds: int = 6, feat: int = 13, width: int = 128, layers: int = 2) -> None:
+        super().__init__()
+        if layers < 1:
+            raise ValueError(f"deepsets encoder needs at least one layer, got {layers}")
+        self.num_peds, self.feat = num_peds, feat
+        mods: list[nn.Module] = []
+        d = feat
+        for _ in range(layers):
+            mods += [nn.Linear(d, width), nn.ReLU(inplace=True)]
+            d = width
+        self.rows = nn.Sequential(*mods)
+        self.out_dim = width + ROBOT_FEATURES
+
+    def forward(self, obs: torch.Tensor) -> torch.Tensor:
+        x = obs.reshape(obs.shape[0], self.num_peds, self.feat)
+        return torch.cat([self.rows(x).mean(dim=1), x[:, 0, :ROBOT_FEATURES]], dim=-1)
+
+
 class MLPEncoder(nn.Module):
     """Plain trunk: ``layers`` x (Linear + ReLU) of width ``hidden``; identity when layers=0."""
 
@@ -121,12 +150,15 @@ class MLPEncoder(nn.Module):
 
 
 def make_encoder(kind: EncoderKind, obs_dim: int, *, num_peds: int = 6, feat: int = 13, width: int = 128,
-                 heads: int = 4, ffn: int = 512, mlp_hidden: int = 256, mlp_layers: int = 0) -> nn.Module:
+                 heads: int = 4, ffn: int = 512, mlp_hidden: int = 256, mlp_layers: int = 0,
+                 set_width: int = 128, set_layers: int = 2) -> nn.Module:
     """A fresh encoder of ``kind``; its ``out_dim`` attribute is the feature width."""
+    if kind in ("attention", "deepsets") and num_peds * feat != obs_dim:
+        raise ValueError(f"{kind} encoder needs obs_dim = num_peds*feat = {num_peds * feat}, got {obs_dim}")
     if kind == "attention":
-        if num_peds * feat != obs_dim:
-            raise ValueError(f"attention encoder needs obs_dim = num_peds*feat = {num_peds * feat}, got {obs_dim}")
         return STEncoder(num_peds, feat, width, heads, ffn)
+    if kind == "deepsets":
+        return DeepSetsEncoder(num_peds, feat, set_width, set_layers)
     if kind == "mlp":
         return MLPEncoder(obs_dim, mlp_hidden, mlp_layers)
-    raise ValueError(f"unknown encoder kind {kind!r} (attention | mlp)")
+    raise ValueError(f"unknown encoder kind {kind!r} (attention | deepsets | mlp)")

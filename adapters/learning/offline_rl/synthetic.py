@@ -1,7 +1,8 @@
 """Synthetic offline datasets of the real shapes, for the benchmark and the tests.
 
 ``random_dataset`` has the dataset-store layout (78-dim observations, 2-dim
-actions in the kinematics' box, terminals, timeouts). ``bandit_dataset`` is a
+actions in the kinematics' box, terminals, timeouts, and the training world's
+start and goal, so every row's goal bearing is +y: ``TRAINING_BEARING``). ``bandit_dataset`` is a
 one-step problem whose optimal action is known: behaviour actions uniform on
 the box, reward 1 - |a - best|^2, every transition terminal. The offset keeps
 the values away from 0, where TD3+BC's lambda = alpha / mean|Q| would blow up.
@@ -11,6 +12,9 @@ from __future__ import annotations
 import numpy as np
 
 from adapters.learning.offline_rl.common import Kinematics, action_bounds
+
+TRAINING_BEARING = float(np.pi / 2)
+"""Goal bearing of every synthetic row (robot at (0, -4), goal at (0, 4)); pass it to ``act``."""
 
 # Network sizes small enough that hundreds of updates take seconds (smoke tests).
 TINY = dict(enc_width=16, enc_heads=2, enc_ffn=32, hidden=32, batch_size=64)
@@ -28,6 +32,8 @@ def random_dataset(n: int = 512, kinematics: Kinematics = "holonomic", obs_dim: 
         "rewards": rng.normal(size=n).astype(np.float32),
         "terminals": terminals,
         "timeouts": terminals & (rng.random(n) < 0.3),
+        "robot_pos": np.tile(np.array([0.0, -4.0], np.float32), (n, 1)),
+        "robot_goal": np.tile(np.array([0.0, 4.0], np.float32), (n, 1)),
     }
 
 

@@ -16,10 +16,11 @@ from typing import Any
 import numpy as np
 
 from adapters.learning.offline_rl.common import (
-    CONFIGS, OfflineAgent, OfflineRLConfig, ReplayBuffer, set_seed,
+    CONFIGS, OfflineAgent, OfflineRLConfig, ReplayBuffer, dataset_actions, set_seed,
 )
 
-Policy = Callable[[np.ndarray], np.ndarray]
+Policy = Callable[[np.ndarray, np.ndarray], np.ndarray]
+"""policy(obs (B, obs_dim), bearing (B,)) -> world-frame actions (B, 2): ``OfflineAgent.act`` with the goal's bearing."""
 History = dict[str, list[dict[str, Any]]]
 
 
@@ -48,6 +49,8 @@ def make_agent(algo: str, cfg: OfflineRLConfig | None = None) -> OfflineAgent:
 
 def make_buffer(arrays: Mapping[str, np.ndarray], rewards: np.ndarray, cfg: OfflineRLConfig) -> ReplayBuffer:
     # The buffer's stream is seeded apart from the agent's generator (seed + 1) and the init (seed).
+    # Actions enter in the frame the agent learns in (see OfflineRLConfig.action_frame).
+    arrays = {**arrays, "actions": dataset_actions(arrays, cfg)}
     return ReplayBuffer(arrays, rewards, seed=cfg.seed + 2, device=cfg.device,
                         timeouts_as_terminal=cfg.timeouts_as_terminal)
 
@@ -72,8 +75,8 @@ def train(algo: str, arrays: Mapping[str, np.ndarray], rewards: np.ndarray, cfg:
     cfg: the algorithm's config; None gives the defaults. ``steps`` (default cfg.max_steps)
          replaces cfg.max_steps so the cosine schedules span the run actually made.
     progress(step, record): called with each history record (train averages and evaluations).
-    evaluate(policy, step): ``policy(obs) -> action`` is the deterministic actor in the robot's
-            bounds; its returned dict is stored in the history under "eval".
+    evaluate(policy, step): ``policy(obs, bearing) -> action`` is the deterministic actor in the robot's
+            bounds (world frame; ``bearing`` the goal's bearing per row, see ``Policy``); its returned dict is stored in the history under "eval".
     Returns the agent and {"train": [{step, time_s, steps_per_s, <loss means>}], "eval": [{step, ...}]}.
     """
     cfg = cfg if cfg is not None else make_config(algo)
@@ -96,7 +99,10 @@ def train(algo: str, arrays: Mapping[str, np.ndarray], rewards: np.ndarray, cfg:
     def run_eval(step: int) -> None:
         if evaluate is None:
             return
-        record = {"step": step, **evaluate(agent.act, step)}
+        def policy(obs: np.ndarray, bearing: np.ndarray) -> np.ndarray:
+            return agent.act(obs, deterministic=True, bearing=bearing)
+
+        record = {"step": step, **evaluate(policy, step)}
         history["eval"].append(record)
         if progress is not None:
             progress(step, {"eval": record})

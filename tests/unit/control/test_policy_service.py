@@ -178,7 +178,7 @@ def test_checkpoint_policy_acts_on_the_simulators_observation(checkpoint: Path) 
     a = pol.act(state)
     obs = observation_for_policy(state.robot_xy, state.robot_vel_xy, state.robot_yaw, state.goal_xy, state.peds_xy,
                                  state.peds_vel, "unicycle")
-    want = load_checkpoint(checkpoint, "cpu").act(obs[None], deterministic=True)[0]
+    want = load_checkpoint(checkpoint, "cpu").act(obs[None], deterministic=True, bearing=math.pi / 2)[0]
     np.testing.assert_allclose(a, want, rtol=1e-6)
     assert a.shape == (2,) and 0.0 <= a[0] <= 1.0 and -1.0 <= a[1] <= 1.0
 

@@ -11,7 +11,7 @@ import torch
 from adapters.learning.offline_rl.common import action_bounds, load_checkpoint, save_checkpoint
 from adapters.learning.offline_rl.cql import cql_logsumexp
 from adapters.learning.offline_rl.iql import advantage_weights, expectile_loss
-from adapters.learning.offline_rl.synthetic import TINY, bandit_dataset, random_dataset
+from adapters.learning.offline_rl.synthetic import TINY, TRAINING_BEARING, bandit_dataset, random_dataset
 from adapters.learning.offline_rl.td3bc import td3bc_lambda
 from adapters.learning.offline_rl.train import make_agent, make_buffer, make_config, train
 
@@ -52,9 +52,9 @@ def test_bandit_policy_moves_toward_rewarded_action(algo: str, kinematics: str, 
     cfg = tiny(algo, kinematics=kinematics, seed=0, **FAST[algo])
     agent = make_agent(algo, cfg)
     probe = arrays["observations"][:128]
-    before = np.linalg.norm(agent.act(probe) - best_a, axis=1).mean()
+    before = np.linalg.norm(agent.act(probe, bearing=TRAINING_BEARING) - best_a, axis=1).mean()
     agent, hist = train(algo, arrays, rewards, cfg, steps=300, log_every=50, eval_every=0)
-    after = np.linalg.norm(agent.act(probe) - best_a, axis=1).mean()
+    after = np.linalg.norm(agent.act(probe, bearing=TRAINING_BEARING) - best_a, axis=1).mean()
     losses = [v for rec in hist["train"] for k, v in rec.items() if k != "step"]
     assert all(math.isfinite(v) for v in losses)
     # IQL's target is the advantage-weighted behaviour policy, a softened optimum: not all the way
@@ -75,10 +75,10 @@ def test_actions_stay_in_kinematic_bounds(algo: str, kinematics: str) -> None:
     agent, _ = train(algo, arrays, arrays["rewards"], tiny(algo, kinematics=kinematics), steps=5, eval_every=0)
     obs = np.concatenate([arrays["observations"][:32], 1e3 * arrays["observations"][:32]])  # saturating inputs too
     for deterministic in (True, False):
-        a = agent.act(obs, deterministic=deterministic)
+        a = agent.act(obs, deterministic=deterministic, bearing=TRAINING_BEARING)
         assert a.shape == (64, 2) and a.dtype == np.float32
         assert np.all(a >= low) and np.all(a <= high)
-    single = agent.act(obs[0])
+    single = agent.act(obs[0], bearing=TRAINING_BEARING)
     assert single.shape == (2,)
 
 
@@ -108,7 +108,7 @@ def test_checkpoint_round_trip_gives_identical_actions_and_training(algo: str, t
     assert type(loaded) is type(agent) and loaded.cfg == agent.cfg and loaded.total_it == 4
     torch.testing.assert_close(loaded.normalizer.mean, agent.normalizer.mean, rtol=0, atol=0)
     obs = arrays["observations"][:16]
-    assert np.array_equal(loaded.act(obs), agent.act(obs))
+    assert np.array_equal(loaded.act(obs, bearing=TRAINING_BEARING), agent.act(obs, bearing=TRAINING_BEARING))
     # the full training state travels: both continue identically
     batch = make_buffer(arrays, arrays["rewards"], cfg).sample(cfg.batch_size)
     assert agent.update(batch) == loaded.update(batch)
@@ -197,8 +197,8 @@ def test_train_calls_progress_and_evaluate_with_a_policy() -> None:
 
     def evaluate(policy, step: int) -> dict:
         evals.append(step)
-        a = policy(arrays["observations"][0])
-        assert a.shape == (2,)
+        a = policy(arrays["observations"][:3], np.full(3, TRAINING_BEARING))
+        assert a.shape == (3, 2)
         return {"success": 0.5}
 
     agent, hist = train("iql", arrays, arrays["rewards"], tiny("iql"), steps=10,
@@ -258,7 +258,7 @@ def test_iql_update_matches_a_plain_corl_style_update() -> None:
     from adapters.learning.offline_rl.iql import IQL
 
     arrays = random_dataset(256)
-    cfg = tiny("iql", fused_adam=False, max_steps=50)
+    cfg = tiny("iql", fused_adam=False, max_steps=50, action_frame="world")  # dataset actions as they are
     agent = IQL(cfg)
     actor, qf, vf = (copy.deepcopy(m) for m in (agent.actor, agent.qf, agent.vf))
     q_target = copy.deepcopy(qf)
@@ -296,7 +296,7 @@ def test_td3bc_update_matches_a_plain_corl_style_update() -> None:
     from adapters.learning.offline_rl.td3bc import TD3BC
 
     arrays = random_dataset(256)
-    cfg = tiny("td3bc", fused_adam=False, policy_noise=0.0)  # no noise: the plain update can replay it exactly
+    cfg = tiny("td3bc", fused_adam=False, policy_noise=0.0, action_frame="world")  # no noise: the plain update can replay it exactly
     agent = TD3BC(cfg)
     actor, qf = copy.deepcopy(agent.actor), copy.deepcopy(agent.qf)
     actor_t, qf_t = copy.deepcopy(actor), copy.deepcopy(qf)

@@ -1,6 +1,8 @@
 """Shared pieces: action bounds, the replay buffer, normalisation, target updates, the benchmark."""
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 import torch
@@ -81,3 +83,42 @@ def test_bench_quick_reports_each_algorithm(monkeypatch) -> None:
     for algo in ("iql", "cql", "td3bc"):
         assert res[f"{algo}_steps_per_s"] > 0 and res[f"{algo}_best_steps_per_s"] >= res[f"{algo}_steps_per_s"]
     assert res["threads"] == 2 and res["batch_size"] == 256 and res["encoder"] == "attention"
+
+
+def test_goal_frame_actions_are_rotated_in_and_out(tmp_path) -> None:
+    """The buffer learns goal-frame actions; act() needs the bearing and answers in the world frame."""
+    from adapters.learning.offline_rl.common import dataset_actions, load_checkpoint, save_checkpoint
+    from adapters.learning.offline_rl.synthetic import TINY, TRAINING_BEARING, random_dataset
+    from adapters.learning.offline_rl.train import make_agent, make_config
+
+    arrays = random_dataset(64)
+    goal_cfg = make_config("iql", **TINY)
+    assert goal_cfg.action_frame == "goal" and goal_cfg.goal_frame
+    rotated = dataset_actions(arrays, goal_cfg)
+    # bearing +y: world (vx, vy) is (vy, -vx) in the goal frame
+    np.testing.assert_allclose(rotated, np.stack([arrays["actions"][:, 1], -arrays["actions"][:, 0]], 1), atol=1e-6)
+    world_cfg = make_config("iql", **TINY, action_frame="world")
+    np.testing.assert_array_equal(dataset_actions(arrays, world_cfg), arrays["actions"])
+    with pytest.raises(ValueError, match="robot_pos"):
+        dataset_actions({k: v for k, v in arrays.items() if k != "robot_pos"}, goal_cfg)
+    assert not make_config("iql", kinematics="unicycle").goal_frame  # (v, omega) needs no rotation
+
+    agent = make_agent("iql", goal_cfg)
+    obs = arrays["observations"][:8]
+    with pytest.raises(ValueError, match="bearing"):
+        agent.act(obs)
+    up = agent.act(obs, bearing=TRAINING_BEARING)
+    turned = agent.act(obs, bearing=TRAINING_BEARING + math.pi / 2)
+    assert np.all(np.abs(up) <= 1.0) and np.all(np.abs(turned) <= 1.0)
+    # same goal-frame output, world frame turned a quarter: (x, y) -> (-y, x) (up to the box clip)
+    inside = np.all(np.abs(up) < 0.99, axis=1) & np.all(np.abs(turned) < 0.99, axis=1)
+    np.testing.assert_allclose(turned[inside], np.stack([-up[inside, 1], up[inside, 0]], 1), atol=1e-5)
+    with pytest.raises(ValueError, match="action_frame"):
+        make_config("iql", action_frame="robot")
+
+    # a checkpoint saved before the option existed acted in the world frame
+    path = save_checkpoint(tmp_path / "old.pt", make_agent("iql", world_cfg))
+    blob = torch.load(path, weights_only=True)
+    del blob["config"]["action_frame"]
+    torch.save(blob, path)
+    assert load_checkpoint(path).cfg.action_frame == "world"

@@ -10,7 +10,7 @@ import torch
 import torch.nn.functional as F
 from torch.distributions import Normal, TanhTransform, TransformedDistribution
 
-from adapters.learning.offline_rl.encoders import MLPEncoder, STEncoder, _SmallAttention, make_encoder
+from adapters.learning.offline_rl.encoders import DeepSetsEncoder, MLPEncoder, STEncoder, _SmallAttention, make_encoder
 from adapters.learning.offline_rl.networks import QHead, TwinQ, gaussian_log_prob, tanh_gaussian_log_prob
 
 pytestmark = pytest.mark.unit
@@ -36,6 +36,27 @@ def test_st_encoder_is_invariant_to_pedestrian_order() -> None:
     obs2 = obs.clone()
     obs2[:, 0] += 1.0
     assert (enc(obs2.reshape(7, 78)) - a).abs().max() > 1e-3
+
+
+def test_deepsets_encoder_is_order_free_and_keeps_the_robot_part() -> None:
+    torch.manual_seed(0)
+    enc = DeepSetsEncoder(width=32)
+    assert enc.out_dim == 32 + 6
+    obs = torch.randn(7, 6, 13)
+    obs[:, :, :6] = obs[:, :1, :6]  # as in the observation: the robot's features repeat in every row
+    perm = torch.tensor([3, 0, 5, 1, 4, 2])
+    a = enc(obs.reshape(7, 78))
+    assert a.shape == (7, 38)
+    torch.testing.assert_close(a, enc(obs[:, perm].reshape(7, 78)), atol=1e-5, rtol=1e-5)
+    # the robot part is row 0's first six features, passed through unchanged
+    torch.testing.assert_close(a[:, 32:], obs[:, 0, :6])
+    obs2 = obs.clone()
+    obs2[:, 2, 6] += 1.0  # one pedestrian moves: the code changes
+    assert (enc(obs2.reshape(7, 78)) - a).abs().max() > 1e-4
+    with pytest.raises(ValueError, match="deepsets encoder needs obs_dim"):
+        make_encoder("deepsets", 77)
+    with pytest.raises(ValueError, match="at least one layer"):
+        DeepSetsEncoder(layers=0)
 
 
 def test_st_attention_equals_torch_multihead_attention_forward_and_backward() -> None:

@@ -1,0 +1,51 @@
+"""Holonomic velocity actions in the world frame or in the observation's goal frame.
+
+The observation (``observation.py``) is goal-relative: +x points from the robot
+to its goal, and the goal's bearing ``rot = atan2(gy - py, gx - px)`` itself is
+*not* in it. A holonomic action stored as a world-frame velocity (the
+reference's ``ActionXY``) therefore depends on something the policy cannot see:
+the same observation asks for a different world velocity whenever the robot has
+drifted sideways and the goal's bearing has turned. Expressing the action in the
+goal frame, like the rest of the observation, removes that hidden variable; the
+policy's output is rotated back by the bearing just before it is executed.
+
+Measured on the quick dataset (200k transitions, behaviour cloning with the
+per-pedestrian set encoder, 200 test episodes): world-frame targets 51.5%
+success, goal-frame targets 89.0% (README, "Action frame").
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+ACTION_FRAMES = ("world", "goal")
+GOAL_FRAME_HALF_RANGE = math.sqrt(2.0)
+"""Half-width of the goal-frame action box: the world box [-1, 1]^2 rotated by any angle fits inside it."""
+
+
+def goal_bearing(robot_xy: np.ndarray, goal_xy: np.ndarray) -> np.ndarray:
+    """(B,) bearing of the goal from the robot, rad: the observation frame's rotation."""
+    r = np.asarray(robot_xy, dtype=np.float64).reshape(-1, 2)
+    g = np.asarray(goal_xy, dtype=np.float64).reshape(-1, 2)
+    return np.arctan2(g[:, 1] - r[:, 1], g[:, 0] - r[:, 0])
+
+
+def _rotate(actions: np.ndarray, angle: np.ndarray) -> np.ndarray:
+    a = np.asarray(actions, dtype=np.float64).reshape(-1, 2)
+    ang = np.broadcast_to(np.asarray(angle, dtype=np.float64).reshape(-1), (a.shape[0],))
+    c, s = np.cos(ang), np.sin(ang)
+    return np.stack([c * a[:, 0] - s * a[:, 1], s * a[:, 0] + c * a[:, 1]], axis=1)
+
+
+def world_to_goal(actions: np.ndarray, bearing: np.ndarray | float) -> np.ndarray:
+    """(B, 2) world-frame velocities expressed in the goal frame (rotated by -bearing)."""
+    return _rotate(actions, -np.asarray(bearing, dtype=np.float64))
+
+
+def goal_to_world(actions: np.ndarray, bearing: np.ndarray | float) -> np.ndarray:
+    """(B, 2) goal-frame velocities back in the world frame (rotated by +bearing)."""
+    return _rotate(actions, np.asarray(bearing, dtype=np.float64))
+
+
+__all__ = ["ACTION_FRAMES", "GOAL_FRAME_HALF_RANGE", "goal_bearing", "goal_to_world", "world_to_goal"]
