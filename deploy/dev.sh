@@ -20,6 +20,6 @@ setup() {
 case "${1:-}" in
   setup) setup ;;
   test) setup; shift; exec "$VENV/bin/python" -m pytest "$@" ;;
-  run) setup; shift; "$VENV/bin/splc" collect --profile reference "$@" && exec "$VENV/bin/splc" evaluate behaviour --episodes 500 ;;
+  run) setup; shift; exec "$VENV/bin/splc" pipeline --profile quick "$@" ;;
   *) echo "usage: deploy/dev.sh {setup|test|run} [args...]" >&2; exit 2 ;;
 esac

@@ -46,7 +46,7 @@ SIZES = {
     # batch of 256 runs at about 1 step/s on 2 cores.
     # The policy uses the DeepSets encoder there (IQL about 28 steps/s on 2 cores; the attention encoder
     # about 7), and learns its actions in the goal frame (the trainer's default; README, "Action frame").
-    "quick": PipelineSizes(transitions=200_000, queries=800, reward_steps=300, reward_ensemble=1, rl_steps=15_000,
+    "quick": PipelineSizes(transitions=200_000, queries=800, reward_steps=300, reward_ensemble=1, rl_steps=20_000,
                            reward_batch=64, encoder="deepsets"),
     # The paper's sizes (Table II and Experiments): 500k transitions, 2,000 queries, 10,000 reward steps, 100,000 RL steps.
     "paper": PipelineSizes(transitions=500_000, queries=2000, reward_steps=10_000, reward_ensemble=1, rl_steps=100_000,
@@ -54,6 +54,10 @@ SIZES = {
 }
 
 REWARD_NORMALISATION = "zscore"
+LEARNED_REWARD_SCALE = 0.1
+"""The z-scored learned rewards enter the RL update at std 0.1: at std 1, IQL's advantage weights
+exp(beta * A) concentrate on few transitions and the policy fell apart (quick data, 200 test episodes:
+39.8% at scale 1 and 15k steps, 80% at scale 0.1 and 20k steps; README, "Reward scale")."""
 METHOD_LABELS = {"splc": ("splc", "splc"), "hpr": ("hpr", "hpr"), "rpr": ("hpr", "rpr")}  # method -> (label set, reward method)
 
 
@@ -151,7 +155,8 @@ def train_and_evaluate(run: Run, sizes: PipelineSizes, world: str, method: str, 
     tag = f"{method}-{algo}-s{seed}"
     tr = run.step(f"train-{tag}", lambda: _job_result(train_policy(
         data_dir, run.root / "policy" / tag, algo, method, sizes.rl_steps, sizes.eval_every, world, seed=seed,
-        encoder=sizes.encoder, instance=instance, threads=threads)))
+        encoder=sizes.encoder, instance=instance, threads=threads,
+        reward_scale=1.0 if method in ("hr", "env") else LEARNED_REWARD_SCALE)))
     label = f"{method.upper()}-{algo.upper().replace('TD3BC', 'TD3BC')}"
     ev = run.step(f"evaluate-{tag}", lambda: {"out": str(run.root / "eval" / tag), **_plain(evaluate(
         tr["outputs"]["policy"], run.root / "eval" / tag, sizes.eval_episodes, world, label=label, instance=instance))})

@@ -16,6 +16,8 @@ def add_train_arguments(p: argparse.ArgumentParser) -> None:
                    help="attention: the reference's; deepsets: per-pedestrian MLP, mean pooled (fast on a CPU); mlp: plain")
     p.add_argument("--action-frame", choices=("goal", "world"), default="goal",
                    help="learn holonomic actions in the observation's goal frame (default) or the world frame (the reference)")
+    p.add_argument("--reward-scale", type=float, default=1.0,
+                   help="multiplies the reward inside each update (the pipeline uses 0.1 on z-scored learned rewards)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--device", default="cpu", help="cpu or cuda")
     p.add_argument("--world", choices=("reference", "paper"), default="reference", help="world profile (action space)")
@@ -34,7 +36,7 @@ def run_train(args: argparse.Namespace) -> int:
     try:
         msg = train_policy(resolve_dataset(args.dataset), out, args.algo, args.reward, args.steps, args.eval_every,
                            args.world, encoder=args.encoder, seed=args.seed, device=args.device,
-                           action_frame=args.action_frame)
+                           action_frame=args.action_frame, reward_scale=args.reward_scale)
     except JobError as exc:
         print(f"splc train: {exc}")
         return 1

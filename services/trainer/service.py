@@ -44,6 +44,8 @@ class TrainerConfig(JobConfig):
     """Frame of holonomic actions while learning: the observation's goal frame (rotated back on acting) or, as the reference, the world frame."""
     steps: int = opt(100_000, ge=1)
     """Gradient steps (the reference: 100,000)."""
+    reward_scale: float = opt(1.0, gt=0.0)
+    """Multiplies the reward column inside each update (CORL's reward_scale); the pipeline gives z-scored learned rewards 0.1."""
     batch_size: int = opt(256, ge=1)
     """Transitions per gradient step."""
     seed: int = opt(0, ge=0)
@@ -150,7 +152,8 @@ class TrainerService(JobService):
         arrays, meta = dataset_store.load(cfg.dataset)
         rewards = np.asarray(dataset_store.reward_column(arrays, meta, cfg.dataset, cfg.reward), dtype=np.float32)
         rl = make_config(cfg.algo, encoder=cfg.encoder, batch_size=cfg.batch_size, seed=cfg.seed, device=cfg.device,
-                         kinematics=cfg.kinematics, max_steps=cfg.steps, action_frame=cfg.action_frame)
+                         kinematics=cfg.kinematics, max_steps=cfg.steps, action_frame=cfg.action_frame,
+                         reward_scale=cfg.reward_scale)
         evaluator = PeriodicEvaluator(self, cfg.eval_robot) if cfg.eval_every else None
         from tqdm import tqdm
 
