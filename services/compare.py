@@ -106,11 +106,17 @@ def table_markdown(rows: list[dict[str, Any]], rewards: dict[str, dict[str, floa
     if rewards:
         text += "\n| reward | held-out accuracy | AUC collision vs goal | mean r, last 1 s before goal | mean r, last 1 s before collision |\n|---|---|---|---|---|\n"
         for m, info in rewards.items():
-            f = lambda k: info.get(k, float("nan"))  # noqa: E731
-            text += (f"| {m.upper()} | {f('heldout_accuracy'):.3f} | {f('auc_collision_vs_goal'):.3f} | "
-                     f"{f('mean_reward_goal_approach'):.3f} | {f('mean_reward_before_collision'):.3f} |\n")
+            text += (f"| {m.upper()} | {_num(info, 'heldout_accuracy')} | {_num(info, 'auc_collision_vs_goal')} | "
+                     f"{_num(info, 'mean_reward_goal_approach')} | {_num(info, 'mean_reward_before_collision')} |\n")
+        text += "\nHR is handcrafted: it has no held-out preference accuracy (-).\n" if "hr" in rewards else ""
         text += "\nAUC on the reward column the policies trained on (after normalisation; a rank statistic, so z-scoring does not change it).\n"
     return text
+
+
+def _num(info: dict[str, float], key: str) -> str:
+    """A table cell: the value to 3 decimals, or "-" where the reward has no such figure (HR's held-out accuracy)."""
+    v = info.get(key)
+    return "-" if v is None or v != v else f"{v:.3f}"
 
 
 def compare(spec: CompareSpec, out: Path, resume: bool = False, say: Callable[[str], None] = print) -> dict[str, Any]:

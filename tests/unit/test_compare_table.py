@@ -35,6 +35,9 @@ def test_rows_group_by_method_and_carry_the_papers_figures() -> None:
     assert math.isnan(by["HR-IQL"]["success_ci95"])
     md = table_markdown(rows, {"splc": {"auc_collision_vs_goal": 0.9}}, None)
     assert "| SPLC-IQL | 2 | 85.0% ± " in md and "94.6%" in md and "0.900" in md
+    # HR is handcrafted: no held-out accuracy, shown as "-" rather than "nan"
+    md = table_markdown(rows, {"hr": {"auc_collision_vs_goal": 0.8, "heldout_accuracy": float("nan")}}, None)
+    assert "| HR | - | 0.800 |" in md and "nan" not in md
 
 
 @pytest.mark.parametrize("kwargs, field", [({"methods": ("splc", "xyz")}, "methods"), ({"algos": ()}, "algos"),
