@@ -45,7 +45,7 @@ SIZES = {
     # The reward model follows the reference's recipe there (batch 64, a few hundred steps): the Table II
     # batch of 256 runs at about 1 step/s on 2 cores.
     # The policy uses the DeepSets encoder there (IQL about 28 steps/s on 2 cores; the attention encoder
-    # about 7), and learns its actions in the goal frame (the trainer's default; README, "Action frame").
+    # about 7), and learns its actions in the goal frame (the trainer's default; README, "What the policy needed").
     "quick": PipelineSizes(transitions=200_000, queries=800, reward_steps=300, reward_ensemble=1, rl_steps=20_000,
                            reward_batch=64, encoder="deepsets"),
     # The paper's sizes (Table II and Experiments): 500k transitions, 2,000 queries, 10,000 reward steps, 100,000 RL steps.
@@ -57,7 +57,7 @@ REWARD_NORMALISATION = "zscore"
 LEARNED_REWARD_SCALE = 0.1
 """The z-scored learned rewards enter the RL update at std 0.1: at std 1, IQL's advantage weights
 exp(beta * A) concentrate on few transitions and the policy fell apart (quick data, 200 test episodes:
-39.8% at scale 1 and 15k steps, 80% at scale 0.1 and 20k steps; README, "Reward scale")."""
+39.8% at scale 1 and 15k steps, 80% at scale 0.1 and 20k steps; README, "What the policy needed")."""
 METHOD_LABELS = {"splc": ("splc", "splc"), "hpr": ("hpr", "hpr"), "rpr": ("hpr", "rpr")}  # method -> (label set, reward method)
 
 

@@ -5,6 +5,7 @@ import argparse
 from pathlib import Path
 
 from services.cli.common import add_json_flag, print_json
+from splc_domain.control.action_frame import ACTION_FRAMES
 
 
 def add_train_arguments(p: argparse.ArgumentParser) -> None:
@@ -14,7 +15,7 @@ def add_train_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--steps", type=int, default=100_000, help="gradient steps (the reference: 100,000)")
     p.add_argument("--encoder", choices=("attention", "deepsets", "mlp"), default="attention",
                    help="attention: the reference's; deepsets: per-pedestrian MLP, mean pooled (fast on a CPU); mlp: plain")
-    p.add_argument("--action-frame", choices=("goal", "world"), default="goal",
+    p.add_argument("--action-frame", choices=ACTION_FRAMES, default="goal",
                    help="learn holonomic actions in the observation's goal frame (default) or the world frame (the reference)")
     p.add_argument("--reward-scale", type=float, default=1.0,
                    help="multiplies the reward inside each update (the pipeline uses 0.1 on z-scored learned rewards)")

@@ -24,7 +24,7 @@ from adapters.bus import Received
 from contracts import ActionBatch, RunFinished, RunRequest, TransitionBatch, WorldsState, keys
 from services.job_service import JobConfig, JobService
 from services.runtime import ConfigError, opt
-from splc_domain.control.action_frame import goal_bearing
+from splc_domain.control.action_frame import ACTION_FRAMES, goal_bearing
 from splc_domain.evaluation import EpisodeTrace, summarize
 
 EVAL_SEED_START = 22000
@@ -40,7 +40,7 @@ class TrainerConfig(JobConfig):
     """Offline RL algorithm (CORL defaults)."""
     encoder: str = opt("attention", choices=("attention", "deepsets", "mlp"))
     """Network encoder: the reference's per-pedestrian attention, a per-pedestrian MLP with mean pooling (DeepSets), or a plain MLP."""
-    action_frame: str = opt("goal", choices=("goal", "world"))
+    action_frame: str = opt("goal", choices=ACTION_FRAMES)
     """Frame of holonomic actions while learning: the observation's goal frame (rotated back on acting) or, as the reference, the world frame."""
     steps: int = opt(100_000, ge=1)
     """Gradient steps (the reference: 100,000)."""

@@ -11,13 +11,15 @@ policy's output is rotated back by the bearing just before it is executed.
 
 Measured on the quick dataset (200k transitions, behaviour cloning with the
 per-pedestrian set encoder, 200 test episodes): world-frame targets 51.5%
-success, goal-frame targets 89.0% (README, "Action frame").
+success, goal-frame targets 89.0% (README, "What the policy needed").
 """
 from __future__ import annotations
 
 import math
 
 import numpy as np
+
+from splc_domain.control.observation import rotate_xy
 
 ACTION_FRAMES = ("world", "goal")
 GOAL_FRAME_HALF_RANGE = math.sqrt(2.0)
@@ -31,21 +33,14 @@ def goal_bearing(robot_xy: np.ndarray, goal_xy: np.ndarray) -> np.ndarray:
     return np.arctan2(g[:, 1] - r[:, 1], g[:, 0] - r[:, 0])
 
 
-def _rotate(actions: np.ndarray, angle: np.ndarray) -> np.ndarray:
-    a = np.asarray(actions, dtype=np.float64).reshape(-1, 2)
-    ang = np.broadcast_to(np.asarray(angle, dtype=np.float64).reshape(-1), (a.shape[0],))
-    c, s = np.cos(ang), np.sin(ang)
-    return np.stack([c * a[:, 0] - s * a[:, 1], s * a[:, 0] + c * a[:, 1]], axis=1)
-
-
 def world_to_goal(actions: np.ndarray, bearing: np.ndarray | float) -> np.ndarray:
     """(B, 2) world-frame velocities expressed in the goal frame (rotated by -bearing)."""
-    return _rotate(actions, -np.asarray(bearing, dtype=np.float64))
+    return rotate_xy(np.asarray(actions, dtype=np.float64).reshape(-1, 2), -np.asarray(bearing, dtype=np.float64))
 
 
 def goal_to_world(actions: np.ndarray, bearing: np.ndarray | float) -> np.ndarray:
     """(B, 2) goal-frame velocities back in the world frame (rotated by +bearing)."""
-    return _rotate(actions, np.asarray(bearing, dtype=np.float64))
+    return rotate_xy(np.asarray(actions, dtype=np.float64).reshape(-1, 2), np.asarray(bearing, dtype=np.float64))
 
 
 __all__ = ["ACTION_FRAMES", "GOAL_FRAME_HALF_RANGE", "goal_bearing", "goal_to_world", "world_to_goal"]

@@ -144,12 +144,18 @@ def training_frame_rotation(start_xy: np.ndarray | tuple[float, float], goal_xy:
     return training_bearing - math.atan2(dy, dx)
 
 
-def rotate_xy(xy: np.ndarray, angle: float) -> np.ndarray:
-    """Points or vectors (..., 2) rotated counter-clockwise by ``angle``."""
+def rotate_xy(xy: np.ndarray, angle: float | np.ndarray) -> np.ndarray:
+    """Points or vectors (..., 2) rotated counter-clockwise by ``angle`` (rad).
+
+    ``angle`` is one angle for all, or one per point (broadcast against ``xy[..., 0]``).
+    """
     a = np.asarray(xy, dtype=np.float64)
-    if angle == 0.0:
-        return a.copy()
-    c, s = math.cos(angle), math.sin(angle)
+    if np.ndim(angle) == 0:
+        if angle == 0.0:
+            return a.copy()
+        c, s = math.cos(float(angle)), math.sin(float(angle))
+    else:
+        c, s = np.cos(np.asarray(angle, dtype=np.float64)), np.sin(np.asarray(angle, dtype=np.float64))
     out = np.empty_like(a)
     out[..., 0] = c * a[..., 0] - s * a[..., 1]
     out[..., 1] = s * a[..., 0] + c * a[..., 1]

@@ -88,13 +88,13 @@ class OfflineRLConfig:
             raise ValueError(f"encoder must be one of {ENCODERS}, got {self.encoder!r}")
         if self.action_frame not in ACTION_FRAMES:
             raise ValueError(f"action_frame must be one of {ACTION_FRAMES}, got {self.action_frame!r}")
+        if self.action_dim != 2:
+            raise ValueError("both kinematics have 2-dimensional actions")
 
     @property
     def goal_frame(self) -> bool:
         """Whether actions are learned in the goal frame (holonomic only: (v, omega) needs no rotation)."""
         return self.action_frame == "goal" and self.kinematics == "holonomic"
-        if self.action_dim != 2:
-            raise ValueError("both kinematics have 2-dimensional actions")
 
 
 @dataclass
