@@ -94,6 +94,16 @@ class RewardTrainConfig:
     for y0 exactly 0.5; those rows stay in the mean's denominator, as in the reference."""
     early_stop_accuracy: float | None = None
     """Stop when a log interval's mean training accuracy exceeds this (reference: 0.968). None: never."""
+    permute_peds: bool = False
+    """Augmentation: in every minibatch, shuffle the order of the pedestrian rows of each segment (one
+    permutation per segment, the same at all its steps). The joint state is a set of pedestrians whose
+    row order carries no meaning, and no label depends on it; the model sees each query under new orders."""
+    ped_features: int = 13
+    """Features per pedestrian row of the observation (``permute_peds`` cuts obs_dim into rows of this size)."""
+    validation_fraction: float = 0.0
+    """Share of the *training* queries set aside to pick the model: every ``log_every`` steps the ensemble
+    is scored on them and the state with the best validation accuracy (ties: lower loss) is kept. 0: the
+    last state is kept. The held-out split is never used for this choice."""
     log_every: int = 100
     """Steps between ``progress`` calls (and history entries); the last step is always logged."""
     eval_batch: int = 1024
@@ -124,6 +134,10 @@ class RewardTrainConfig:
             bad("dropout", "must be in [0, 1)")
         if not 0 <= self.heldout_fraction < 1:
             bad("heldout_fraction", "must be in [0, 1)")
+        if not 0 <= self.validation_fraction < 1:
+            bad("validation_fraction", "must be in [0, 1)")
+        if not isinstance(self.ped_features, int) or self.ped_features < 1:
+            bad("ped_features", "must be an integer >= 1")
         if not self.mixup_alpha > 0:
             bad("mixup_alpha", "must be > 0")
         if self.embed_dim % self.heads:
@@ -251,6 +265,15 @@ def preference_loss(s0: Tensor, s1: Tensor, y: Tensor, weight: Tensor | None = N
     return (ce if weight is None else weight * ce).mean()
 
 
+def permute_rows(obs: Tensor, features: int, rng: np.random.Generator) -> Tensor:
+    """(B, L, n*features) with each segment's n pedestrian rows in a random order, the same at all L steps."""
+    b, length, dim = obs.shape
+    n = dim // features
+    order = torch.as_tensor(np.argsort(rng.random((b, n)), axis=1), device=obs.device)
+    index = order[:, None, :, None].expand(b, length, n, features)
+    return obs.view(b, length, n, features).gather(2, index).reshape(b, length, dim)
+
+
 def _mix(b: dict[str, Tensor], lam: float, perm: Tensor) -> dict[str, Tensor]:
     """MCP mixup of a minibatch with its permutation; timesteps stay the original's."""
     out = {k: lam * b[k] + (1.0 - lam) * b[k][perm] for k in ("obs0", "obs1", "act0", "act1", "y", "weight")}
@@ -298,6 +321,9 @@ def _member_step(member: nn.Module, opt: torch.optim.Optimizer, data: Mapping[st
     """One gradient step of one member on the queries ``index``; (loss, correct, counted)."""
     idx = torch.as_tensor(index, device=data["y"].device)
     b = {k: v[idx] for k, v in data.items()}
+    if cfg.permute_peds:
+        b["obs0"] = permute_rows(b["obs0"], cfg.ped_features, rng)
+        b["obs1"] = permute_rows(b["obs1"], cfg.ped_features, rng)
     if cfg.mixup:
         lam = float(rng.beta(cfg.mixup_alpha, cfg.mixup_alpha))
         perm = torch.as_tensor(rng.permutation(len(idx)), device=idx.device)
@@ -326,7 +352,13 @@ def train_reward(cfg: RewardTrainConfig, queries: PreferenceQueries | Mapping[st
         raise ValueError("need at least 2 queries for a held-out split")
     if q.length > cfg.max_len and cfg.model == "pt":
         raise ValueError(f"query length {q.length} exceeds max_len {cfg.max_len}")
+    if cfg.permute_peds and q.obs_dim % cfg.ped_features:
+        raise ValueError(f"RewardTrainConfig.ped_features: obs_dim {q.obs_dim} is not a multiple of {cfg.ped_features}")
     train_idx, held_idx = split_indices(len(q), cfg.heldout_fraction, cfg.seed)
+    val_idx = np.empty(0, dtype=train_idx.dtype)
+    if cfg.validation_fraction > 0:
+        keep, val_pos = split_indices(len(train_idx), cfg.validation_fraction, cfg.seed + 1)
+        train_idx, val_idx = train_idx[keep], train_idx[val_pos]
     if len(train_idx) == 0:
         raise ValueError("no training queries")
     device = torch.device(cfg.device)
@@ -347,6 +379,10 @@ def train_reward(cfg: RewardTrainConfig, queries: PreferenceQueries | Mapping[st
         streams = [_Batches(train_idx, cfg.batch_size, rng) for rng in member_rngs]
         acc_loss, acc_correct, acc_counted, acc_n = 0.0, 0, 0, 0
         early_stopped, step = False, 0
+        val_q = q.take(val_idx) if len(val_idx) else None
+        best: tuple[float, float] | None = None  # (validation accuracy, -loss) of the kept state
+        best_state: dict[str, Tensor] | None = None
+        best_step = 0
         t0 = time.perf_counter()
         for step in range(1, cfg.steps + 1):
             for member, opt, stream, rng in zip(model.members, optims, streams, member_rngs):
@@ -356,6 +392,14 @@ def train_reward(cfg: RewardTrainConfig, queries: PreferenceQueries | Mapping[st
                 mean_loss = acc_loss / acc_n
                 mean_acc = acc_correct / acc_counted if acc_counted else float("nan")
                 history.append([step, mean_loss, mean_acc])
+                if val_q is not None:
+                    v = evaluate_reward(model, val_q, cfg.eval_batch, device)
+                    model.train()
+                    score = (v["accuracy"] if v["accuracy"] is not None else 0.0, -(v["loss"] or 0.0))
+                    history[-1] += [v["accuracy"], v["loss"]]
+                    if best is None or score > best:
+                        best, best_step = score, step
+                        best_state = {k: t.detach().clone() for k, t in model.state_dict().items()}
                 if progress is not None:
                     progress(step, mean_loss, mean_acc)
                 acc_loss, acc_correct, acc_counted, acc_n = 0.0, 0, 0, 0
@@ -363,6 +407,8 @@ def train_reward(cfg: RewardTrainConfig, queries: PreferenceQueries | Mapping[st
                     early_stopped = True
                     break
         train_s = time.perf_counter() - t0
+        if best_state is not None:
+            model.load_state_dict(best_state)
         model.eval()
         train_eval = evaluate_reward(model, q.take(train_idx), cfg.eval_batch, device)
         held_eval = evaluate_reward(model, q.take(held_idx), cfg.eval_batch, device) if len(held_idx) else None
@@ -371,11 +417,15 @@ def train_reward(cfg: RewardTrainConfig, queries: PreferenceQueries | Mapping[st
         "format": FORMAT,
         "seed": cfg.seed,
         "config": cfg.to_dict(),
-        "counts": {"queries": len(q), "train": int(len(train_idx)), "heldout": int(len(held_idx)),
+        "counts": {"queries": len(q), "train": int(len(train_idx)), "validation": int(len(val_idx)),
+                   "heldout": int(len(held_idx)),
                    "train_non_neutral": int(q.non_neutral()[train_idx].sum()),
                    "heldout_non_neutral": int(q.non_neutral()[held_idx].sum()),
                    "zero_weight": int((weight == 0).sum()), "segment_length": q.length},
         "steps": step, "early_stopped": early_stopped,
+        "selected_step": best_step if best_state is not None else step,
+        "validation_accuracy": None if best is None else best[0],
+        "validation_loss": None if best is None else -best[1],
         "train_seconds": train_s, "steps_per_s": step / train_s if train_s > 0 else None,
         "train_loss": train_eval["loss"], "train_accuracy": train_eval["accuracy"],
         "heldout_loss": None if held_eval is None else held_eval["loss"],

@@ -18,6 +18,9 @@ def add_reward_arguments(p: argparse.ArgumentParser) -> None:
     t.add_argument("--steps", type=int, default=10_000, help="gradient steps (Table II: 10,000)")
     t.add_argument("--ensemble", type=int, default=1, help="ensemble members")
     t.add_argument("--batch-size", type=int, default=256, help="query pairs per gradient step (Table II: 256; the reference code: 64)")
+    t.add_argument("--validation-fraction", type=float, default=0.0,
+                   help="share of the training queries that picks the best logged state (0: keep the last)")
+    t.add_argument("--permute-peds", action="store_true", help="augment: shuffle each segment's pedestrian rows")
     t.add_argument("--seed", type=int, default=0)
     t.add_argument("--device", default="cpu")
     t.add_argument("--threads", type=int, default=0, help="torch CPU threads (0: torch's default)")
@@ -45,7 +48,8 @@ def run_reward(args: argparse.Namespace) -> int:
             out = args.out or default_run_dir("reward", args.method)
             dataset = resolve_dataset(args.dataset) if args.dataset else None
             msg = train_reward(args.labels, out, args.method, dataset, steps=args.steps, ensemble=args.ensemble,
-                               batch_size=args.batch_size, seed=args.seed, device=args.device, threads=args.threads)
+                               batch_size=args.batch_size, seed=args.seed, device=args.device, threads=args.threads,
+                               validation_fraction=args.validation_fraction, permute_peds=args.permute_peds)
         else:
             if args.column != "hr" and args.model is None:
                 print("splc reward relabel: --model is needed unless --column hr")

@@ -44,6 +44,7 @@ class Launcher:
         self.overrides = overrides or {}
         self.extra_env = extra_env or {}
         self.children: dict[str, Child] = {}
+        self._pumps: dict[str, tuple[threading.Thread, Path]] = {}
         self.stop_requested = threading.Event()
         self._print_lock = threading.Lock()
         self._health: dict[str, bool] = {}
@@ -93,8 +94,23 @@ class Launcher:
                                 start_new_session=True)  # our own signals only; Ctrl-C reaches us
         logdir = self.run_dir / "logs"
         logdir.mkdir(parents=True, exist_ok=True)
-        threading.Thread(target=self._pump, args=(spec.name, proc.stdout, logdir / f"{spec.name}.log"), daemon=True).start()
+        pump = threading.Thread(target=self._pump, args=(spec.name, proc.stdout, logdir / f"{spec.name}.log"), daemon=True)
+        pump.start()
+        self._pumps[spec.name] = (pump, logdir / f"{spec.name}.log")
         return proc
+
+    def _exit_reason(self, name: str, code: int) -> str:
+        """" (meaning): last log line" for a child that exited with ``code``: a bad config's message names the field."""
+        reason = f" ({EXIT_MEANING[code]})" if code in EXIT_MEANING else ""
+        pump, logfile = self._pumps.get(name, (None, None))
+        if pump is None or logfile is None:
+            return reason
+        pump.join(timeout=2.0)  # the child has exited: its output ends soon
+        try:
+            lines = [ln.strip() for ln in logfile.read_text(errors="replace").splitlines() if ln.strip()]
+        except OSError:
+            return reason
+        return f"{reason}: {lines[-1][:300]}" if lines else reason
 
     def _apply_security(self) -> None:
         """Generate TLS, credentials and ACL configs; every process's bus then points at its own file."""
@@ -139,7 +155,7 @@ class Launcher:
                     child.healthy = True
                 if child.proc.poll() is not None and not child.healthy:
                     code = child.proc.returncode
-                    self.failure = f"{name} exited with {code} before it was ready" + (f" ({EXIT_MEANING[code]})" if code in EXIT_MEANING else "")
+                    self.failure = f"{name} exited with {code} before it was ready" + self._exit_reason(name, code)
                     self.say(self.failure)
                     return False
             if all(c.healthy for c in self.children.values()):
@@ -206,7 +222,7 @@ class Launcher:
                 continue
             child.done = True
             if code != 0:
-                self.failure = f"{name} failed with exit code {code}" + (f" ({EXIT_MEANING[code]})" if code in EXIT_MEANING else "")
+                self.failure = f"{name} failed with exit code {code}" + self._exit_reason(name, code)
                 self.say(self.failure + "; stopping all")
                 return 1
             self.say(f"{name} finished")

@@ -41,6 +41,10 @@ class RewardLearnerConfig(JobConfig):
     """rpr: lambda ~ Beta(alpha, alpha) (MCP's default 8; its MetaWorld scripts use 0.5)."""
     heldout_fraction: float = opt(0.1, ge=0, lt=1)
     """Share of queries held out for accuracy and loss."""
+    validation_fraction: float = opt(0.0, ge=0, lt=1)
+    """Share of the training queries that picks the best logged state (0: keep the last); never the held-out ones."""
+    permute_peds: bool = False
+    """Augment minibatches by shuffling each segment's pedestrian rows (the joint state is a set)."""
     seed: int = opt(0, ge=0)
     """Seed of the split, the initialisation and the minibatches."""
     device: str = "cpu"
@@ -71,7 +75,8 @@ class RewardLearnerService(JobService):
         arrays, meta = preference_store.load(cfg.labels)
         preset = {"splc": RewardTrainConfig.paper, "hpr": RewardTrainConfig.hpr, "rpr": RewardTrainConfig.rpr}[cfg.method]
         common: dict[str, object] = dict(ensemble=cfg.ensemble, steps=cfg.steps, batch_size=cfg.batch_size,
-                                         heldout_fraction=cfg.heldout_fraction, seed=cfg.seed, device=cfg.device)
+                                         heldout_fraction=cfg.heldout_fraction, seed=cfg.seed, device=cfg.device,
+                                         validation_fraction=cfg.validation_fraction, permute_peds=cfg.permute_peds)
         if cfg.threads:
             common["num_threads"] = cfg.threads
         if cfg.model:

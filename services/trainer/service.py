@@ -6,6 +6,10 @@ dataset, as the reference's periodic evaluation) to a simulator serving
 requests on ``eval_robot``, answers its WorldsState messages with the current
 actor, and logs the success rate. The final policy is ``out_dir/policy.pt``,
 announced as an artifact, with ``history.json``.
+
+With ``keep_best`` every periodic evaluation replays the same seeds (22000 to
+22000 + eval_episodes - 1, never the test cases 1000-1499), ``policy.pt`` is the
+state of the best one (``BestPolicy``) and ``policy_last.pt`` the last state.
 """
 from __future__ import annotations
 
@@ -60,6 +64,9 @@ class TrainerConfig(JobConfig):
     """Episodes per periodic evaluation (the reference: 20)."""
     eval_robot: str = "train0"
     """World group of the simulator serving the periodic evaluations."""
+    keep_best: bool = False
+    """Keep the checkpoint of the best periodic evaluation as policy.pt (the last as policy_last.pt);
+    the evaluations then replay the same validation seeds so that they compare. Needs eval_every > 0."""
     eval_profile: str = opt("reference", choices=("reference", "paper"))
     """World profile of the periodic evaluations."""
     threads: int = opt(0, ge=0)
@@ -68,12 +75,14 @@ class TrainerConfig(JobConfig):
     def validate(self) -> None:
         if not self.dataset or not (Path(self.dataset) / "meta.json").exists():
             raise ConfigError(f"dataset: {self.dataset!r} is not a dataset directory")
+        if self.keep_best and not self.eval_every:
+            raise ConfigError("keep_best: needs periodic evaluations (eval_every > 0) to choose from")
 
 
 class PeriodicEvaluator:
     """Runs episodes through a simulator serving requests, answering with ``policy``."""
 
-    def __init__(self, service: "TrainerService", robot: str) -> None:
+    def __init__(self, service: "TrainerService", robot: str, same_seeds: bool = False) -> None:
         self.bus, self.log = service.bus, service.log
         self.robot = robot
         self.policy: Callable[[np.ndarray, np.ndarray], np.ndarray] | None = None
@@ -87,6 +96,7 @@ class PeriodicEvaluator:
         self.bus.subscribe(TransitionBatch, keys.stream(robot, TransitionBatch.STREAM), self._on_trans)
         self.bus.subscribe(RunFinished, keys.stream(robot, RunFinished.STREAM), lambda r: self.done.put(r.msg))
         self.next_seed = EVAL_SEED_START
+        self.same_seeds = same_seeds
 
     def _on_state(self, r: Received[WorldsState]) -> None:
         with self.lock:
@@ -113,7 +123,8 @@ class PeriodicEvaluator:
             self.policy = policy
         self.req.publish(RunRequest(stamp_ns=time.time_ns(), run_id=self.run_id, seed_plan="custom",
                                     seed_start=self.next_seed, episodes=episodes, worlds=episodes))
-        self.next_seed += episodes
+        if not self.same_seeds:
+            self.next_seed += episodes
         deadline = time.monotonic() + timeout_s
         try:
             while time.monotonic() < deadline:
@@ -142,7 +153,7 @@ class TrainerService(JobService):
     def work(self) -> tuple[dict[str, str], dict[str, float]]:
         from adapters import dataset_store
         from adapters.learning.offline_rl.common import save_checkpoint
-        from adapters.learning.offline_rl.train import make_config, train
+        from adapters.learning.offline_rl.train import BestPolicy, make_config, train
 
         cfg: TrainerConfig = self.config  # type: ignore[assignment]
         if cfg.threads:
@@ -154,7 +165,8 @@ class TrainerService(JobService):
         rl = make_config(cfg.algo, encoder=cfg.encoder, batch_size=cfg.batch_size, seed=cfg.seed, device=cfg.device,
                          kinematics=cfg.kinematics, max_steps=cfg.steps, action_frame=cfg.action_frame,
                          reward_scale=cfg.reward_scale)
-        evaluator = PeriodicEvaluator(self, cfg.eval_robot) if cfg.eval_every else None
+        evaluator = PeriodicEvaluator(self, cfg.eval_robot, same_seeds=cfg.keep_best) if cfg.eval_every else None
+        best = BestPolicy() if cfg.keep_best else None
         from tqdm import tqdm
 
         bar = tqdm(total=cfg.steps, desc=f"{cfg.reward}-{cfg.algo}", unit="step", mininterval=2.0)
@@ -175,14 +187,22 @@ class TrainerService(JobService):
 
         t0 = time.perf_counter()
         agent, history = train(cfg.algo, arrays, rewards, rl, cfg.steps, progress=progress,
-                               evaluate=periodic if evaluator else None, eval_every=cfg.eval_every)
+                               evaluate=periodic if evaluator else None, eval_every=cfg.eval_every, best=best)
         bar.close()
         wall = time.perf_counter() - t0
         out = Path(cfg.out_dir)
-        ckpt = save_checkpoint(out / "policy.pt", agent, {"reward": cfg.reward, "dataset": meta.get("content_sha256", ""),
-                                                          "steps": cfg.steps, "seed": cfg.seed})
+        extra = {"reward": cfg.reward, "dataset": meta.get("content_sha256", ""), "steps": cfg.steps, "seed": cfg.seed}
+        selected: dict[str, float] = {}
+        if best is not None:
+            save_checkpoint(out / "policy_last.pt", agent, extra)
+            if best.state is not None:  # no evaluation answered: policy.pt is the last state
+                agent.load_state_dict(best.state)
+                selected = {"selected_step": float(best.step or 0), "selected_success": float(best.record["success"])}
+                history["selected"] = [best.record]
+                self.log.info("keeping step %d (validation success %.3f)", best.step, best.record["success"])
+        ckpt = save_checkpoint(out / "policy.pt", agent, {**extra, **selected})
         (out / "history.json").write_text(json.dumps(history, indent=1, default=float))
         last = history["train"][-1] if history["train"] else {}
         return {"policy": str(ckpt), "history": str(out / "history.json")}, {
             "steps": float(cfg.steps), "train_s": wall, "steps_per_s": cfg.steps / max(wall, 1e-9),
-            **{k: float(v) for k, v in last.items() if isinstance(v, (int, float))}}
+            **{k: float(v) for k, v in last.items() if isinstance(v, (int, float))}, **selected}

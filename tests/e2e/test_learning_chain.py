@@ -57,3 +57,25 @@ def test_train_each_algorithm_and_evaluate(chain: dict[str, Path], algo: str, re
     policy = str(t["outputs"]["policy"])  # type: ignore[index]
     e = splc("evaluate", policy, "--episodes", "6", "--worlds", "6", "--out", str(tmp / f"e-{algo}"), cwd=tmp)
     assert e["episodes"] == 6 and e["success"] + e["collision"] + e["timeout"] == pytest.approx(1.0)  # type: ignore[operator]
+
+
+def test_keep_best_chooses_among_periodic_evaluations(chain: dict[str, Path]) -> None:
+    tmp = chain["tmp"]
+    t = splc("train", "--dataset", str(chain["data"]), "--algo", "iql", "--reward", "splc", "--steps", "60",
+             "--encoder", "mlp", "--eval-every", "30", "--eval-episodes", "4", "--keep-best", "--out", str(tmp / "p-best"), cwd=tmp)
+    history = json.loads((tmp / "p-best" / "history.json").read_text())
+    evals = [e for e in history["eval"] if "success" in e]
+    assert [e["step"] for e in evals] == [30, 60]
+    best = max(evals, key=lambda e: (e["success"], -e["collision"], e["step"]))
+    assert t["metrics"]["selected_step"] == best["step"] and t["metrics"]["selected_success"] == best["success"]  # type: ignore[index]
+    assert history["selected"][0]["step"] == best["step"]
+    assert (tmp / "p-best" / "policy.pt").exists() and (tmp / "p-best" / "policy_last.pt").exists()
+
+
+def test_reward_validation_split_and_row_permutation(chain: dict[str, Path]) -> None:
+    tmp = chain["tmp"]
+    r = splc("reward", "train", "--labels", str(tmp / "l"), "--steps", "10", "--validation-fraction", "0.25",
+             "--permute-peds", "--out", str(tmp / "r-val"), cwd=tmp)
+    report = json.loads((tmp / "r-val" / "report.json").read_text())
+    assert report["counts"]["validation"] >= 1 and report["config"]["permute_peds"] is True
+    assert report["selected_step"] == 10 and r["metrics"]["validation_accuracy"] == report["validation_accuracy"]  # type: ignore[index]

@@ -8,6 +8,7 @@ give bit-identical parameters.
 """
 from __future__ import annotations
 
+import copy
 import dataclasses
 import time
 from collections.abc import Callable, Mapping
@@ -22,6 +23,33 @@ from adapters.learning.offline_rl.common import (
 Policy = Callable[[np.ndarray, np.ndarray], np.ndarray]
 """policy(obs (B, obs_dim), bearing (B,)) -> world-frame actions (B, 2): ``OfflineAgent.act`` with the goal's bearing."""
 History = dict[str, list[dict[str, Any]]]
+
+
+class BestPolicy:
+    """The agent's state at its best periodic evaluation, for choosing the checkpoint to keep.
+
+    Best = highest success, then fewer collisions; on a tie the later step wins (more training,
+    a smaller learning rate). Closed-loop success swings by tens of points between nearby
+    checkpoints (README, "What the policy needed"), so the last state is a noisy pick. Choose on
+    episodes that are not the test cases: the trainer's periodic evaluation uses seeds 22000+.
+    """
+
+    def __init__(self) -> None:
+        self.step: int | None = None
+        self.record: dict[str, Any] = {}
+        self.state: dict[str, Any] | None = None
+        self._key: tuple[float, float] | None = None
+
+    def offer(self, step: int, record: Mapping[str, Any], agent: OfflineAgent) -> bool:
+        """Keep a copy of ``agent``'s state if ``record`` (an evaluation) is the best so far; True if kept."""
+        if "success" not in record:  # a skipped evaluation (no simulator answered)
+            return False
+        key = (float(record["success"]), -float(record.get("collision", 0.0)))
+        if self._key is not None and key < self._key:
+            return False
+        self._key, self.step, self.record = key, step, dict(record)
+        self.state = copy.deepcopy(agent.state_dict())
+        return True
 
 
 def agent_classes() -> dict[str, type[OfflineAgent]]:
@@ -66,7 +94,7 @@ def _mean_logs(logs: list[dict[str, float]]) -> dict[str, float]:
 def train(algo: str, arrays: Mapping[str, np.ndarray], rewards: np.ndarray, cfg: OfflineRLConfig | None = None,
           steps: int | None = None, progress: Callable[[int, dict[str, Any]], None] | None = None,
           evaluate: Callable[[Policy, int], dict[str, Any]] | None = None, eval_every: int = 500,
-          log_every: int = 100) -> tuple[OfflineAgent, History]:
+          log_every: int = 100, best: BestPolicy | None = None) -> tuple[OfflineAgent, History]:
     """Train ``algo`` ("iql" | "cql" | "td3bc") offline on ``arrays`` with per-transition ``rewards``.
 
     arrays: the dataset (``adapters.dataset_store.load``): observations, next_observations, actions,
@@ -77,6 +105,8 @@ def train(algo: str, arrays: Mapping[str, np.ndarray], rewards: np.ndarray, cfg:
     progress(step, record): called with each history record (train averages and evaluations).
     evaluate(policy, step): ``policy(obs, bearing) -> action`` is the deterministic actor in the robot's
             bounds (world frame; ``bearing`` the goal's bearing per row, see ``Policy``); its returned dict is stored in the history under "eval".
+    best: offered every evaluation; afterwards it holds the state of the best one (the returned agent
+          is always the last state).
     Returns the agent and {"train": [{step, time_s, steps_per_s, <loss means>}], "eval": [{step, ...}]}.
     """
     cfg = cfg if cfg is not None else make_config(algo)
@@ -104,6 +134,8 @@ def train(algo: str, arrays: Mapping[str, np.ndarray], rewards: np.ndarray, cfg:
 
         record = {"step": step, **evaluate(policy, step)}
         history["eval"].append(record)
+        if best is not None:
+            best.offer(step, record, agent)
         if progress is not None:
             progress(step, {"eval": record})
 

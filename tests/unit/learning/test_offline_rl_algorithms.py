@@ -13,7 +13,7 @@ from adapters.learning.offline_rl.cql import cql_logsumexp
 from adapters.learning.offline_rl.iql import advantage_weights, expectile_loss
 from adapters.learning.offline_rl.synthetic import TINY, TRAINING_BEARING, bandit_dataset, random_dataset
 from adapters.learning.offline_rl.td3bc import td3bc_lambda
-from adapters.learning.offline_rl.train import make_agent, make_buffer, make_config, train
+from adapters.learning.offline_rl.train import BestPolicy, make_agent, make_buffer, make_config, train
 
 pytestmark = pytest.mark.unit
 ALGOS = ["iql", "cql", "td3bc"]
@@ -208,6 +208,32 @@ def test_train_calls_progress_and_evaluate_with_a_policy() -> None:
     assert hist["eval"][0] == {"step": 4, "success": 0.5}
     assert any("eval" in r for _, r in seen) and any("q_loss" in r for _, r in seen)
     assert agent.cfg.max_steps == 10  # the cosine schedule spans the run actually made
+
+
+def test_best_policy_keeps_the_state_of_the_best_evaluation() -> None:
+    arrays = random_dataset(256)
+    probe, bearing = arrays["observations"][:16], np.full(16, TRAINING_BEARING)
+    scores = iter([{"success": 0.4, "collision": 0.6}, {"skipped": 1.0}, {"success": 0.7, "collision": 0.3},
+                   {"success": 0.7, "collision": 0.2}, {"success": 0.5, "collision": 0.5}])
+    acted: dict[int, np.ndarray] = {}
+
+    def evaluate(policy, step: int) -> dict:
+        acted[step] = policy(probe, bearing)
+        return next(scores)
+
+    cfg = tiny("iql", actor_lr=3e-2)  # large steps, so the states of nearby evaluations act differently
+    best = BestPolicy()
+    agent, _ = train("iql", arrays, arrays["rewards"], cfg, steps=10, evaluate=evaluate, eval_every=2, best=best)
+    # evaluations at 2, 4, 6, 8, 10: 0.4, skipped, 0.7/0.3, 0.7/0.2 (fewer collisions wins), 0.5
+    assert best.step == 8 and best.record["success"] == 0.7 and best.record["collision"] == 0.2
+    assert not np.allclose(acted[8], acted[10])
+    np.testing.assert_array_equal(agent.act(probe, bearing=bearing), acted[10])  # the returned agent is the last state
+    kept = make_agent("iql", cfg)
+    kept.load_state_dict(best.state)
+    np.testing.assert_array_equal(kept.act(probe, bearing=bearing), acted[8])   # the copy is the step-8 state
+    assert not BestPolicy().offer(1, {"skipped": 1.0}, agent)
+    ties = BestPolicy()
+    assert ties.offer(1, {"success": 0.5}, agent) and ties.offer(2, {"success": 0.5}, agent) and ties.step == 2
 
 
 def test_timeouts_can_be_bootstrapped() -> None:

@@ -11,7 +11,7 @@ import torch
 from adapters.learning.queries import PreferenceQueries, split_indices
 from adapters.learning.reward_models import Ensemble, MLPReward, PreferenceTransformer
 from adapters.learning.reward_training import (RewardTrainConfig, _mix, evaluate_reward, load_reward_model,
-                                               save_reward_model, train_reward)
+                                               permute_rows, save_reward_model, train_reward)
 
 pytestmark = pytest.mark.unit
 
@@ -61,7 +61,7 @@ def test_pt_learns_a_synthetic_preference() -> None:
     assert not model.training
     assert [c[0] for c in calls] == [40, 80, 120]
     assert calls[-1][1] < calls[0][1]
-    assert report["counts"] == {"queries": 400, "train": 360, "heldout": 40, "train_non_neutral": 360,
+    assert report["counts"] == {"queries": 400, "train": 360, "validation": 0, "heldout": 40, "train_non_neutral": 360,
                                 "heldout_non_neutral": 40, "zero_weight": 0, "segment_length": L}
     assert report["heldout_accuracy"] >= 0.85, report
     assert report["train_accuracy"] >= 0.85
@@ -160,6 +160,54 @@ def test_early_stop_on_training_accuracy() -> None:
     assert report["early_stopped"] and report["steps"] < 2000
 
 
+def test_permute_rows_reorders_whole_rows_the_same_at_every_step() -> None:
+    b, length, n, f = 50, 4, 3, 2
+    # row k of segment i holds the value 10 * k + step + 1000 * i in both of its features
+    obs = (10 * np.arange(n)[None, None, :, None] + np.arange(length)[None, :, None, None]
+           + 1000 * np.arange(b)[:, None, None, None]) * np.ones((b, length, n, f))
+    out = permute_rows(torch.as_tensor(obs.reshape(b, length, n * f), dtype=torch.float32), f,
+                       np.random.default_rng(0)).numpy().reshape(b, length, n, f)
+    rows = (out[:, :, :, 0] - np.arange(length)[None, :, None] - 1000 * np.arange(b)[:, None, None]) / 10
+    assert np.array_equal(out[..., 0], out[..., 1])                     # a row moves as a whole
+    assert (rows == rows[:, :1]).all()                                  # one order for all steps of a segment
+    assert all(sorted(r) == list(range(n)) for r in rows[:, 0].astype(int).tolist())  # a permutation
+    assert len({tuple(r) for r in rows[:, 0].astype(int).tolist()}) > 1  # segments get different orders
+
+
+def row_invariant(m: int = 400, seed: int = 0) -> PreferenceQueries:
+    """Observations of 2 rows x 3 features; the preferred segment has the larger mean over steps of
+    the rows' feature-0 sum, so the label does not depend on row order."""
+    q = synthetic(m, seed)
+    score = lambda o: (o[:, :, 0] + o[:, :, 3]).mean(1)  # noqa: E731
+    p1 = np.where(score(q.obs1) > score(q.obs0), 0.9, 0.1)
+    return PreferenceQueries(q.obs0, q.obs1, q.act0, q.act1, q.timesteps, np.stack([1 - p1, p1], axis=1))
+
+
+def test_row_permutation_training_learns_a_row_invariant_preference() -> None:
+    _, report = train_reward(small_mlp(permute_peds=True, ped_features=3), row_invariant())
+    assert report["heldout_accuracy"] >= 0.85, report
+    with pytest.raises(ValueError, match="ped_features"):
+        train_reward(small_mlp(permute_peds=True, ped_features=4, steps=1), row_invariant(m=20))
+
+
+def test_validation_split_picks_the_best_logged_state() -> None:
+    data = synthetic()
+    cfg = small_mlp(steps=200, log_every=20, validation_fraction=0.25)
+    model, report = train_reward(cfg, data)
+    c = report["counts"]
+    assert (c["train"], c["validation"], c["heldout"]) == (270, 90, 40)
+    logged = {int(h[0]): (h[3], h[4]) for h in report["history"]}
+    assert len(logged) == 10 and report["selected_step"] in logged
+    best_acc = max(a for a, _ in logged.values())
+    assert report["validation_accuracy"] == best_acc == logged[report["selected_step"]][0]
+    # the returned model is the selected state: it scores the validation queries as reported
+    train_idx, _ = split_indices(len(data), cfg.heldout_fraction, cfg.seed)
+    _, val_pos = split_indices(len(train_idx), cfg.validation_fraction, cfg.seed + 1)
+    ev = evaluate_reward(model, data.take(train_idx[val_pos]))
+    assert ev["accuracy"] == report["validation_accuracy"]
+    assert abs(ev["loss"] - report["validation_loss"]) < 1e-6
+
+
 def test_split_is_seeded_and_disjoint() -> None:
     tr, ho = split_indices(100, 0.1, seed=4)
     tr2, ho2 = split_indices(100, 0.1, seed=4)
@@ -186,6 +234,10 @@ def test_config_defaults_are_table_ii_and_bad_values_fail() -> None:
         RewardTrainConfig(model="cnn")  # type: ignore[arg-type]
     with pytest.raises(ValueError, match="unknown"):
         RewardTrainConfig.from_dict({"lr": 1.0, "nope": 1})
+    with pytest.raises(ValueError, match="validation_fraction"):
+        RewardTrainConfig(validation_fraction=1.0)
+    with pytest.raises(ValueError, match="ped_features"):
+        RewardTrainConfig(ped_features=0)
 
 
 def test_queries_validate_shapes_and_labels() -> None:
