@@ -35,8 +35,10 @@ class PipelineSizes:
     encoder: str = "attention"
     eval_episodes: int = 500
     eval_every: int = 0
+    periodic_episodes: int = 20
+    keep_best: bool = False
 
-    def as_dict(self) -> dict[str, int]:
+    def as_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
 
 
@@ -46,8 +48,10 @@ SIZES = {
     # batch of 256 runs at about 1 step/s on 2 cores.
     # The policy uses the DeepSets encoder there (IQL about 28 steps/s on 2 cores; the attention encoder
     # about 7), and learns its actions in the goal frame (the trainer's default; README, "What the policy needed").
-    "quick": PipelineSizes(transitions=200_000, queries=800, reward_steps=300, reward_ensemble=1, rl_steps=20_000,
-                           reward_batch=64, encoder="deepsets"),
+    # Its policy is the best of the periodic evaluations (every 2k steps, 200 episodes on the validation
+    # seeds 22000-22199, never the test cases): closed-loop success swings between nearby checkpoints.
+    "quick": PipelineSizes(transitions=200_000, queries=800, reward_steps=300, reward_ensemble=1, rl_steps=24_000,
+                           reward_batch=64, encoder="deepsets", eval_every=2000, periodic_episodes=200, keep_best=True),
     # The paper's sizes (Table II and Experiments): 500k transitions, 2,000 queries, 10,000 reward steps, 100,000 RL steps.
     "paper": PipelineSizes(transitions=500_000, queries=2000, reward_steps=10_000, reward_ensemble=1, rl_steps=100_000,
                            eval_every=5000),
@@ -155,7 +159,8 @@ def train_and_evaluate(run: Run, sizes: PipelineSizes, world: str, method: str, 
     tag = f"{method}-{algo}-s{seed}"
     tr = run.step(f"train-{tag}", lambda: _job_result(train_policy(
         data_dir, run.root / "policy" / tag, algo, method, sizes.rl_steps, sizes.eval_every, world, seed=seed,
-        encoder=sizes.encoder, instance=instance, threads=threads,
+        encoder=sizes.encoder, instance=instance, threads=threads, eval_episodes=sizes.periodic_episodes,
+        keep_best=sizes.keep_best and sizes.eval_every > 0,
         reward_scale=1.0 if method in ("hr", "env") else LEARNED_REWARD_SCALE)))
     label = f"{method.upper()}-{algo.upper().replace('TD3BC', 'TD3BC')}"
     ev = run.step(f"evaluate-{tag}", lambda: {"out": str(run.root / "eval" / tag), **_plain(evaluate(

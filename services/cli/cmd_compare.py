@@ -23,6 +23,8 @@ def add_compare_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--rl-steps", type=int, help="override: offline RL gradient steps per cell")
     p.add_argument("--encoder", choices=("attention", "deepsets", "mlp"), help="override: policy encoder")
     p.add_argument("--episodes", type=int, help="override: test episodes per cell (the paper: 500)")
+    p.add_argument("--eval-every", type=int,
+                   help="override: periodic evaluation (validation seeds) every N RL steps; with keep-best sizes the best is kept (0: none, the last state)")
     p.add_argument("--world", choices=("reference", "paper"), default="reference", help="world profile")
     p.add_argument("--workers", type=int, default=1, help="cells trained at once (each its own processes on the bus)")
     p.add_argument("--threads", type=int, default=0, help="torch threads per trainer (0: 1 with several workers)")
@@ -38,7 +40,8 @@ def run_compare(args: argparse.Namespace) -> int:
     from services.pipeline import SIZES
 
     overrides = {k: v for k, v in {"transitions": args.transitions, "queries": args.queries, "reward_steps": args.reward_steps,
-                                   "rl_steps": args.rl_steps, "encoder": args.encoder, "eval_episodes": args.episodes}.items() if v is not None}
+                                   "rl_steps": args.rl_steps, "encoder": args.encoder, "eval_episodes": args.episodes,
+                                   "eval_every": args.eval_every}.items() if v is not None}
     try:
         spec = CompareSpec(methods=args.methods, algos=args.algos, seeds=args.seeds, world=args.world, workers=args.workers,
                            threads=args.threads, sizes=dataclasses.replace(SIZES[args.size], **overrides))

@@ -19,7 +19,7 @@ def test_compare_runs_the_matrix_on_shared_data(tmp_path: Path) -> None:
     out = tmp_path / "cmp"
     cmd = [sys.executable, "-m", "services.cli.main", "compare", "--methods", "hr,rpr,splc", "--algos", "iql", "--seeds", "0,1",
            "--transitions", "4000", "--queries", "16", "--reward-steps", "20", "--rl-steps", "100", "--encoder", "mlp",
-           "--episodes", "6", "--workers", "2", "--out", str(out), "--json"]
+           "--episodes", "6", "--eval-every", "0", "--workers", "2", "--out", str(out), "--json"]
     p = subprocess.run(cmd, capture_output=True, text=True, cwd=tmp_path, timeout=900, env={**os.environ, "PYTHONPATH": str(REPO)})
     assert p.returncode == 0, p.stdout[-3000:] + p.stderr[-3000:]
     res = json.loads(p.stdout.strip().splitlines()[-1])
