@@ -119,8 +119,10 @@ class Run:
         return result
 
 
-def shared_data(run: Run, sizes: PipelineSizes, world: str, methods: list[str], seed: int) -> dict[str, Any]:
-    """Dataset, label sets, reward models and every reward column, shared by all trainings."""
+def shared_data(run: Run, sizes: PipelineSizes, world: str, methods: list[str], seed: int,
+                device: str = "cpu") -> dict[str, Any]:
+    """Dataset, label sets, reward models and every reward column, shared by all trainings; the reward
+    models train on ``device``."""
     from services.collect import collect
     from services.label import label
     from services.learning_jobs import relabel, train_reward
@@ -141,7 +143,7 @@ def shared_data(run: Run, sizes: PipelineSizes, world: str, methods: list[str], 
         label_set, reward_method = METHOD_LABELS[m]
         rw = run.step(f"reward-{m}", lambda lbl=label_set, rm=reward_method: _job_result(train_reward(
             root / "labels" / lbl, root / "reward" / rm, rm, dataset, steps=sizes.reward_steps, ensemble=sizes.reward_ensemble,
-            batch_size=sizes.reward_batch, seed=seed)))
+            batch_size=sizes.reward_batch, seed=seed, device=device)))
         # A Bradley-Terry model on equal-length segments cannot see a constant added to every step's reward,
         # yet the offline RL return depends on it through episode ends (a positive offset rewards surviving
         # to the time limit). z-scoring fixes the offset at zero; measured in the first quick runs (README).
@@ -151,15 +153,16 @@ def shared_data(run: Run, sizes: PipelineSizes, world: str, methods: list[str], 
 
 
 def train_and_evaluate(run: Run, sizes: PipelineSizes, world: str, method: str, algo: str, seed: int, data_dir: Path,
-                       instance: str = "", threads: int = 0) -> dict[str, Any]:
-    """``instance`` and ``threads``: see :func:`services.learning_jobs.train_policy` (concurrent cells)."""
+                       instance: str = "", threads: int = 0, device: str = "cpu") -> dict[str, Any]:
+    """``instance`` and ``threads``: see :func:`services.learning_jobs.train_policy` (concurrent cells);
+    ``device``: the trainer's torch device."""
     from services.evaluate import evaluate
     from services.learning_jobs import train_policy
 
     tag = f"{method}-{algo}-s{seed}"
     tr = run.step(f"train-{tag}", lambda: _job_result(train_policy(
         data_dir, run.root / "policy" / tag, algo, method, sizes.rl_steps, sizes.eval_every, world, seed=seed,
-        encoder=sizes.encoder, instance=instance, threads=threads, eval_episodes=sizes.periodic_episodes,
+        encoder=sizes.encoder, instance=instance, threads=threads, eval_episodes=sizes.periodic_episodes, device=device,
         keep_best=sizes.keep_best and sizes.eval_every > 0,
         reward_scale=1.0 if method in ("hr", "env") else LEARNED_REWARD_SCALE)))
     label = f"{method.upper()}-{algo.upper().replace('TD3BC', 'TD3BC')}"
@@ -186,15 +189,15 @@ def manifest(run: Run, config: dict[str, Any]) -> dict[str, Any]:
 
 
 def pipeline(profile: str, out: Path, world: str = "reference", algo: str = "iql", method: str = "splc", seed: int = 0,
-             resume: bool = False, say: Callable[[str], None] = print) -> dict[str, Any]:
+             resume: bool = False, say: Callable[[str], None] = print, device: str = "cpu") -> dict[str, Any]:
     from services.evaluate import evaluate
     from services.evaluator.service import results_markdown
 
     sizes = SIZES[profile]
     run = Run(out, resume, say)
     t0 = time.perf_counter()
-    shared = shared_data(run, sizes, world, [method], seed)
-    trained = train_and_evaluate(run, sizes, world, method, algo, seed, Path(shared["data"]))
+    shared = shared_data(run, sizes, world, [method], seed, device=device)
+    trained = train_and_evaluate(run, sizes, world, method, algo, seed, Path(shared["data"]), device=device)
     behaviour = run.step("evaluate-behaviour", lambda: {"out": str(out / "eval" / "behaviour"), **_plain(evaluate(
         "behaviour", out / "eval" / "behaviour", sizes.eval_episodes, world, label="behaviour (dataset policy)"))})
     rows = [trained["eval"], behaviour]
@@ -212,7 +215,7 @@ def pipeline(profile: str, out: Path, world: str = "reference", algo: str = "iql
     _figures(out, [(trained["label"], Path(trained["eval"]["out"]) / "trajectories"),
                    ("behaviour", Path(behaviour["out"]) / "trajectories")])
     (out / "manifest.json").write_text(json.dumps(manifest(run, {"profile": profile, "world": world, "algo": algo,
-                                                                  "method": method, "seed": seed, **sizes.as_dict()}), indent=2))
+                                                                  "method": method, "seed": seed, "device": device, **sizes.as_dict()}), indent=2))
     return results
 
 

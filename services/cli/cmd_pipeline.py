@@ -15,6 +15,7 @@ def add_pipeline_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--algo", choices=("iql", "cql", "td3bc"), default="iql", help="offline RL algorithm")
     p.add_argument("--method", choices=("splc", "hr", "hpr", "rpr"), default="splc", help="reward")
     p.add_argument("--seed", type=int, default=0, help="seed of labels, reward and policy")
+    p.add_argument("--device", default="cpu", help="torch device of the reward model and the policy (cpu, cuda)")
     p.add_argument("--resume", action="store_true", help="reuse the finished steps of an earlier run in --out")
     add_json_flag(p)
 
@@ -27,7 +28,7 @@ def run_pipeline(args: argparse.Namespace) -> int:
     out = args.out or default_run_dir("pipeline", args.profile)
     try:
         results = pipeline(args.profile, out, args.world, args.algo, args.method, args.seed, args.resume,
-                           say=lambda s: print(f"pipeline | {s}", flush=True))
+                           say=lambda s: print(f"pipeline | {s}", flush=True), device=args.device)
     except JobError as exc:
         print(f"splc pipeline: {exc} (run directory {out})")
         return 1
