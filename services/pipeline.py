@@ -53,8 +53,11 @@ SIZES = {
     "quick": PipelineSizes(transitions=200_000, queries=800, reward_steps=300, reward_ensemble=1, rl_steps=24_000,
                            reward_batch=64, encoder="deepsets", eval_every=2000, periodic_episodes=200, keep_best=True),
     # The paper's sizes (Table II and Experiments): 500k transitions, 2,000 queries, 10,000 reward steps, 100,000 RL steps.
+    # Same policy recipe as quick (DeepSets, best of the periodic evaluations): the attention encoder ran at
+    # 7.4 IQL steps/s here (100k steps: ~3.8 h) and cloned the behaviour far worse (README). About 95 min of
+    # reward training plus ~60 min of IQL on 2 cores; --resume continues an interrupted run.
     "paper": PipelineSizes(transitions=500_000, queries=2000, reward_steps=10_000, reward_ensemble=1, rl_steps=100_000,
-                           eval_every=5000),
+                           encoder="deepsets", eval_every=5000, periodic_episodes=200, keep_best=True),
 }
 
 REWARD_NORMALISATION = "zscore"
