@@ -168,7 +168,7 @@ def train_and_evaluate(run: Run, sizes: PipelineSizes, world: str, method: str, 
         encoder=sizes.encoder, instance=instance, threads=threads, eval_episodes=sizes.periodic_episodes, device=device,
         keep_best=sizes.keep_best and sizes.eval_every > 0,
         reward_scale=1.0 if method in ("hr", "env") else LEARNED_REWARD_SCALE)))
-    label = f"{method.upper()}-{algo.upper().replace('TD3BC', 'TD3BC')}"
+    label = f"{method.upper()}-{algo.upper()}"
     ev = run.step(f"evaluate-{tag}", lambda: {"out": str(run.root / "eval" / tag), **_plain(evaluate(
         tr["outputs"]["policy"], run.root / "eval" / tag, sizes.eval_episodes, world, label=label, instance=instance))})
     return {"method": method, "algo": algo, "seed": seed, "label": label, "policy": tr["outputs"]["policy"], "eval": ev}

@@ -393,8 +393,7 @@ def train_reward(cfg: RewardTrainConfig, queries: PreferenceQueries | Mapping[st
                 mean_acc = acc_correct / acc_counted if acc_counted else float("nan")
                 history.append([step, mean_loss, mean_acc])
                 if val_q is not None:
-                    v = evaluate_reward(model, val_q, cfg.eval_batch, device)
-                    model.train()
+                    v = evaluate_reward(model, val_q, cfg.eval_batch, device)  # restores training mode
                     score = (v["accuracy"] if v["accuracy"] is not None else 0.0, -(v["loss"] or 0.0))
                     history[-1] += [v["accuracy"], v["loss"]]
                     if best is None or score > best:
