@@ -49,8 +49,25 @@ def run_status(args: argparse.Namespace) -> int:
     if not rows:
         print("no services running")
         return 0
-    print(f"{'service':<16}{'kind':<12}{'state':<12}{'pid':>8}{'uptime_s':>10}{'recv':>10}{'pub':>10}{'drop':>7}{'lost':>7}")
-    for r in rows:
-        print(f"{r['service']:<16}{r.get('kind', '?'):<12}{r['state']:<12}{r.get('pid', ''):>8}{r.get('uptime_s', ''):>10}"
-              f"{r.get('received', ''):>10}{r.get('published', ''):>10}{r.get('dropped', ''):>7}{r.get('lost', ''):>7}")
+    print_table(rows)
     return 0
+
+
+_COLUMNS = (("service", "service"), ("kind", "kind"), ("state", "state"), ("pid", "pid"), ("uptime_s", "uptime_s"),
+            ("recv", "received"), ("pub", "published"), ("drop", "dropped"), ("lost", "lost"), ("message", "message"))
+_LEFT = {"service", "kind", "state", "message"}
+
+
+def print_table(rows: list[dict[str, object]]) -> None:
+    """One row per service; columns as wide as their widest cell, so long kinds never run into the state,
+    and the message (a long job's progress, e.g. ``step 300: loss 0.58``) last."""
+    cells = [[str(r.get(key, "")) for _, key in _COLUMNS] for r in rows]
+    widths = [max(len(title), *(len(c[i]) for c in cells)) for i, (title, _) in enumerate(_COLUMNS)]
+
+    def line(values: list[str]) -> str:
+        parts = [v.ljust(w) if title in _LEFT else v.rjust(w) for v, w, (title, _) in zip(values, widths, _COLUMNS)]
+        return "  ".join(parts).rstrip()
+
+    print(line([title for title, _ in _COLUMNS]))
+    for c in cells:
+        print(line(c))
