@@ -32,6 +32,7 @@ import torch
 
 from adapters.learning.queries import PreferenceQueries
 from adapters.learning.relabel import relabel
+from adapters.learning.roofline import matmul_gflops, step_gflop
 from adapters.learning.reward_training import RewardTrainConfig, build_reward_model, train_reward
 
 OBS_DIM, ACT_DIM, LENGTH = 78, 2, 15
@@ -95,8 +96,6 @@ def _relabel_rate(ensemble: int, data: dict[str, np.ndarray], window: str, fast:
 
 def roofline(queries: PreferenceQueries, batch: int = 256, repeats: int = 5) -> dict[str, Any]:
     """FLOPs of one PT training step (one member) and the best matmul rate of this machine."""
-    from torch.utils.flop_counter import FlopCounterMode
-
     from adapters.learning.reward_training import _scores, _tensors, preference_loss
 
     cfg = RewardTrainConfig(ensemble=1, batch_size=batch)
@@ -104,21 +103,11 @@ def roofline(queries: PreferenceQueries, batch: int = 256, repeats: int = 5) -> 
         torch.manual_seed(0)
         member = build_reward_model(cfg, OBS_DIM, ACT_DIM).members[0].train()  # type: ignore[union-attr]
     b = {k: v[:batch] for k, v in _tensors(queries, torch.device("cpu")).items()}
-    counter = FlopCounterMode(display=False)
-    with counter:
-        s0, s1 = _scores(member, b)
-        preference_loss(s0, s1, b["y"]).backward()
-    flops = counter.get_total_flops()
+    gflop = step_gflop(lambda: preference_loss(*_scores(member, b), b["y"]).backward())
     tokens, dim, ffn = 2 * batch * 2 * LENGTH, cfg.embed_dim, 4 * cfg.embed_dim  # both segments, state + action tokens
-    x, w = torch.randn(tokens, dim), torch.randn(dim, ffn)
-    best = float("inf")
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        x @ w
-        best = min(best, time.perf_counter() - t0)
-    gflops = 2 * tokens * dim * ffn / best / 1e9
-    return {"gflop_per_step": flops / 1e9, "matmul_gflops": gflops, "matmul_shape": [tokens, dim, ffn],
-            "roofline_steps_per_s": gflops / (flops / 1e9), "batch": batch}
+    gflops = matmul_gflops(tokens, dim, ffn, repeats)
+    return {"gflop_per_step": gflop, "matmul_gflops": gflops, "matmul_shape": [tokens, dim, ffn],
+            "roofline_steps_per_s": gflops / gflop, "batch": batch}
 
 
 def run(quick: bool = False) -> dict[str, Any]:

@@ -50,6 +50,17 @@ def run_bench(args: argparse.Namespace) -> int:
     if args.json:
         print_json(result)
     else:
-        for k, v in result.items():
-            print(f"{k:<22} {v:,.1f}")
+        print_figures(result)
     return 0
+
+
+def print_figures(result: dict[str, object], prefix: str = "") -> None:
+    """One figure a line; nested entries (``roofline``) as ``roofline.gflop_per_step``, text and lists as they are."""
+    for k, v in result.items():
+        name = f"{prefix}{k}"
+        if isinstance(v, dict):
+            print_figures(v, f"{name}.")
+        elif isinstance(v, float):
+            print(f"{name:<32} {v:,.2f}")
+        else:
+            print(f"{name:<32} {v}")

@@ -65,6 +65,5 @@ def test_learning_benches_print_the_interface_keys(target: str, keys: tuple[str,
     figures = json.loads(out.stdout.strip().splitlines()[-1])
     for key in keys:
         assert math.isfinite(figures[key]) and figures[key] > 0, key
-    if target == "reward":
-        roof = figures["roofline"]
-        assert roof["gflop_per_step"] > 1.0 and roof["roofline_steps_per_s"] > 0
+    roof = figures["roofline"]  # what the speed target asks of this CPU (FLOPs per step, matmul rate)
+    assert roof["gflop_per_step"] > 1.0 and roof["roofline_steps_per_s"] > 0

@@ -6,6 +6,11 @@ Synthetic data of the real shapes (78-dim observations, 2-dim actions).
 Each algorithm is warmed up, then timed over several windows; the reported
 rate is the median window (robust to other processes sharing the CPU), the
 best window is reported too. ``load_avg`` records how busy the machine was.
+
+``roofline`` says what the IQL target asks of the machine (see ``adapters.learning.roofline``):
+the FLOPs of one IQL update with this encoder at batch 256, this CPU's matmul rate on the
+encoder's largest product (pedestrian rows x width x 4 width), and the step rate that rate
+would allow if every FLOP ran at it.
 """
 from __future__ import annotations
 
@@ -20,6 +25,7 @@ import torch
 
 from adapters.learning.offline_rl.synthetic import random_dataset
 from adapters.learning.offline_rl.train import make_agent, make_buffer, make_config
+from adapters.learning.roofline import matmul_gflops, step_gflop
 
 TARGET_IQL_STEPS_PER_S = 100_000 / (30 * 60)  # 100k IQL steps in 30 minutes
 
@@ -43,6 +49,21 @@ def steps_per_s(algo: str, arrays: dict[str, np.ndarray], *, encoder: str = "att
     return {"median": float(np.median(rates)), "best": float(np.max(rates))}
 
 
+def roofline(algo: str, arrays: dict[str, np.ndarray], encoder: str = "attention", num_peds: int = 6,
+             width: int = 128) -> dict[str, Any]:
+    """FLOPs of one update (CPU) and the step rate the measured matmul speed would allow."""
+    cfg = make_config(algo, encoder=encoder, device="cpu")
+    agent = make_agent(algo, cfg)
+    buffer = make_buffer(arrays, arrays["rewards"], cfg)
+    batch = buffer.sample(cfg.batch_size)
+    agent.update(batch)  # lazily built state (optimiser moments) is not part of a step
+    gflop = step_gflop(lambda: agent.update(batch))
+    shape = [cfg.batch_size * num_peds, width, 4 * width]
+    gflops = matmul_gflops(*shape)
+    return {"algo": algo, "encoder": encoder, "gflop_per_step": gflop, "matmul_gflops": gflops, "matmul_shape": shape,
+            "roofline_steps_per_s": gflops / gflop, "batch": cfg.batch_size}
+
+
 def run(quick: bool = False, threads: int = 2, device: str = "cpu", encoder: str = "attention") -> dict[str, Any]:
     """{iql,cql,td3bc}_steps_per_s (median window) and _best, with the settings used."""
     previous = torch.get_num_threads()
@@ -59,6 +80,7 @@ def run(quick: bool = False, threads: int = 2, device: str = "cpu", encoder: str
         out["iql_100k_minutes"] = 100_000 / out["iql_steps_per_s"] / 60
         out["iql_target_steps_per_s"] = TARGET_IQL_STEPS_PER_S
         out["iql_meets_target"] = out["iql_steps_per_s"] >= TARGET_IQL_STEPS_PER_S
+        out["roofline"] = roofline("iql", arrays, encoder)
         out["load_avg"] = os.getloadavg()[0] if hasattr(os, "getloadavg") else None
         return out
     finally:

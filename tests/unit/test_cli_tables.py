@@ -1,4 +1,4 @@
-"""``splc status``'s table: columns fit their widest cell, and a long job's progress message is shown."""
+"""The CLI's plain-text output: `splc status`'s table and `splc bench`'s figures."""
 from __future__ import annotations
 
 import pytest
@@ -17,3 +17,13 @@ def test_columns_never_run_together(capsys: pytest.CaptureFixture[str]) -> None:
     assert first.endswith("step 300: loss 0.5776 acc 0.871")
     assert header.index("state") == first.index("ready")  # state column starts after the widest kind
     assert second.split() == ["sim", "unresponsive"]
+
+
+def test_bench_figures_print_text_and_nested_entries(capsys: pytest.CaptureFixture[str]) -> None:
+    from services.cli.cmd_bench import print_figures
+
+    print_figures({"iql_steps_per_s": 7.371, "encoder": "attention", "quick": False, "eval_episodes": 500.0,
+                   "roofline": {"gflop_per_step": 7.495, "matmul_shape": [1536, 128, 512]}})
+    lines = [line.split(maxsplit=1) for line in capsys.readouterr().out.splitlines()]
+    assert lines == [["iql_steps_per_s", "7.37"], ["encoder", "attention"], ["quick", "False"], ["eval_episodes", "500.00"],
+                     ["roofline.gflop_per_step", "7.50"], ["roofline.matmul_shape", "[1536, 128, 512]"]]
