@@ -37,6 +37,8 @@ class PipelineSizes:
     eval_every: int = 0
     periodic_episodes: int = 20
     keep_best: bool = False
+    reward_validation: float = 0.0
+    """Share of the reward's training queries that picks its logged state (validation accuracy, then loss)."""
 
     def as_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
@@ -56,8 +58,11 @@ SIZES = {
     # Same policy recipe as quick (DeepSets, best of the periodic evaluations): the attention encoder ran at
     # 7.4 IQL steps/s here (100k steps: ~3.8 h) and cloned the behaviour far worse (README). About 95 min of
     # reward training plus ~60 min of IQL on 2 cores; --resume continues an interrupted run.
+    # 10k steps at batch 256 are ~1,400 passes over 1,800 training queries, so the reward model keeps the
+    # state that does best on a tenth of them (the reference code stops early at 96.8% training accuracy).
     "paper": PipelineSizes(transitions=500_000, queries=2000, reward_steps=10_000, reward_ensemble=1, rl_steps=100_000,
-                           encoder="deepsets", eval_every=5000, periodic_episodes=200, keep_best=True),
+                           encoder="deepsets", eval_every=5000, periodic_episodes=200, keep_best=True,
+                           reward_validation=0.1),
 }
 
 REWARD_NORMALISATION = "zscore"
@@ -146,7 +151,7 @@ def shared_data(run: Run, sizes: PipelineSizes, world: str, methods: list[str], 
         label_set, reward_method = METHOD_LABELS[m]
         rw = run.step(f"reward-{m}", lambda lbl=label_set, rm=reward_method: _job_result(train_reward(
             root / "labels" / lbl, root / "reward" / rm, rm, dataset, steps=sizes.reward_steps, ensemble=sizes.reward_ensemble,
-            batch_size=sizes.reward_batch, seed=seed, device=device)))
+            batch_size=sizes.reward_batch, validation_fraction=sizes.reward_validation, seed=seed, device=device)))
         # A Bradley-Terry model on equal-length segments cannot see a constant added to every step's reward,
         # yet the offline RL return depends on it through episode ends (a positive offset rewards surviving
         # to the time limit). z-scoring fixes the offset at zero; measured in the first quick runs (README).
