@@ -44,6 +44,9 @@ class JobService(Service[JobConfig]):  # type: ignore[type-var]
             outputs, metrics = self.work()
             ok, message = True, f"done in {time.perf_counter() - t0:.1f} s"
         except Exception as exc:  # report the failure on the bus, then fail the process
+            if self.stopping.is_set():  # asked to stop (SIGTERM): the job gave up on purpose
+                self.log.info("stopped before the job finished: %s", exc)
+                return
             self.log.error("job failed: %s\n%s", exc, traceback.format_exc())
             outputs, metrics, ok, message = {}, {}, False, f"{type(exc).__name__}: {exc}"
         if self.stopping.is_set():

@@ -32,11 +32,14 @@ import numpy as np
 import torch
 from torch import Tensor, nn
 
+from adapters.learning import reward_resume
 from adapters.learning.queries import PreferenceQueries, as_queries, split_indices
 from adapters.learning.reward_models import (AGGREGATIONS, Ensemble, MLPReward, PreferenceTransformer, architecture,
                                              build_model, softmax_ce)
+from adapters.learning.stop import TrainingStopped
 
 FORMAT = "splc-reward-model/1"
+
 Progress = Callable[[int, float, float], None]
 
 
@@ -242,6 +245,10 @@ def _tensors(q: PreferenceQueries, device: torch.device) -> dict[str, Tensor]:
     return t
 
 
+def _arrays(q: PreferenceQueries) -> dict[str, np.ndarray]:
+    return {k: getattr(q, k) for k in ("obs0", "obs1", "act0", "act1", "timesteps", "y", "mask") if getattr(q, k) is not None}
+
+
 def _scores(model: nn.Module, b: Mapping[str, Tensor]) -> tuple[Tensor, Tensor]:
     """Both segments in one forward pass: (S0, S1), each (B,)."""
     mask = b.get("mask")
@@ -342,11 +349,17 @@ def _member_step(member: nn.Module, opt: torch.optim.Optimizer, data: Mapping[st
 
 
 def train_reward(cfg: RewardTrainConfig, queries: PreferenceQueries | Mapping[str, np.ndarray],
-                 progress: Progress | None = None) -> tuple[Ensemble, dict[str, Any]]:
+                 progress: Progress | None = None, resume: str | Path | None = None,
+                 resume_every: int = 500, should_stop: Callable[[], bool] | None = None) -> tuple[Ensemble, dict[str, Any]]:
     """Train ``cfg.ensemble`` members for ``cfg.steps`` steps each; returns (model in eval mode, report).
 
     ``progress(step, loss, acc)`` is called every ``log_every`` steps with that interval's
-    mean minibatch loss and accuracy (over members; accuracy on the unmixed pairs)."""
+    mean minibatch loss and accuracy (over members; accuracy on the unmixed pairs).
+    ``resume``: a file for resume points (``adapters.learning.reward_resume``), written at the first log
+    step ``resume_every`` steps after the last one and at the end. If it holds a point of this config
+    and these queries, training continues from there; the report's ``resumed_from_step`` says where
+    (0: from scratch) and ``resume_note`` why a file there was not used. ``should_stop`` is asked before
+    every step; when it says yes, :class:`TrainingStopped` is raised (the last resume point stays)."""
     q = as_queries(queries)
     if len(q) < 2 and cfg.heldout_fraction > 0:
         raise ValueError("need at least 2 queries for a held-out split")
@@ -368,6 +381,9 @@ def train_reward(cfg: RewardTrainConfig, queries: PreferenceQueries | Mapping[st
         weight[q.exactly_half()] = 0.0
 
     history: list[list[float]] = []
+    resume_path = None if resume is None else Path(resume)
+    fingerprint = reward_resume.queries_fingerprint(_arrays(q)) if resume_path is not None else ""
+    resume_note, resumed_from = "", 0
     with _reproducible(cfg.seed, device, cfg.num_threads):
         model = build_reward_model(cfg, q.obs_dim, q.act_dim).to(device)
         model.train()
@@ -383,8 +399,25 @@ def train_reward(cfg: RewardTrainConfig, queries: PreferenceQueries | Mapping[st
         best: tuple[float, float] | None = None  # (validation accuracy, -loss) of the kept state
         best_state: dict[str, Tensor] | None = None
         best_step = 0
+        train_before = 0.0
+        if resume_path is not None:
+            point, resume_note = reward_resume.load(resume_path, cfg.to_dict(), fingerprint)
+            if point is not None:
+                model.load_state_dict(point.model)
+                for opt, state in zip(optims, point.optimizers):
+                    opt.load_state_dict(state)
+                member_rngs = point.generators
+                for stream, rng, queue in zip(streams, member_rngs, point.queues):
+                    stream.rng, stream._queue = rng, [t.numpy() for t in queue]
+                torch.set_rng_state(point.torch_rng)
+                history, best, best_state, best_step = point.history, point.best, point.best_state, point.best_step
+                early_stopped, step, train_before, resumed_from = point.early_stopped, point.step, point.train_s, point.step
+        last_saved = resumed_from
         t0 = time.perf_counter()
-        for step in range(1, cfg.steps + 1):
+        first = cfg.steps + 1 if early_stopped else resumed_from + 1  # a point saved at an early stop is final
+        for step in range(first, cfg.steps + 1):
+            if should_stop is not None and should_stop():
+                raise TrainingStopped(f"stopped before step {step} of {cfg.steps}")
             for member, opt, stream, rng in zip(model.members, optims, streams, member_rngs):
                 loss, c, n = _member_step(member, opt, data, stream.next(), cfg, rng)
                 acc_loss, acc_correct, acc_counted, acc_n = acc_loss + loss, acc_correct + c, acc_counted + n, acc_n + 1
@@ -399,13 +432,21 @@ def train_reward(cfg: RewardTrainConfig, queries: PreferenceQueries | Mapping[st
                     if best is None or score > best:
                         best, best_step = score, step
                         best_state = {k: t.detach().clone() for k, t in model.state_dict().items()}
+                acc_loss, acc_correct, acc_counted, acc_n = 0.0, 0, 0, 0
+                early_stopped = cfg.early_stop_accuracy is not None and mean_acc > cfg.early_stop_accuracy
+                if resume_path is not None and (step - last_saved >= resume_every or step == cfg.steps or early_stopped):
+                    reward_resume.save(resume_path, reward_resume.ResumePoint(
+                        step=step, early_stopped=early_stopped, train_s=train_before + time.perf_counter() - t0,
+                        model=model.state_dict(), optimizers=[o.state_dict() for o in optims],
+                        queues=[[torch.as_tensor(b) for b in st._queue] for st in streams], generators=member_rngs,
+                        torch_rng=torch.get_rng_state(), history=history, best=best, best_state=best_state,
+                        best_step=best_step), cfg.to_dict(), fingerprint)
+                    last_saved = step
                 if progress is not None:
                     progress(step, mean_loss, mean_acc)
-                acc_loss, acc_correct, acc_counted, acc_n = 0.0, 0, 0, 0
-                if cfg.early_stop_accuracy is not None and mean_acc > cfg.early_stop_accuracy:
-                    early_stopped = True
+                if early_stopped:
                     break
-        train_s = time.perf_counter() - t0
+        train_s = train_before + time.perf_counter() - t0
         if best_state is not None:
             model.load_state_dict(best_state)
         model.eval()
@@ -421,7 +462,7 @@ def train_reward(cfg: RewardTrainConfig, queries: PreferenceQueries | Mapping[st
                    "train_non_neutral": int(q.non_neutral()[train_idx].sum()),
                    "heldout_non_neutral": int(q.non_neutral()[held_idx].sum()),
                    "zero_weight": int((weight == 0).sum()), "segment_length": q.length},
-        "steps": step, "early_stopped": early_stopped,
+        "steps": step, "early_stopped": early_stopped, "resumed_from_step": resumed_from, "resume_note": resume_note,
         "selected_step": best_step if best_state is not None else step,
         "validation_accuracy": None if best is None else best[0],
         "validation_loss": None if best is None else -best[1],
@@ -480,5 +521,5 @@ def load_reward_model(path: str | Path, device: str | torch.device = "cpu") -> t
     return model, RewardTrainConfig.from_dict(blob["config"]), dict(blob["report"])
 
 
-__all__ = ["RewardTrainConfig", "train_reward", "evaluate_reward", "preference_loss", "build_reward_model", "save_reward_model",
+__all__ = ["RewardTrainConfig", "TrainingStopped", "train_reward", "evaluate_reward", "preference_loss", "build_reward_model", "save_reward_model",
            "load_reward_model"]

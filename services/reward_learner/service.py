@@ -51,6 +51,11 @@ class RewardLearnerConfig(JobConfig):
     """Torch device (cpu, cuda)."""
     threads: int = opt(0, ge=0)
     """CPU threads for torch (0: torch's default). Two 2-thread trainings on 2 cores slow each other far more than 2x."""
+    resume_every: int = opt(100, ge=0)
+    """Steps between resume points in ``out_dir/resume.pt`` (0: none; written at log steps, every 100). A job
+    started again with the same config, labels and out_dir continues from the last one, so a stop (SIGTERM
+    ends the training before its next step) loses at most this many steps. The file is removed once the
+    model is written."""
 
     def validate(self) -> None:
         if not self.labels:
@@ -101,7 +106,13 @@ class RewardLearnerService(JobService):
                 bar.refresh()
             self.message = f"step {step}: loss {loss:.4f} acc {acc:.3f}"
 
-        model, report = train_reward(tcfg, queries, progress)
+        resume = Path(cfg.out_dir) / "resume.pt" if cfg.resume_every else None
+        model, report = train_reward(tcfg, queries, progress, resume=resume, resume_every=max(1, cfg.resume_every),
+                                     should_stop=self.stopping.is_set)
+        if report["resume_note"]:
+            self.log.warning("starting afresh: %s", report["resume_note"])
+        elif report["resumed_from_step"]:
+            self.log.info("resumed at step %d of %d", report["resumed_from_step"], tcfg.steps)
         if bar is not None:
             bar.close()
         report = {**report, "method": cfg.method, "labels": meta.get("label_set", ""), "dataset_id": meta.get("dataset", "")}
@@ -113,6 +124,8 @@ class RewardLearnerService(JobService):
         out = Path(cfg.out_dir)
         model_path = save_reward_model(out / "reward_model.pt", model, tcfg, report)
         (out / "report.json").write_text(json.dumps(_plain(report), indent=2, sort_keys=True))
+        if resume is not None:
+            resume.unlink(missing_ok=True)  # the model is written: nothing left to resume
         metrics = {k: float(v) for k, v in report.items() if isinstance(v, (int, float)) and not isinstance(v, bool)}
         return {"model": str(model_path), "report": str(out / "report.json")}, metrics
 

@@ -187,7 +187,8 @@ class TrainerService(JobService):
 
         t0 = time.perf_counter()
         agent, history = train(cfg.algo, arrays, rewards, rl, cfg.steps, progress=progress,
-                               evaluate=periodic if evaluator else None, eval_every=cfg.eval_every, best=best)
+                               evaluate=periodic if evaluator else None, eval_every=cfg.eval_every, best=best,
+                               should_stop=self.stopping.is_set)
         bar.close()
         wall = time.perf_counter() - t0
         out = Path(cfg.out_dir)

@@ -79,3 +79,32 @@ def test_reward_validation_split_and_row_permutation(chain: dict[str, Path]) -> 
     report = json.loads((tmp / "r-val" / "report.json").read_text())
     assert report["counts"]["validation"] >= 1 and report["config"]["permute_peds"] is True
     assert report["selected_step"] == 10 and r["metrics"]["validation_accuracy"] == report["validation_accuracy"]  # type: ignore[index]
+    assert report["resumed_from_step"] == 0 and not (tmp / "r-val" / "resume.pt").exists()  # removed once the model is written
+
+
+def test_a_stopped_reward_training_resumes_where_it_stopped(chain: dict[str, Path]) -> None:
+    """Ctrl-C of ``splc reward train`` stops the service before its next step; the same command again
+    continues from the last resume point (every 100 steps) instead of starting over."""
+    import signal
+    import time
+
+    tmp = chain["tmp"]
+    out = tmp / "r-stop"
+    args = ["reward", "train", "--labels", str(tmp / "l"), "--steps", "300", "--threads", "1", "--out", str(out)]
+    proc = subprocess.Popen([sys.executable, "-m", "services.cli.main", *args, "--json"], cwd=tmp, text=True,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, env={**os.environ, "PYTHONPATH": str(REPO)})
+    try:
+        deadline = time.monotonic() + 300
+        while not (out / "resume.pt").exists() and proc.poll() is None and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert (out / "resume.pt").exists(), "no resume point was written"
+        proc.send_signal(signal.SIGINT)
+        proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert not (out / "reward_model.pt").exists(), "the training finished before it could be stopped"
+    splc(*args, cwd=tmp)
+    report = json.loads((out / "report.json").read_text())
+    assert report["resumed_from_step"] >= 100 and report["resumed_from_step"] % 100 == 0 and report["steps"] == 300
+    assert not (out / "resume.pt").exists()

@@ -19,6 +19,7 @@ import numpy as np
 from adapters.learning.offline_rl.common import (
     CONFIGS, OfflineAgent, OfflineRLConfig, ReplayBuffer, dataset_actions, set_seed,
 )
+from adapters.learning.stop import TrainingStopped
 
 Policy = Callable[[np.ndarray, np.ndarray], np.ndarray]
 """policy(obs (B, obs_dim), bearing (B,)) -> world-frame actions (B, 2): ``OfflineAgent.act`` with the goal's bearing."""
@@ -94,7 +95,8 @@ def _mean_logs(logs: list[dict[str, float]]) -> dict[str, float]:
 def train(algo: str, arrays: Mapping[str, np.ndarray], rewards: np.ndarray, cfg: OfflineRLConfig | None = None,
           steps: int | None = None, progress: Callable[[int, dict[str, Any]], None] | None = None,
           evaluate: Callable[[Policy, int], dict[str, Any]] | None = None, eval_every: int = 500,
-          log_every: int = 100, best: BestPolicy | None = None) -> tuple[OfflineAgent, History]:
+          log_every: int = 100, best: BestPolicy | None = None,
+          should_stop: Callable[[], bool] | None = None) -> tuple[OfflineAgent, History]:
     """Train ``algo`` ("iql" | "cql" | "td3bc") offline on ``arrays`` with per-transition ``rewards``.
 
     arrays: the dataset (``adapters.dataset_store.load``): observations, next_observations, actions,
@@ -107,6 +109,7 @@ def train(algo: str, arrays: Mapping[str, np.ndarray], rewards: np.ndarray, cfg:
             bounds (world frame; ``bearing`` the goal's bearing per row, see ``Policy``); its returned dict is stored in the history under "eval".
     best: offered every evaluation; afterwards it holds the state of the best one (the returned agent
           is always the last state).
+    should_stop: asked before every step; yes raises ``TrainingStopped`` (a service shutting down).
     Returns the agent and {"train": [{step, time_s, steps_per_s, <loss means>}], "eval": [{step, ...}]}.
     """
     cfg = cfg if cfg is not None else make_config(algo)
@@ -142,6 +145,8 @@ def train(algo: str, arrays: Mapping[str, np.ndarray], rewards: np.ndarray, cfg:
     window: list[dict[str, float]] = []
     t0 = t_window = time.perf_counter()
     for step in range(1, steps + 1):
+        if should_stop is not None and should_stop():
+            raise TrainingStopped(f"stopped before step {step} of {steps}")
         window.append(agent.update(buffer.sample(cfg.batch_size)))
         if step % log_every == 0 or step == steps:
             now = time.perf_counter()

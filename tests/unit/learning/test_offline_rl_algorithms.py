@@ -210,6 +210,17 @@ def test_train_calls_progress_and_evaluate_with_a_policy() -> None:
     assert agent.cfg.max_steps == 10  # the cosine schedule spans the run actually made
 
 
+def test_should_stop_ends_training_before_the_next_step() -> None:
+    from adapters.learning.stop import TrainingStopped
+
+    arrays = random_dataset(256)
+    steps_done: list[int] = []
+    with pytest.raises(TrainingStopped, match="before step 6 of 10"):
+        train("iql", arrays, arrays["rewards"], tiny("iql"), steps=10, log_every=1,
+              progress=lambda s, r: steps_done.append(s), should_stop=lambda: len(steps_done) >= 5)
+    assert steps_done == [1, 2, 3, 4, 5]
+
+
 def test_best_policy_keeps_the_state_of_the_best_evaluation() -> None:
     arrays = random_dataset(256)
     probe, bearing = arrays["observations"][:16], np.full(16, TRAINING_BEARING)

@@ -248,3 +248,66 @@ def test_queries_validate_shapes_and_labels() -> None:
         PreferenceQueries(q.obs0, q.obs1[:, :4], q.act0, q.act1, q.timesteps, q.y)
     as_dict = {"obs0": q.obs0, "obs1": q.obs1, "act0": q.act0, "act1": q.act1, "timesteps": q.timesteps, "y": q.y}
     assert len(PreferenceQueries.from_mapping(as_dict)) == 10
+
+
+class _Killed(Exception):
+    pass
+
+
+def _kill_at(step: int):  # type: ignore[no-untyped-def]
+    def progress(s: int, loss: float, acc: float) -> None:
+        if s == step:
+            raise _Killed  # as if the process died right after this log step
+    return progress
+
+
+@pytest.mark.parametrize("cfg", [small_pt(steps=90, log_every=10, validation_fraction=0.2, ensemble=2),
+                                 small_mlp(steps=60, log_every=10, mixup=True, permute_peds=True, ped_features=3)],
+                         ids=["pt-dropout-validation-ensemble", "mlp-mixup-permute"])
+def test_an_interrupted_training_resumes_bit_identically(tmp_path: Path, cfg: RewardTrainConfig) -> None:
+    data = synthetic(200)
+    straight, report = train_reward(cfg, data)
+    point = tmp_path / "resume.pt"
+    with pytest.raises(_Killed):
+        train_reward(cfg, data, _kill_at(50), resume=point, resume_every=20)  # last point written at step 40
+    resumed, rreport = train_reward(cfg, data, resume=point, resume_every=20)
+    assert rreport["resumed_from_step"] == 40 and rreport["resume_note"] == ""
+    assert report["resumed_from_step"] == 0
+    for a, b in zip(straight.state_dict().values(), resumed.state_dict().values()):
+        assert torch.equal(a, b)
+    for key in ("history", "selected_step", "heldout_accuracy", "heldout_loss", "train_loss", "steps"):
+        assert rreport[key] == report[key], key
+    # the point left at the end is final: a third run trains nothing and returns the same model
+    again, areport = train_reward(cfg, data, resume=point)
+    assert areport["resumed_from_step"] == cfg.steps and areport["heldout_loss"] == report["heldout_loss"]
+
+
+def test_a_resume_point_of_another_run_is_ignored_with_a_reason(tmp_path: Path) -> None:
+    point = tmp_path / "resume.pt"
+    cfg = small_mlp(steps=20, log_every=10)
+    train_reward(cfg, synthetic(100), resume=point)
+    _, other_cfg = train_reward(replace(cfg, lr=1e-3), synthetic(100), resume=point)
+    assert other_cfg["resumed_from_step"] == 0 and "another config (lr)" in other_cfg["resume_note"]
+    _, other_data = train_reward(replace(cfg, lr=1e-3), synthetic(100, seed=1), resume=point)
+    assert other_data["resumed_from_step"] == 0 and "other queries" in other_data["resume_note"]
+    point.write_bytes(b"not a torch file")
+    _, broken = train_reward(cfg, synthetic(100), resume=point)
+    assert broken["resumed_from_step"] == 0 and "unreadable" in broken["resume_note"]
+    _, threads = train_reward(replace(cfg, num_threads=1), synthetic(100), resume=point)  # rewritten by the last run
+    assert threads["resumed_from_step"] == 20  # the thread count may change between runs
+
+
+def test_should_stop_ends_training_before_the_next_step_and_keeps_the_resume_point(tmp_path: Path) -> None:
+    from adapters.learning.reward_training import TrainingStopped
+
+    cfg = small_mlp(steps=60, log_every=10)
+    asked: list[int] = []
+
+    def stop() -> bool:
+        asked.append(1)
+        return len(asked) > 25  # after 25 steps
+    point = tmp_path / "resume.pt"
+    with pytest.raises(TrainingStopped, match="before step 26"):
+        train_reward(cfg, synthetic(100), resume=point, resume_every=10, should_stop=stop)
+    _, report = train_reward(cfg, synthetic(100), resume=point)
+    assert report["resumed_from_step"] == 20

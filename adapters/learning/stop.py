@@ -1,0 +1,6 @@
+"""The signal a long training raises when its service is asked to stop (SIGTERM) mid-run."""
+from __future__ import annotations
+
+
+class TrainingStopped(RuntimeError):
+    """A training loop's ``should_stop`` said yes before its last step."""
