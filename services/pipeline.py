@@ -39,6 +39,8 @@ class PipelineSizes:
     keep_best: bool = False
     reward_validation: float = 0.0
     """Share of the reward's training queries that picks its logged state (validation accuracy, then loss)."""
+    reward_action_frame: str = "goal"
+    """Frame of the actions the reward models read (README, "What limits the reward's held-out accuracy")."""
 
     def as_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
@@ -151,7 +153,8 @@ def shared_data(run: Run, sizes: PipelineSizes, world: str, methods: list[str], 
         label_set, reward_method = METHOD_LABELS[m]
         rw = run.step(f"reward-{m}", lambda lbl=label_set, rm=reward_method: _job_result(train_reward(
             root / "labels" / lbl, root / "reward" / rm, rm, dataset, steps=sizes.reward_steps, ensemble=sizes.reward_ensemble,
-            batch_size=sizes.reward_batch, validation_fraction=sizes.reward_validation, seed=seed, device=device)))
+            batch_size=sizes.reward_batch, validation_fraction=sizes.reward_validation,
+            action_frame=sizes.reward_action_frame, seed=seed, device=device)))
         # A Bradley-Terry model on equal-length segments cannot see a constant added to every step's reward,
         # yet the offline RL return depends on it through episode ends (a positive offset rewards surviving
         # to the time limit). z-scoring fixes the offset at zero; measured in the first quick runs (README).

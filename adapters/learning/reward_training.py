@@ -103,6 +103,10 @@ class RewardTrainConfig:
     row order carries no meaning, and no label depends on it; the model sees each query under new orders."""
     ped_features: int = 13
     """Features per pedestrian row of the observation (``permute_peds`` cuts obs_dim into rows of this size)."""
+    action_frame: Literal["world", "goal"] = "world"
+    """Frame of the actions the model reads (``adapters.learning.action_frames``): "world", the stored
+    velocities, or "goal", rotated into the observation's frame. Training does not convert: the caller
+    gives queries in this frame, and relabelling converts the dataset's actions the same way."""
     validation_fraction: float = 0.0
     """Share of the *training* queries set aside to pick the model: every ``log_every`` steps the ensemble
     is scored on them and the state with the best validation accuracy (ties: lower loss) is kept. 0: the
@@ -123,6 +127,8 @@ class RewardTrainConfig:
             bad("optimizer", 'must be "adamw" or "adam"')
         if self.aggregation not in AGGREGATIONS:
             bad("aggregation", f"must be one of {AGGREGATIONS}")
+        if self.action_frame not in ("world", "goal"):
+            bad("action_frame", 'must be "world" or "goal"')
         if self.neutral not in ("keep", "zero_weight"):
             bad("neutral", 'must be "keep" or "zero_weight"')
         for name in ("ensemble", "batch_size", "steps", "embed_dim", "heads", "layers", "max_len",
@@ -184,7 +190,7 @@ class RewardTrainConfig:
         unknown = sorted(set(data) - known)
         if unknown:
             raise ValueError(f"unknown RewardTrainConfig fields {unknown}")
-        return cls(**dict(data))
+        return cls(**{"action_frame": "world", **dict(data)})  # files from before the field read world-frame actions
 
 
 # -- helpers ------------------------------------------------------------------------------

@@ -14,13 +14,17 @@ def add_reward_arguments(p: argparse.ArgumentParser) -> None:
     t.add_argument("--labels", type=Path, required=True, help="preference dataset (splc label --out)")
     t.add_argument("--method", choices=("splc", "hpr", "rpr"), default="splc",
                    help="splc: Preference Transformer; hpr: MLP ensemble; rpr: MLP with mixup (MCP)")
-    t.add_argument("--dataset", type=Path, help="the offline dataset, for the collision-vs-goal AUC")
+    t.add_argument("--dataset", type=Path, help="the offline dataset the labels index: for the collision-vs-goal AUC "
+                   "and for goal-frame actions")
     t.add_argument("--steps", type=int, default=10_000, help="gradient steps (Table II: 10,000)")
     t.add_argument("--ensemble", type=int, default=1, help="ensemble members")
     t.add_argument("--batch-size", type=int, default=256, help="query pairs per gradient step (Table II: 256; the reference code: 64)")
     t.add_argument("--validation-fraction", type=float, default=0.0,
                    help="share of the training queries that picks the best logged state (0: keep the last)")
     t.add_argument("--permute-peds", action="store_true", help="augment: shuffle each segment's pedestrian rows")
+    t.add_argument("--action-frame", choices=("auto", "world", "goal"), default="auto",
+                   help="actions the model reads: as stored (world) or in the observation's goal frame (goal, needs "
+                        "--dataset); auto: goal with --dataset, world without. Relabelling converts the same way")
     t.add_argument("--seed", type=int, default=0)
     t.add_argument("--device", default="cpu")
     t.add_argument("--threads", type=int, default=0, help="torch CPU threads (0: torch's default)")
@@ -49,7 +53,8 @@ def run_reward(args: argparse.Namespace) -> int:
             dataset = resolve_dataset(args.dataset) if args.dataset else None
             msg = train_reward(args.labels, out, args.method, dataset, steps=args.steps, ensemble=args.ensemble,
                                batch_size=args.batch_size, seed=args.seed, device=args.device, threads=args.threads,
-                               validation_fraction=args.validation_fraction, permute_peds=args.permute_peds)
+                               validation_fraction=args.validation_fraction, permute_peds=args.permute_peds,
+                               action_frame=args.action_frame)
         else:
             if args.column != "hr" and args.model is None:
                 print("splc reward relabel: --model is needed unless --column hr")

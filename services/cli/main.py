@@ -45,7 +45,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     mod = importlib.import_module(args._module)
     runner = getattr(mod, f"run_{args._name}", None) or getattr(mod, "run")
-    return int(runner(args) or 0)
+    try:
+        return int(runner(args) or 0)
+    except KeyboardInterrupt:  # Ctrl-C: the services were stopped on the way out (launcher/job finally blocks)
+        print(f"splc {args._name}: interrupted", file=sys.stderr)
+        return 130
 
 
 if __name__ == "__main__":

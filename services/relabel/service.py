@@ -69,10 +69,14 @@ class RelabelService(JobService):
             from adapters.learning.relabel import relabel
             from adapters.learning.reward_training import load_reward_model
 
-            model, _tcfg, report = load_reward_model(cfg.reward_model, cfg.device)
-            rewards = relabel(model, arrays["observations"], arrays["actions"], arrays["episode"], arrays["step"],
+            from adapters.learning.action_frames import actions_in_frame
+
+            model, tcfg, report = load_reward_model(cfg.reward_model, cfg.device)
+            actions = actions_in_frame(arrays, tcfg.action_frame)  # the frame the model was trained to read
+            rewards = relabel(model, arrays["observations"], actions, arrays["episode"], arrays["step"],
                               window=cfg.window, length=cfg.length, device=cfg.device, normalise=cfg.normalise)
             info = {"source": str(cfg.reward_model), "window": cfg.window, "length": cfg.length, "normalise": cfg.normalise,
+                    "action_frame": tcfg.action_frame,
                     "labels": str(report.get("labels", ""))}
         wall = time.perf_counter() - t0
         dataset_store.add_reward_column(out, cfg.column, rewards, info)

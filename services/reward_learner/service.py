@@ -45,6 +45,10 @@ class RewardLearnerConfig(JobConfig):
     """Share of the training queries that picks the best logged state (0: keep the last); never the held-out ones."""
     permute_peds: bool = False
     """Augment minibatches by shuffling each segment's pedestrian rows (the joint state is a set)."""
+    action_frame: str = opt("auto", choices=("auto", "world", "goal"))
+    """Frame of the actions the model reads: "world" (as stored) or "goal" (the observation's frame; needs
+    ``dataset``, whose robot and goal positions give each step's bearing). "auto": goal when ``dataset`` is
+    given, world otherwise (held-out accuracy 0.89 against 0.815 on the 500k labels; README)."""
     seed: int = opt(0, ge=0)
     """Seed of the split, the initialisation and the minibatches."""
     device: str = "cpu"
@@ -57,11 +61,18 @@ class RewardLearnerConfig(JobConfig):
     ends the training before its next step) loses at most this many steps. The file is removed once the
     model is written."""
 
+    def resolved_action_frame(self) -> str:
+        if self.action_frame == "auto":
+            return "goal" if self.dataset else "world"
+        return self.action_frame
+
     def validate(self) -> None:
         if not self.labels:
             raise ConfigError("labels: give the preference dataset directory")
         if not (Path(self.labels) / "preferences.npz").exists():
             raise ConfigError(f"labels: {self.labels!r} holds no preferences.npz")
+        if self.action_frame == "goal" and not self.dataset:
+            raise ConfigError("dataset: action_frame 'goal' needs the dataset the labels index (its robot and goal positions)")
 
 
 class RewardLearnerService(JobService):
@@ -73,6 +84,7 @@ class RewardLearnerService(JobService):
 
     def work(self) -> tuple[dict[str, str], dict[str, float]]:
         from adapters import dataset_store, preference_store
+        from adapters.learning.action_frames import actions_in_frame
         from adapters.learning.relabel import relabel
         from adapters.learning.reward_training import RewardTrainConfig, save_reward_model, train_reward
 
@@ -81,7 +93,8 @@ class RewardLearnerService(JobService):
         preset = {"splc": RewardTrainConfig.paper, "hpr": RewardTrainConfig.hpr, "rpr": RewardTrainConfig.rpr}[cfg.method]
         common: dict[str, object] = dict(ensemble=cfg.ensemble, steps=cfg.steps, batch_size=cfg.batch_size,
                                          heldout_fraction=cfg.heldout_fraction, seed=cfg.seed, device=cfg.device,
-                                         validation_fraction=cfg.validation_fraction, permute_peds=cfg.permute_peds)
+                                         validation_fraction=cfg.validation_fraction, permute_peds=cfg.permute_peds,
+                                         action_frame=cfg.resolved_action_frame())
         if cfg.threads:
             common["num_threads"] = cfg.threads
         if cfg.model:
@@ -97,6 +110,11 @@ class RewardLearnerService(JobService):
         length = arrays["obs0"].shape[1]
         queries = {k: arrays[k] for k in ("obs0", "obs1", "act0", "act1", "y")}
         queries["timesteps"] = np.tile(np.arange(length), (len(arrays["y"]), 1))
+        data = dataset_store.load(cfg.dataset)[0] if cfg.dataset else None
+        if tcfg.action_frame != "world":
+            assert data is not None  # validate() asks for the dataset
+            for i in (0, 1):
+                queries[f"act{i}"] = segment_actions(data, arrays[f"start{i}"], arrays[f"act{i}"], tcfg.action_frame)
         bar = _bar(cfg.steps, f"reward {cfg.method}")
 
         def progress(step: int, loss: float, acc: float) -> None:
@@ -116,10 +134,9 @@ class RewardLearnerService(JobService):
         if bar is not None:
             bar.close()
         report = {**report, "method": cfg.method, "labels": meta.get("label_set", ""), "dataset_id": meta.get("dataset", "")}
-        if cfg.dataset:
-            data, _dmeta = dataset_store.load(cfg.dataset)
-            rewards = relabel(model, data["observations"], data["actions"], data["episode"], data["step"],
-                              window="sliding", length=length, device=cfg.device)
+        if data is not None:
+            rewards = relabel(model, data["observations"], actions_in_frame(data, tcfg.action_frame), data["episode"],
+                              data["step"], window="sliding", length=length, device=cfg.device)
             report.update(auc_collision_vs_goal(rewards, data))
         out = Path(cfg.out_dir)
         model_path = save_reward_model(out / "reward_model.pt", model, tcfg, report)
@@ -128,6 +145,17 @@ class RewardLearnerService(JobService):
             resume.unlink(missing_ok=True)  # the model is written: nothing left to resume
         metrics = {k: float(v) for k, v in report.items() if isinstance(v, (int, float)) and not isinstance(v, bool)}
         return {"model": str(model_path), "report": str(out / "report.json")}, metrics
+
+
+def segment_actions(data: dict[str, np.ndarray], starts: np.ndarray, stored: np.ndarray, frame: str) -> np.ndarray:
+    """(M, L, 2) actions of the segments starting at dataset rows ``starts``, in ``frame``. The labels'
+    own copy ``stored`` must be those rows' actions: labels of another dataset fail here, not silently."""
+    from adapters.learning.action_frames import actions_in_frame
+
+    index = np.asarray(starts, dtype=np.int64)[:, None] + np.arange(stored.shape[1])
+    if index.max(initial=-1) >= len(data["actions"]) or not np.allclose(np.asarray(data["actions"])[index], stored, atol=1e-6):
+        raise ConfigError("dataset: the labels' segments are not this dataset's transitions (give the dataset they were labelled on)")
+    return actions_in_frame(data, frame, index)
 
 
 def _plain(obj: object) -> object:

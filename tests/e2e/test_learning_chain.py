@@ -99,7 +99,8 @@ def test_a_stopped_reward_training_resumes_where_it_stopped(chain: dict[str, Pat
             time.sleep(0.05)
         assert (out / "resume.pt").exists(), "no resume point was written"
         proc.send_signal(signal.SIGINT)
-        proc.communicate(timeout=60)
+        _, err = proc.communicate(timeout=60)
+        assert proc.returncode == 130 and "interrupted" in err, err[-2000:]
     finally:
         if proc.poll() is None:
             proc.kill()
@@ -108,3 +109,21 @@ def test_a_stopped_reward_training_resumes_where_it_stopped(chain: dict[str, Pat
     report = json.loads((out / "report.json").read_text())
     assert report["resumed_from_step"] >= 100 and report["resumed_from_step"] % 100 == 0 and report["steps"] == 300
     assert not (out / "resume.pt").exists()
+
+
+def test_the_reward_model_is_relabelled_in_the_action_frame_it_was_trained_in(chain: dict[str, Path]) -> None:
+    """With --dataset, "auto" reads goal-frame actions (the chain's model); --action-frame world the stored ones."""
+    tmp = chain["tmp"]
+    chain_report = json.loads((chain["reward"] / "report.json").read_text())
+    assert chain_report["config"]["action_frame"] == "goal"
+    assert dataset_store.load(chain["data"])[1]["reward_columns"]["splc"]["action_frame"] == "goal"
+    r = splc("reward", "train", "--labels", str(tmp / "l"), "--dataset", str(tmp / "c"), "--steps", "20",
+             "--action-frame", "world", "--threads", "1", "--out", str(tmp / "r-world"), cwd=tmp)
+    assert json.loads((tmp / "r-world" / "report.json").read_text())["config"]["action_frame"] == "world"
+    splc("reward", "relabel", "--dataset", str(tmp / "c" / "dataset"), "--model", str(r["outputs"]["model"]),  # type: ignore[index]
+         "--column", "splc", "--out", str(tmp / "d-world"), cwd=tmp)
+    arrays, meta = dataset_store.load(tmp / "d-world")
+    assert meta["reward_columns"]["splc"]["action_frame"] == "world"
+    goal = dataset_store.reward_column(*dataset_store.load(chain["data"]), chain["data"], "splc")
+    world = dataset_store.reward_column(arrays, meta, tmp / "d-world", "splc")
+    assert goal.shape == world.shape and not np.allclose(goal, world)  # same seed and steps, another input frame

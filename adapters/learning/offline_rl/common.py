@@ -30,8 +30,9 @@ import numpy as np
 import torch
 from torch import nn
 
+from adapters.learning.action_frames import actions_in_frame
 from adapters.learning.offline_rl.encoders import ENCODERS, make_encoder
-from splc_domain.control.action_frame import ACTION_FRAMES, GOAL_FRAME_HALF_RANGE, goal_bearing, goal_to_world, world_to_goal
+from splc_domain.control.action_frame import ACTION_FRAMES, GOAL_FRAME_HALF_RANGE, goal_to_world
 
 Kinematics = Literal["holonomic", "unicycle"]
 CHECKPOINT_FORMAT = "splc-offline-rl/1"
@@ -202,14 +203,7 @@ class ActionSpace:
 
 def dataset_actions(arrays: Mapping[str, np.ndarray], cfg: "OfflineRLConfig") -> np.ndarray:
     """The dataset's actions in the frame the agent learns in (goal frame: rotated by -bearing per row)."""
-    actions = np.asarray(arrays["actions"], dtype=np.float32)
-    if not cfg.goal_frame:
-        return actions
-    missing = [k for k in ("robot_pos", "robot_goal") if k not in arrays]
-    if missing:
-        raise ValueError(f"action_frame 'goal' needs the dataset fields {missing} (or use action_frame 'world')")
-    bearing = goal_bearing(np.asarray(arrays["robot_pos"]), np.asarray(arrays["robot_goal"]))
-    return world_to_goal(actions, bearing).astype(np.float32)
+    return actions_in_frame(arrays, "goal" if cfg.goal_frame else "world")
 
 
 # ============================================================================
