@@ -39,8 +39,9 @@ class PipelineSizes:
     keep_best: bool = False
     reward_validation: float = 0.0
     """Share of the reward's training queries that picks its logged state (validation accuracy, then loss)."""
-    reward_action_frame: str = "goal"
-    """Frame of the actions the reward models read (README, "What limits the reward's held-out accuracy")."""
+    reward_action_frame: str = "world"
+    """Frame of the actions the reward models read. Goal-frame actions rank the labels better but gave the quick
+    profile a worse policy (82.6% against 90.8%, one seed each; README, "What limits the reward's held-out accuracy")."""
 
     def as_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)

@@ -22,9 +22,9 @@ def add_reward_arguments(p: argparse.ArgumentParser) -> None:
     t.add_argument("--validation-fraction", type=float, default=0.0,
                    help="share of the training queries that picks the best logged state (0: keep the last)")
     t.add_argument("--permute-peds", action="store_true", help="augment: shuffle each segment's pedestrian rows")
-    t.add_argument("--action-frame", choices=("auto", "world", "goal"), default="auto",
+    t.add_argument("--action-frame", choices=("world", "goal"), default="world",
                    help="actions the model reads: as stored (world) or in the observation's goal frame (goal, needs "
-                        "--dataset); auto: goal with --dataset, world without. Relabelling converts the same way")
+                        "--dataset). Relabelling converts the same way")
     t.add_argument("--seed", type=int, default=0)
     t.add_argument("--device", default="cpu")
     t.add_argument("--threads", type=int, default=0, help="torch CPU threads (0: torch's default)")

@@ -45,10 +45,11 @@ class RewardLearnerConfig(JobConfig):
     """Share of the training queries that picks the best logged state (0: keep the last); never the held-out ones."""
     permute_peds: bool = False
     """Augment minibatches by shuffling each segment's pedestrian rows (the joint state is a set)."""
-    action_frame: str = opt("auto", choices=("auto", "world", "goal"))
+    action_frame: str = opt("world", choices=("world", "goal"))
     """Frame of the actions the model reads: "world" (as stored) or "goal" (the observation's frame; needs
-    ``dataset``, whose robot and goal positions give each step's bearing). "auto": goal when ``dataset`` is
-    given, world otherwise (held-out accuracy 0.89 against 0.815 on the 500k labels; README)."""
+    ``dataset``, whose robot and goal positions give each step's bearing). Goal-frame actions ranked the
+    500k labels better (held-out 0.89 against 0.815) but gave the quick pipeline a worse policy (82.6%
+    against 90.8%, one seed each; README), so world stays the default."""
     seed: int = opt(0, ge=0)
     """Seed of the split, the initialisation and the minibatches."""
     device: str = "cpu"
@@ -60,11 +61,6 @@ class RewardLearnerConfig(JobConfig):
     started again with the same config, labels and out_dir continues from the last one, so a stop (SIGTERM
     ends the training before its next step) loses at most this many steps. The file is removed once the
     model is written."""
-
-    def resolved_action_frame(self) -> str:
-        if self.action_frame == "auto":
-            return "goal" if self.dataset else "world"
-        return self.action_frame
 
     def validate(self) -> None:
         if not self.labels:
@@ -94,7 +90,7 @@ class RewardLearnerService(JobService):
         common: dict[str, object] = dict(ensemble=cfg.ensemble, steps=cfg.steps, batch_size=cfg.batch_size,
                                          heldout_fraction=cfg.heldout_fraction, seed=cfg.seed, device=cfg.device,
                                          validation_fraction=cfg.validation_fraction, permute_peds=cfg.permute_peds,
-                                         action_frame=cfg.resolved_action_frame())
+                                         action_frame=cfg.action_frame)
         if cfg.threads:
             common["num_threads"] = cfg.threads
         if cfg.model:

@@ -164,7 +164,7 @@ def add_config_arguments(parser: argparse.ArgumentParser, cls: type[ServiceConfi
         extra = f" [default: {default!r}]"
         if "choices" in f.metadata:
             extra += f" one of {list(f.metadata['choices'])}"
-        g.add_argument(flag, dest=f"cfg__{f.name}", default=None, metavar="VALUE", help=docs.get(f.name, "") + extra)
+        g.add_argument(flag, dest=f"cfg__{f.name}", default=None, metavar="VALUE", help=(docs.get(f.name, "") + extra).replace("%", "%%"))  # argparse formats help with %
     parser.add_argument("--config", metavar="FILE", help="profile file (TOML or JSON) with settings for this service")
 
 

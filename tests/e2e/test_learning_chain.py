@@ -112,18 +112,18 @@ def test_a_stopped_reward_training_resumes_where_it_stopped(chain: dict[str, Pat
 
 
 def test_the_reward_model_is_relabelled_in_the_action_frame_it_was_trained_in(chain: dict[str, Path]) -> None:
-    """With --dataset, "auto" reads goal-frame actions (the chain's model); --action-frame world the stored ones."""
+    """The chain's model reads the stored (world-frame) actions; --action-frame goal rotated ones."""
     tmp = chain["tmp"]
     chain_report = json.loads((chain["reward"] / "report.json").read_text())
-    assert chain_report["config"]["action_frame"] == "goal"
-    assert dataset_store.load(chain["data"])[1]["reward_columns"]["splc"]["action_frame"] == "goal"
+    assert chain_report["config"]["action_frame"] == "world"
+    assert dataset_store.load(chain["data"])[1]["reward_columns"]["splc"]["action_frame"] == "world"
     r = splc("reward", "train", "--labels", str(tmp / "l"), "--dataset", str(tmp / "c"), "--steps", "20",
-             "--action-frame", "world", "--threads", "1", "--out", str(tmp / "r-world"), cwd=tmp)
-    assert json.loads((tmp / "r-world" / "report.json").read_text())["config"]["action_frame"] == "world"
+             "--action-frame", "goal", "--threads", "1", "--out", str(tmp / "r-goal"), cwd=tmp)
+    assert json.loads((tmp / "r-goal" / "report.json").read_text())["config"]["action_frame"] == "goal"
     splc("reward", "relabel", "--dataset", str(tmp / "c" / "dataset"), "--model", str(r["outputs"]["model"]),  # type: ignore[index]
-         "--column", "splc", "--out", str(tmp / "d-world"), cwd=tmp)
-    arrays, meta = dataset_store.load(tmp / "d-world")
-    assert meta["reward_columns"]["splc"]["action_frame"] == "world"
-    goal = dataset_store.reward_column(*dataset_store.load(chain["data"]), chain["data"], "splc")
-    world = dataset_store.reward_column(arrays, meta, tmp / "d-world", "splc")
+         "--column", "splc", "--out", str(tmp / "d-goal"), cwd=tmp)
+    arrays, meta = dataset_store.load(tmp / "d-goal")
+    assert meta["reward_columns"]["splc"]["action_frame"] == "goal"
+    world = dataset_store.reward_column(*dataset_store.load(chain["data"]), chain["data"], "splc")
+    goal = dataset_store.reward_column(arrays, meta, tmp / "d-goal", "splc")
     assert goal.shape == world.shape and not np.allclose(goal, world)  # same seed and steps, another input frame
