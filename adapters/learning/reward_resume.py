@@ -12,6 +12,7 @@ the run at hand is ignored (the caller logs it) rather than mixed in.
 from __future__ import annotations
 
 import hashlib
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -71,8 +72,12 @@ def save(path: Path, point: ResumePoint, config: dict[str, Any], fingerprint: st
     tmp.replace(path)  # a kill while writing leaves the previous resume point intact
 
 
-def load(path: Path, config: dict[str, Any], fingerprint: str) -> tuple[ResumePoint | None, str]:
-    """(the point, ""), (None, "") when there is no file, or (None, why it cannot be used)."""
+def load(path: Path, config: dict[str, Any], fingerprint: str,
+         complete: Callable[[dict[str, Any]], dict[str, Any]] = lambda c: c) -> tuple[ResumePoint | None, str]:
+    """(the point, ""), (None, "") when there is no file, or (None, why it cannot be used).
+
+    ``complete`` fills in the saved config's missing fields with their defaults, so that a point written
+    before a config field existed still matches a run that leaves that field at its default."""
     if not path.exists():
         return None, ""
     try:
@@ -81,9 +86,12 @@ def load(path: Path, config: dict[str, Any], fingerprint: str) -> tuple[ResumePo
         return None, f"unreadable resume point {path}: {exc}"
     if not isinstance(blob, dict) or blob.get("format") != FORMAT:
         return None, f"{path} is not a {FORMAT} file"
-    if blob["config"] != comparable(config):
-        changed = sorted(k for k in set(blob["config"]) | set(comparable(config))
-                         if blob["config"].get(k) != config.get(k))
+    try:
+        saved = comparable(complete(dict(blob["config"])))
+    except (TypeError, ValueError) as exc:
+        return None, f"resume point {path} has a config this version cannot read: {exc}"
+    if saved != comparable(config):
+        changed = sorted(k for k in set(saved) | set(comparable(config)) if saved.get(k) != config.get(k))
         return None, f"resume point {path} has another config ({', '.join(changed)})"
     if blob["fingerprint"] != fingerprint:
         return None, f"resume point {path} was made on other queries"

@@ -407,7 +407,8 @@ def train_reward(cfg: RewardTrainConfig, queries: PreferenceQueries | Mapping[st
         best_step = 0
         train_before = 0.0
         if resume_path is not None:
-            point, resume_note = reward_resume.load(resume_path, cfg.to_dict(), fingerprint)
+            point, resume_note = reward_resume.load(resume_path, cfg.to_dict(), fingerprint,
+                                                    complete=lambda c: RewardTrainConfig.from_dict(c).to_dict())
             if point is not None:
                 model.load_state_dict(point.model)
                 for opt, state in zip(optims, point.optimizers):

@@ -311,3 +311,20 @@ def test_should_stop_ends_training_before_the_next_step_and_keeps_the_resume_poi
         train_reward(cfg, synthetic(100), resume=point, resume_every=10, should_stop=stop)
     _, report = train_reward(cfg, synthetic(100), resume=point)
     assert report["resumed_from_step"] == 20
+
+
+def test_a_resume_point_from_before_a_new_config_field_still_resumes(tmp_path: Path) -> None:
+    from adapters.learning import reward_resume
+
+    point = tmp_path / "resume.pt"
+    cfg = small_mlp(steps=20, log_every=10)
+    train_reward(cfg, synthetic(100), resume=point)
+    blob = torch.load(point, weights_only=True)
+    del blob["config"]["action_frame"]  # as written by a version without the field
+    torch.save(blob, point)
+    _, report = train_reward(cfg, synthetic(100), resume=point)
+    assert report["resumed_from_step"] == 20 and report["resume_note"] == ""
+    blob["config"]["no_such_field"] = 1
+    torch.save(blob, point)
+    assert reward_resume.load(point, cfg.to_dict(), "x", complete=lambda c: RewardTrainConfig.from_dict(c).to_dict())[1].startswith(
+        f"resume point {point} has a config this version cannot read")
