@@ -16,7 +16,8 @@ optimizers just keep each member's state self-contained.
 Reproducibility: the split, the shuffles and mixup draw from numpy Generators spawned from
 ``seed``; weights and dropout draw from torch's RNG seeded with ``seed`` inside a forked RNG
 state (the caller's global RNG is left as it was), with deterministic algorithms on. Two CPU
-runs with the same config and data give bit-identical parameters.
+runs with the same config and data give bit-identical parameters, and so does a run interrupted
+and continued from a resume point (``train_reward(..., resume=path)``, ``reward_resume``).
 """
 from __future__ import annotations
 
