@@ -50,7 +50,7 @@ class PipelineSizes:
 SIZES = {
     # Fits the 20-minute budget on a 2-core machine (see the README for the measured run).
     # The reward model follows the reference's recipe there (batch 64, a few hundred steps): the Table II
-    # batch of 256 runs at about 1 step/s on 2 cores.
+    # batch of 256 runs at about 1.05 steps/s on 2 cores.
     # The policy uses the DeepSets encoder there (IQL about 28 steps/s on 2 cores; the attention encoder
     # about 7), and learns its actions in the goal frame (the trainer's default; README, "What the policy needed").
     # Its policy is the best of the periodic evaluations (every 2k steps, 200 episodes on the validation
@@ -59,8 +59,9 @@ SIZES = {
                            reward_batch=64, encoder="deepsets", eval_every=2000, periodic_episodes=200, keep_best=True),
     # The paper's sizes (Table II and Experiments): 500k transitions, 2,000 queries, 10,000 reward steps, 100,000 RL steps.
     # Same policy recipe as quick (DeepSets, best of the periodic evaluations): the attention encoder ran at
-    # 7.4 IQL steps/s here (100k steps: ~3.8 h) and cloned the behaviour far worse (README). About 95 min of
-    # reward training plus ~60 min of IQL on 2 cores; --resume continues an interrupted run.
+    # 7.4 IQL steps/s here (100k steps: ~3.8 h) and cloned the behaviour far worse (README). About 2.6 h of
+    # reward training (1.05 steps/s in the pipeline) plus ~60 min of IQL on 2 cores; --resume continues an
+    # interrupted run, the reward from its last resume point (every 100 steps).
     # 10k steps at batch 256 are ~1,400 passes over 1,800 training queries, so the reward model keeps the
     # state that does best on a tenth of them (the reference code stops early at 96.8% training accuracy).
     "paper": PipelineSizes(transitions=500_000, queries=2000, reward_steps=10_000, reward_ensemble=1, rl_steps=100_000,
