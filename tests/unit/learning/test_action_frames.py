@@ -1,6 +1,8 @@
 """Actions in the frame a learner reads them in; the reward model's frame travels in its config."""
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -62,3 +64,12 @@ def test_the_frame_is_part_of_the_reward_config_and_old_files_read_world() -> No
     assert RewardTrainConfig.from_dict(old).action_frame == "world"
     with pytest.raises(ValueError, match="action_frame"):
         RewardTrainConfig(action_frame="robot")  # type: ignore[arg-type]
+
+
+def test_a_goal_frame_reward_without_its_dataset_fails_at_start_naming_the_field(tmp_path: Path) -> None:
+    from services.reward_learner.service import RewardLearnerConfig
+
+    (tmp_path / "preferences.npz").write_bytes(b"")
+    RewardLearnerConfig(labels=str(tmp_path)).validate()  # world frame: no dataset needed
+    with pytest.raises(ConfigError, match="^dataset: action_frame 'goal'"):
+        RewardLearnerConfig(labels=str(tmp_path), action_frame="goal").validate()
