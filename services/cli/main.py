@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import signal
 import sys
 from typing import Sequence
 
@@ -45,11 +46,18 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     mod = importlib.import_module(args._module)
     runner = getattr(mod, f"run_{args._name}", None) or getattr(mod, "run")
+    # SIGTERM (kill, systemd, a job runner) takes Ctrl-C's way out, so that the launchers' finally blocks stop
+    # the services they started: those run in their own sessions and would otherwise outlive us.
+    signal.signal(signal.SIGTERM, _interrupt)
     try:
         return int(runner(args) or 0)
     except KeyboardInterrupt:  # Ctrl-C: the services were stopped on the way out (launcher/job finally blocks)
         print(f"splc {args._name}: interrupted", file=sys.stderr)
         return 130
+
+
+def _interrupt(signum: int, _frame: object) -> None:
+    raise KeyboardInterrupt(signal.Signals(signum).name)
 
 
 if __name__ == "__main__":

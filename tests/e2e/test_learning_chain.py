@@ -17,6 +17,12 @@ from tests.conftest import REPO
 pytestmark = pytest.mark.e2e
 
 
+def _service_processes(run_dir: Path) -> list[str]:
+    """Command lines of live processes started with a config under ``run_dir``."""
+    out = subprocess.run(["ps", "-eo", "args"], capture_output=True, text=True).stdout
+    return [line for line in out.splitlines() if str(run_dir) in line and "services." in line]
+
+
 def splc(*args: str, cwd: Path) -> dict[str, object]:
     out = subprocess.run([sys.executable, "-m", "services.cli.main", *args, "--json"], capture_output=True, text=True, cwd=cwd,
                          timeout=900, env={**os.environ, "PYTHONPATH": str(REPO)})
@@ -82,14 +88,15 @@ def test_reward_validation_split_and_row_permutation(chain: dict[str, Path]) -> 
     assert report["resumed_from_step"] == 0 and not (tmp / "r-val" / "resume.pt").exists()  # removed once the model is written
 
 
-def test_a_stopped_reward_training_resumes_where_it_stopped(chain: dict[str, Path]) -> None:
-    """Ctrl-C of ``splc reward train`` stops the service before its next step; the same command again
-    continues from the last resume point (every 100 steps) instead of starting over."""
+@pytest.mark.parametrize("stop", ["SIGINT", "SIGTERM"])
+def test_a_stopped_reward_training_resumes_where_it_stopped(chain: dict[str, Path], stop: str) -> None:
+    """Ctrl-C (or a kill) of ``splc reward train`` stops the service before its next step; the same command
+    again continues from the last resume point (every 100 steps) instead of starting over."""
     import signal
     import time
 
     tmp = chain["tmp"]
-    out = tmp / "r-stop"
+    out = tmp / f"r-stop-{stop}"
     args = ["reward", "train", "--labels", str(tmp / "l"), "--steps", "300", "--threads", "1", "--out", str(out)]
     proc = subprocess.Popen([sys.executable, "-m", "services.cli.main", *args, "--json"], cwd=tmp, text=True,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, env={**os.environ, "PYTHONPATH": str(REPO)})
@@ -98,13 +105,14 @@ def test_a_stopped_reward_training_resumes_where_it_stopped(chain: dict[str, Pat
         while not (out / "resume.pt").exists() and proc.poll() is None and time.monotonic() < deadline:
             time.sleep(0.05)
         assert (out / "resume.pt").exists(), "no resume point was written"
-        proc.send_signal(signal.SIGINT)
+        proc.send_signal(getattr(signal, stop))
         _, err = proc.communicate(timeout=60)
         assert proc.returncode == 130 and "interrupted" in err, err[-2000:]
     finally:
         if proc.poll() is None:
             proc.kill()
     assert not (out / "reward_model.pt").exists(), "the training finished before it could be stopped"
+    assert not _service_processes(out), "a service outlived the command that was stopped"
     splc(*args, cwd=tmp)
     report = json.loads((out / "report.json").read_text())
     assert report["resumed_from_step"] >= 100 and report["resumed_from_step"] % 100 == 0 and report["steps"] == 300
