@@ -39,6 +39,8 @@ class PipelineSizes:
     keep_best: bool = False
     reward_validation: float = 0.0
     """Share of the reward's training queries that picks its logged state (validation accuracy, then loss)."""
+    reward_patience: int = 0
+    """Log steps (100 steps each) without a better validation score before the reward stops early (0: never)."""
     reward_action_frame: str = "world"
     """Frame of the actions the reward models read. Goal-frame actions rank the labels better but gave the quick
     profile a worse policy (82.6% against 90.8%, one seed each; README, "What limits the reward's held-out accuracy")."""
@@ -64,9 +66,11 @@ SIZES = {
     # interrupted run, the reward from its last resume point (every 100 steps).
     # 10k steps at batch 256 are ~1,400 passes over 1,800 training queries, so the reward model keeps the
     # state that does best on a tenth of them (the reference code stops early at 96.8% training accuracy).
+    # It stops once 2,000 steps have not improved on that state: in the first paper run validation peaked at
+    # step 300 and its loss rose from step 500 while training accuracy went to 0.99 (1,300 steps).
     "paper": PipelineSizes(transitions=500_000, queries=2000, reward_steps=10_000, reward_ensemble=1, rl_steps=100_000,
                            encoder="deepsets", eval_every=5000, periodic_episodes=200, keep_best=True,
-                           reward_validation=0.1),
+                           reward_validation=0.1, reward_patience=20),
 }
 
 REWARD_NORMALISATION = "zscore"
@@ -156,7 +160,7 @@ def shared_data(run: Run, sizes: PipelineSizes, world: str, methods: list[str], 
         rw = run.step(f"reward-{m}", lambda lbl=label_set, rm=reward_method: _job_result(train_reward(
             root / "labels" / lbl, root / "reward" / rm, rm, dataset, steps=sizes.reward_steps, ensemble=sizes.reward_ensemble,
             batch_size=sizes.reward_batch, validation_fraction=sizes.reward_validation,
-            action_frame=sizes.reward_action_frame, seed=seed, device=device)))
+            action_frame=sizes.reward_action_frame, patience=sizes.reward_patience, seed=seed, device=device)))
         # A Bradley-Terry model on equal-length segments cannot see a constant added to every step's reward,
         # yet the offline RL return depends on it through episode ends (a positive offset rewards surviving
         # to the time limit). z-scoring fixes the offset at zero; measured in the first quick runs (README).

@@ -22,8 +22,9 @@ import torch
 from torch import Tensor
 
 FORMAT = "splc-reward-resume/1"
-UNCHECKED = ("num_threads", "device")
-"""Config fields a resumed run may change: where and on how many threads it runs."""
+UNCHECKED = ("num_threads", "device", "patience")
+"""Config fields a resumed run may change: where and on how many threads it runs, and when it stops early
+(the steps up to the stop are the same)."""
 
 
 def queries_fingerprint(arrays: dict[str, np.ndarray]) -> str:

@@ -112,6 +112,9 @@ class RewardTrainConfig:
     """Share of the *training* queries set aside to pick the model: every ``log_every`` steps the ensemble
     is scored on them and the state with the best validation accuracy (ties: lower loss) is kept. 0: the
     last state is kept. The held-out split is never used for this choice."""
+    patience: int | None = None
+    """With a validation split: stop once this many log steps in a row have not improved on the kept state
+    (``steps`` stays the cap). None: train all ``steps``."""
     log_every: int = 100
     """Steps between ``progress`` calls (and history entries); the last step is always logged."""
     eval_batch: int = 1024
@@ -154,6 +157,10 @@ class RewardTrainConfig:
             bad("embed_dim", f"must be divisible by heads={self.heads}")
         if self.early_stop_accuracy is not None and not 0 < self.early_stop_accuracy <= 1:
             bad("early_stop_accuracy", "must be in (0, 1] or None")
+        if self.patience is not None and (not isinstance(self.patience, int) or self.patience < 1):
+            bad("patience", "must be an integer >= 1 or None")
+        if self.patience is not None and self.validation_fraction == 0:
+            bad("patience", "needs a validation split (validation_fraction > 0)")
         if self.num_threads is not None and self.num_threads < 1:
             bad("num_threads", "must be >= 1 or None")
 
@@ -442,6 +449,8 @@ def train_reward(cfg: RewardTrainConfig, queries: PreferenceQueries | Mapping[st
                         best_state = {k: t.detach().clone() for k, t in model.state_dict().items()}
                 acc_loss, acc_correct, acc_counted, acc_n = 0.0, 0, 0, 0
                 early_stopped = cfg.early_stop_accuracy is not None and mean_acc > cfg.early_stop_accuracy
+                if cfg.patience is not None and val_q is not None and step - best_step >= cfg.patience * cfg.log_every:
+                    early_stopped = True  # validation has not improved for `patience` log steps
                 if resume_path is not None and (step - last_saved >= resume_every or step == cfg.steps or early_stopped):
                     reward_resume.save(resume_path, reward_resume.ResumePoint(
                         step=step, early_stopped=early_stopped, train_s=train_before + time.perf_counter() - t0,

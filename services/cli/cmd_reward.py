@@ -21,6 +21,9 @@ def add_reward_arguments(p: argparse.ArgumentParser) -> None:
     t.add_argument("--batch-size", type=int, default=256, help="query pairs per gradient step (Table II: 256; the reference code: 64)")
     t.add_argument("--validation-fraction", type=float, default=0.0,
                    help="share of the training queries that picks the best logged state (0: keep the last)")
+    t.add_argument("--patience", type=int, default=0,
+                   help="with --validation-fraction: stop after this many log steps (100 steps each) without a better "
+                        "validation score; --steps stays the cap (0: train all steps)")
     t.add_argument("--permute-peds", action="store_true", help="augment: shuffle each segment's pedestrian rows")
     t.add_argument("--action-frame", choices=("world", "goal"), default="world",
                    help="actions the model reads: as stored (world) or in the observation's goal frame (goal, needs "
@@ -54,7 +57,7 @@ def run_reward(args: argparse.Namespace) -> int:
             msg = train_reward(args.labels, out, args.method, dataset, steps=args.steps, ensemble=args.ensemble,
                                batch_size=args.batch_size, seed=args.seed, device=args.device, threads=args.threads,
                                validation_fraction=args.validation_fraction, permute_peds=args.permute_peds,
-                               action_frame=args.action_frame)
+                               action_frame=args.action_frame, patience=args.patience)
         else:
             if args.column != "hr" and args.model is None:
                 print("splc reward relabel: --model is needed unless --column hr")

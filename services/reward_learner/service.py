@@ -43,6 +43,9 @@ class RewardLearnerConfig(JobConfig):
     """Share of queries held out for accuracy and loss."""
     validation_fraction: float = opt(0.0, ge=0, lt=1)
     """Share of the training queries that picks the best logged state (0: keep the last); never the held-out ones."""
+    patience: int = opt(0, ge=0)
+    """With a validation split: stop after this many log steps (100 steps each) without a better validation
+    score; ``steps`` stays the cap. 0: train all steps."""
     permute_peds: bool = False
     """Augment minibatches by shuffling each segment's pedestrian rows (the joint state is a set)."""
     action_frame: str = opt("world", choices=("world", "goal"))
@@ -67,6 +70,8 @@ class RewardLearnerConfig(JobConfig):
             raise ConfigError("labels: give the preference dataset directory")
         if not (Path(self.labels) / "preferences.npz").exists():
             raise ConfigError(f"labels: {self.labels!r} holds no preferences.npz")
+        if self.patience and not self.validation_fraction:
+            raise ConfigError("patience: needs a validation split (validation_fraction > 0)")
         if self.action_frame == "goal" and not self.dataset:
             raise ConfigError("dataset: action_frame 'goal' needs the dataset the labels index (its robot and goal positions)")
 
@@ -90,7 +95,7 @@ class RewardLearnerService(JobService):
         common: dict[str, object] = dict(ensemble=cfg.ensemble, steps=cfg.steps, batch_size=cfg.batch_size,
                                          heldout_fraction=cfg.heldout_fraction, seed=cfg.seed, device=cfg.device,
                                          validation_fraction=cfg.validation_fraction, permute_peds=cfg.permute_peds,
-                                         action_frame=cfg.action_frame)
+                                         action_frame=cfg.action_frame, patience=cfg.patience or None)
         if cfg.threads:
             common["num_threads"] = cfg.threads
         if cfg.model:

@@ -17,9 +17,9 @@ def test_the_paper_profile_has_the_paper_sizes() -> None:
     paper = SIZES["paper"]
     assert (paper.transitions, paper.queries, paper.reward_steps, paper.reward_batch, paper.rl_steps) == (
         500_000, 2000, 10_000, 256, 100_000)
-    assert paper.eval_episodes == 500 and paper.keep_best and paper.reward_validation == 0.1
+    assert paper.eval_episodes == 500 and paper.keep_best and (paper.reward_validation, paper.reward_patience) == (0.1, 20)
     quick = SIZES["quick"]
-    assert quick.eval_episodes == 500 and quick.reward_validation == 0.0  # the measured 90.8% recipe
+    assert quick.eval_episodes == 500 and (quick.reward_validation, quick.reward_patience) == (0.0, 0)  # the measured 90.8% recipe
     assert {s.reward_action_frame for s in SIZES.values()} == {"world"}
 
 
@@ -43,6 +43,6 @@ def test_each_reward_step_gets_the_profile_settings(tmp_path: Path, monkeypatch:
     shared_data(run, SIZES["paper"], "reference", ["splc", "hr"], seed=3)
     (reward,) = calls["reward"]
     assert reward == {"method": "splc", "steps": 10_000, "ensemble": 1, "batch_size": 256, "validation_fraction": 0.1,
-                      "action_frame": "world", "seed": 3, "device": "cpu"}
+                      "action_frame": "world", "patience": 20, "seed": 3, "device": "cpu"}
     assert sorted(c["column"] for c in calls["relabel"]) == ["hr", "splc"]
     assert [c.get("normalise") for c in calls["relabel"] if c["column"] == "splc"] == [pipeline.REWARD_NORMALISATION]

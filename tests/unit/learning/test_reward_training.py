@@ -328,3 +328,30 @@ def test_a_resume_point_from_before_a_new_config_field_still_resumes(tmp_path: P
     torch.save(blob, point)
     assert reward_resume.load(point, cfg.to_dict(), "x", complete=lambda c: RewardTrainConfig.from_dict(c).to_dict())[1].startswith(
         f"resume point {point} has a config this version cannot read")
+
+
+def test_patience_stops_once_validation_has_not_improved_for_that_many_log_steps() -> None:
+    data = synthetic(200)
+    cfg = small_mlp(steps=400, log_every=10, validation_fraction=0.25, lr=3e-2)  # a high rate: validation peaks early
+    _, full = train_reward(cfg, data)
+    _, short = train_reward(replace(cfg, patience=3), data)
+    assert short["early_stopped"] and short["steps"] == short["selected_step"] + 30 < 400
+    after = [h for h in short["history"] if h[0] > short["selected_step"]]
+    assert len(after) == 3 and all((h[3], -h[4]) <= (short["validation_accuracy"], -short["validation_loss"]) for h in after)
+    assert short["history"] == full["history"][:len(short["history"])]  # the same run, cut short
+    with pytest.raises(ValueError, match="patience"):
+        RewardTrainConfig(patience=3)  # no validation split to be patient about
+
+
+def test_patience_can_be_added_when_resuming(tmp_path: Path) -> None:
+    data = synthetic(200)
+    cfg = small_mlp(steps=400, log_every=10, validation_fraction=0.25, lr=3e-2)
+    point = tmp_path / "resume.pt"
+    with pytest.raises(_Killed):
+        train_reward(cfg, data, _kill_at(60), resume=point, resume_every=10)
+    _, resumed = train_reward(replace(cfg, patience=3), data, resume=point)
+    _, straight = train_reward(replace(cfg, patience=3), data)
+    assert resumed["resumed_from_step"] == 60 and resumed["resume_note"] == ""
+    # the kept state is the same; patience that was not there before the stop applies at the next log step
+    assert straight["steps"] < 60 and resumed["early_stopped"] and resumed["steps"] == 70
+    assert resumed["selected_step"] == straight["selected_step"] and resumed["heldout_loss"] == straight["heldout_loss"]
