@@ -364,7 +364,8 @@ def _member_step(member: nn.Module, opt: torch.optim.Optimizer, data: Mapping[st
 
 def train_reward(cfg: RewardTrainConfig, queries: PreferenceQueries | Mapping[str, np.ndarray],
                  progress: Progress | None = None, resume: str | Path | None = None,
-                 resume_every: int = 500, should_stop: Callable[[], bool] | None = None) -> tuple[Ensemble, dict[str, Any]]:
+                 resume_every: int = 500, should_stop: Callable[[], bool] | None = None,
+                 on_resume: Callable[[int, str], None] | None = None) -> tuple[Ensemble, dict[str, Any]]:
     """Train ``cfg.ensemble`` members for ``cfg.steps`` steps each; returns (model in eval mode, report).
 
     ``progress(step, loss, acc)`` is called every ``log_every`` steps with that interval's
@@ -373,7 +374,8 @@ def train_reward(cfg: RewardTrainConfig, queries: PreferenceQueries | Mapping[st
     step ``resume_every`` steps after the last one and at the end. If it holds a point of this config
     and these queries, training continues from there; the report's ``resumed_from_step`` says where
     (0: from scratch) and ``resume_note`` why a file there was not used. ``should_stop`` is asked before
-    every step; when it says yes, :class:`TrainingStopped` is raised (the last resume point stays)."""
+    every step; when it says yes, :class:`TrainingStopped` is raised (the last resume point stays).
+    ``on_resume(step, note)`` hears, before the first step, where training goes on from and why a file was not used."""
     q = as_queries(queries)
     if len(q) < 2 and cfg.heldout_fraction > 0:
         raise ValueError("need at least 2 queries for a held-out split")
@@ -427,6 +429,8 @@ def train_reward(cfg: RewardTrainConfig, queries: PreferenceQueries | Mapping[st
                 torch.set_rng_state(point.torch_rng)
                 history, best, best_state, best_step = point.history, point.best, point.best_state, point.best_step
                 early_stopped, step, train_before, resumed_from = point.early_stopped, point.step, point.train_s, point.step
+            if on_resume is not None:
+                on_resume(resumed_from, resume_note)
         last_saved = resumed_from
         t0 = time.perf_counter()
         first = cfg.steps + 1 if early_stopped else resumed_from + 1  # a point saved at an early stop is final

@@ -26,6 +26,9 @@ def add_train_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--eval-episodes", type=int, default=20, help="episodes per periodic evaluation (seeds 22000+, not the test cases)")
     p.add_argument("--keep-best", action="store_true",
                    help="keep the checkpoint of the best periodic evaluation as policy.pt (the last: policy_last.pt); needs --eval-every")
+    p.add_argument("--threads", type=int, default=0, help="torch CPU threads (0: torch's default)")
+    p.add_argument("--resume-every", type=int, default=5000,
+                   help="steps between resume points in OUT/resume.pt (0: none); the same command again continues from the last one")
     p.add_argument("--out", type=Path, help="output directory (default runs/train/<reward>-<algo>__<time>)")
     add_json_flag(p)
 
@@ -41,7 +44,8 @@ def run_train(args: argparse.Namespace) -> int:
         msg = train_policy(resolve_dataset(args.dataset), out, args.algo, args.reward, args.steps, args.eval_every,
                            args.world, encoder=args.encoder, seed=args.seed, device=args.device,
                            action_frame=args.action_frame, reward_scale=args.reward_scale,
-                           eval_episodes=args.eval_episodes, keep_best=args.keep_best)
+                           eval_episodes=args.eval_episodes, keep_best=args.keep_best, threads=args.threads,
+                           resume_every=args.resume_every)
     except JobError as exc:
         print(f"splc train: {exc}")
         return 1

@@ -125,13 +125,18 @@ class RewardLearnerService(JobService):
                 bar.refresh()
             self.message = f"step {step}: loss {loss:.4f} acc {acc:.3f}"
 
+        def on_resume(step: int, note: str) -> None:  # said when training starts, not when it ends
+            if note:
+                self.log.warning("starting afresh: %s", note)
+            elif step:
+                self.log.info("resumed at step %d of %d", step, tcfg.steps)
+                if bar is not None:
+                    bar.reset()  # restart the clock; from ``initial`` the rate counts this run's steps only
+                    bar.initial = bar.n = bar.last_print_n = step
+
         resume = Path(cfg.out_dir) / "resume.pt" if cfg.resume_every else None
         model, report = train_reward(tcfg, queries, progress, resume=resume, resume_every=max(1, cfg.resume_every),
-                                     should_stop=self.stopping.is_set)
-        if report["resume_note"]:
-            self.log.warning("starting afresh: %s", report["resume_note"])
-        elif report["resumed_from_step"]:
-            self.log.info("resumed at step %d of %d", report["resumed_from_step"], tcfg.steps)
+                                     should_stop=self.stopping.is_set, on_resume=on_resume)
         if bar is not None:
             bar.close()
         report = {**report, "method": cfg.method, "labels": meta.get("label_set", ""), "dataset_id": meta.get("dataset", "")}

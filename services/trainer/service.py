@@ -10,6 +10,11 @@ announced as an artifact, with ``history.json``.
 With ``keep_best`` every periodic evaluation replays the same seeds (22000 to
 22000 + eval_episodes - 1, never the test cases 1000-1499), ``policy.pt`` is the
 state of the best one (``BestPolicy``) and ``policy_last.pt`` the last state.
+
+Every ``resume_every`` steps the trainer writes ``out_dir/resume.pt``
+(``offline_rl.resume``); a job started again with the same config and data, in
+the same ``out_dir``, continues from there (``splc pipeline --resume`` does), and
+the file is removed once the policy is written.
 """
 from __future__ import annotations
 
@@ -71,6 +76,9 @@ class TrainerConfig(JobConfig):
     """World profile of the periodic evaluations."""
     threads: int = opt(0, ge=0)
     """CPU threads for torch (0: torch's default, all cores); ``splc compare`` with several workers sets 1 each."""
+    resume_every: int = opt(5000, ge=0)
+    """Steps between resume points in ``out_dir/resume.pt`` (0: none; written at log steps, every 100, after that
+    step's evaluation). A job started again with the same config and data continues from the last one."""
 
     def validate(self) -> None:
         if not self.dataset or not (Path(self.dataset) / "meta.json").exists():
@@ -95,7 +103,6 @@ class PeriodicEvaluator:
         self.bus.subscribe(WorldsState, keys.stream(robot, WorldsState.STREAM), self._on_state)
         self.bus.subscribe(TransitionBatch, keys.stream(robot, TransitionBatch.STREAM), self._on_trans)
         self.bus.subscribe(RunFinished, keys.stream(robot, RunFinished.STREAM), lambda r: self.done.put(r.msg))
-        self.next_seed = EVAL_SEED_START
         self.same_seeds = same_seeds
 
     def _on_state(self, r: Received[WorldsState]) -> None:
@@ -114,17 +121,18 @@ class PeriodicEvaluator:
             self.traces.setdefault(ep, EpisodeTrace(seed=ep)).add_step(
                 t.robot_pos[i], t.next_robot_pos[i], float(t.dmin[i]), bool(t.danger[i]), float(t.reward[i]), int(t.outcome[i]))
 
-    def __call__(self, policy: Callable[[np.ndarray, np.ndarray], np.ndarray], step: int, episodes: int, timeout_s: float = 300) -> dict[str, Any]:
+    def __call__(self, policy: Callable[[np.ndarray, np.ndarray], np.ndarray], index: int, episodes: int, timeout_s: float = 300) -> dict[str, Any]:
+        """Evaluation number ``index`` (0, 1, ...): its seeds follow from the index, so a resumed run replays the
+        seeds an uninterrupted one would (the same ones every time with ``same_seeds``)."""
         if not self.req.wait_for_subscribers(5.0):
             return {"skipped": 1.0}
         self.traces = {}
         self.run_id = f"train-eval-{uuid.uuid4().hex[:6]}"
         with self.lock:
             self.policy = policy
+        seed_start = EVAL_SEED_START + (0 if self.same_seeds else index * episodes)
         self.req.publish(RunRequest(stamp_ns=time.time_ns(), run_id=self.run_id, seed_plan="custom",
-                                    seed_start=self.next_seed, episodes=episodes, worlds=episodes))
-        if not self.same_seeds:
-            self.next_seed += episodes
+                                    seed_start=seed_start, episodes=episodes, worlds=episodes))
         deadline = time.monotonic() + timeout_s
         try:
             while time.monotonic() < deadline:
@@ -153,6 +161,7 @@ class TrainerService(JobService):
     def work(self) -> tuple[dict[str, str], dict[str, float]]:
         from adapters import dataset_store
         from adapters.learning.offline_rl.common import save_checkpoint
+        from adapters.learning.offline_rl.resume import ResumeFile, data_fingerprint
         from adapters.learning.offline_rl.train import BestPolicy, make_config, train
 
         cfg: TrainerConfig = self.config  # type: ignore[assignment]
@@ -170,6 +179,21 @@ class TrainerService(JobService):
         from tqdm import tqdm
 
         bar = tqdm(total=cfg.steps, desc=f"{cfg.reward}-{cfg.algo}", unit="step", mininterval=2.0)
+        out = Path(cfg.out_dir)
+        resume = None
+        if cfg.resume_every:
+            def on_load(step: int, note: str) -> None:
+                if note:
+                    self.log.warning("starting afresh: %s", note)
+                elif step:
+                    self.log.info("resumed at step %d of %d", step, cfg.steps)
+                    bar.reset()  # restart the clock; from ``initial`` the rate counts this run's steps only
+                    bar.initial = bar.n = bar.last_print_n = step
+
+            # Everything that decides the numbers besides the data: the algorithm's config and the evaluations.
+            run_config = {"algo": cfg.algo, **dataclasses.asdict(rl), "eval_every": cfg.eval_every,
+                          "eval_episodes": cfg.eval_episodes, "keep_best": cfg.keep_best, "eval_profile": cfg.eval_profile}
+            resume = ResumeFile(out / "resume.pt", cfg.resume_every, run_config, data_fingerprint(arrays, rewards), on_load)
 
         def progress(step: int, record: dict[str, Any]) -> None:
             if "eval" in record:
@@ -183,15 +207,14 @@ class TrainerService(JobService):
 
         def periodic(policy: Callable[[np.ndarray, np.ndarray], np.ndarray], step: int) -> dict[str, Any]:
             assert evaluator is not None
-            return evaluator(policy, step, cfg.eval_episodes)
+            return evaluator(policy, -(-step // cfg.eval_every) - 1, cfg.eval_episodes)  # evaluations run at multiples of eval_every and the last step
 
         t0 = time.perf_counter()
         agent, history = train(cfg.algo, arrays, rewards, rl, cfg.steps, progress=progress,
                                evaluate=periodic if evaluator else None, eval_every=cfg.eval_every, best=best,
-                               should_stop=self.stopping.is_set)
+                               should_stop=self.stopping.is_set, resume=resume)
         bar.close()
         wall = time.perf_counter() - t0
-        out = Path(cfg.out_dir)
         extra = {"reward": cfg.reward, "dataset": meta.get("content_sha256", ""), "steps": cfg.steps, "seed": cfg.seed}
         selected: dict[str, float] = {}
         if best is not None:
@@ -203,7 +226,11 @@ class TrainerService(JobService):
                 self.log.info("keeping step %d (validation success %.3f)", best.step, best.record["success"])
         ckpt = save_checkpoint(out / "policy.pt", agent, {**extra, **selected})
         (out / "history.json").write_text(json.dumps(history, indent=1, default=float))
+        if resume is not None:
+            resume.path.unlink(missing_ok=True)  # the policy is written: nothing left to resume
         last = history["train"][-1] if history["train"] else {}
+        resumed = resume.resumed_from if resume is not None else 0
         return {"policy": str(ckpt), "history": str(out / "history.json")}, {
-            "steps": float(cfg.steps), "train_s": wall, "steps_per_s": cfg.steps / max(wall, 1e-9),
+            "steps": float(cfg.steps), "train_s": wall, "steps_per_s": (cfg.steps - resumed) / max(wall, 1e-9),
+            "resumed_from_step": float(resumed),
             **{k: float(v) for k, v in last.items() if isinstance(v, (int, float))}, **selected}

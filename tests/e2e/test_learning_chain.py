@@ -119,6 +119,40 @@ def test_a_stopped_reward_training_resumes_where_it_stopped(chain: dict[str, Pat
     assert not (out / "resume.pt").exists()
 
 
+def test_a_stopped_policy_training_resumes_where_it_stopped(chain: dict[str, Path]) -> None:
+    """A SIGTERM to ``splc train`` stops the trainer before its next step; the same command again continues
+    from the last resume point and gives the same history as far as it goes."""
+    import signal
+    import time
+
+    tmp = chain["tmp"]
+    out = tmp / "p-stop"
+    args = ["train", "--dataset", str(chain["data"]), "--algo", "td3bc", "--reward", "hr", "--steps", "3000",
+            "--encoder", "mlp", "--threads", "1", "--resume-every", "200", "--out", str(out)]
+    proc = subprocess.Popen([sys.executable, "-m", "services.cli.main", *args, "--json"], cwd=tmp, text=True,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, env={**os.environ, "PYTHONPATH": str(REPO)})
+    try:
+        deadline = time.monotonic() + 300
+        while not (out / "resume.pt").exists() and proc.poll() is None and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert (out / "resume.pt").exists(), "no resume point was written"
+        proc.send_signal(signal.SIGTERM)
+        _, err = proc.communicate(timeout=60)
+        assert proc.returncode == 130 and "interrupted" in err, err[-2000:]
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert not (out / "policy.pt").exists(), "the training finished before it could be stopped"
+    assert not _service_processes(out), "a service outlived the command that was stopped"
+    t = splc(*args, cwd=tmp)
+    resumed = int(t["metrics"]["resumed_from_step"])  # type: ignore[index]
+    assert resumed >= 200 and resumed % 200 == 0 and resumed < 3000
+    history = json.loads((out / "history.json").read_text())
+    assert [r["step"] for r in history["train"]] == list(range(100, 3001, 100))  # the steps before the stop are kept
+    assert (out / "policy.pt").exists() and not (out / "resume.pt").exists()
+    assert "resumed at step" in (out / "run" / "logs" / "trainer.log").read_text()
+
+
 def test_the_reward_model_is_relabelled_in_the_action_frame_it_was_trained_in(chain: dict[str, Path]) -> None:
     """The chain's model reads the stored (world-frame) actions; --action-frame goal rotated ones."""
     tmp = chain["tmp"]

@@ -4,7 +4,8 @@
 runs ``steps`` updates, averages the losses over ``log_every`` updates into
 the history, and calls ``evaluate(policy, step)`` every ``eval_every`` updates
 (and after the last). With the same config (seed included) on CPU, two runs
-give bit-identical parameters.
+give bit-identical parameters, and so does a run stopped and continued from a
+resume point (``train(..., resume=ResumeFile(...))``, ``offline_rl.resume``).
 """
 from __future__ import annotations
 
@@ -15,10 +16,12 @@ from collections.abc import Callable, Mapping
 from typing import Any
 
 import numpy as np
+import torch
 
 from adapters.learning.offline_rl.common import (
     CONFIGS, OfflineAgent, OfflineRLConfig, ReplayBuffer, dataset_actions, set_seed,
 )
+from adapters.learning.offline_rl.resume import ResumeFile, ResumePoint
 from adapters.learning.stop import TrainingStopped
 
 Policy = Callable[[np.ndarray, np.ndarray], np.ndarray]
@@ -51,6 +54,15 @@ class BestPolicy:
         self._key, self.step, self.record = key, step, dict(record)
         self.state = copy.deepcopy(agent.state_dict())
         return True
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain data for a resume point."""
+        return {"step": self.step, "record": self.record, "state": self.state,
+                "key": None if self._key is None else list(self._key)}
+
+    def restore(self, d: Mapping[str, Any]) -> None:
+        self.step, self.record, self.state = d["step"], dict(d["record"]), d["state"]
+        self._key = None if d["key"] is None else (float(d["key"][0]), float(d["key"][1]))
 
 
 def agent_classes() -> dict[str, type[OfflineAgent]]:
@@ -96,7 +108,8 @@ def train(algo: str, arrays: Mapping[str, np.ndarray], rewards: np.ndarray, cfg:
           steps: int | None = None, progress: Callable[[int, dict[str, Any]], None] | None = None,
           evaluate: Callable[[Policy, int], dict[str, Any]] | None = None, eval_every: int = 500,
           log_every: int = 100, best: BestPolicy | None = None,
-          should_stop: Callable[[], bool] | None = None) -> tuple[OfflineAgent, History]:
+          should_stop: Callable[[], bool] | None = None,
+          resume: ResumeFile | None = None) -> tuple[OfflineAgent, History]:
     """Train ``algo`` ("iql" | "cql" | "td3bc") offline on ``arrays`` with per-transition ``rewards``.
 
     arrays: the dataset (``adapters.dataset_store.load``): observations, next_observations, actions,
@@ -110,6 +123,9 @@ def train(algo: str, arrays: Mapping[str, np.ndarray], rewards: np.ndarray, cfg:
     best: offered every evaluation; afterwards it holds the state of the best one (the returned agent
           is always the last state).
     should_stop: asked before every step; yes raises ``TrainingStopped`` (a service shutting down).
+    resume: where to keep resume points: written at the first log step ``resume.every`` steps after
+            the last one (after that step's evaluation) and at the end. If the file holds a point of
+            this config and data, training continues after its step (``resume.resumed_from``).
     Returns the agent and {"train": [{step, time_s, steps_per_s, <loss means>}], "eval": [{step, ...}]}.
     """
     cfg = cfg if cfg is not None else make_config(algo)
@@ -142,20 +158,38 @@ def train(algo: str, arrays: Mapping[str, np.ndarray], rewards: np.ndarray, cfg:
         if progress is not None:
             progress(step, {"eval": record})
 
+    first, time_before = 1, 0.0
+    point = resume.load() if resume is not None else None
+    if point is not None:
+        agent.load_state_dict(point.agent)
+        buffer.generator.set_state(point.buffer_generator)
+        torch.set_rng_state(point.torch_rng)
+        history = point.history
+        if best is not None and point.best is not None:
+            best.restore(point.best)
+        first, time_before = point.step + 1, point.time_s
+    last_saved = first - 1
+
     window: list[dict[str, float]] = []
     t0 = t_window = time.perf_counter()
-    for step in range(1, steps + 1):
+    for step in range(first, steps + 1):
         if should_stop is not None and should_stop():
             raise TrainingStopped(f"stopped before step {step} of {steps}")
         window.append(agent.update(buffer.sample(cfg.batch_size)))
-        if step % log_every == 0 or step == steps:
+        logged = step % log_every == 0 or step == steps
+        if logged:
             now = time.perf_counter()
-            record = {"step": step, "time_s": now - t0, "steps_per_s": len(window) / max(now - t_window, 1e-9),
-                      **_mean_logs(window)}
+            record = {"step": step, "time_s": time_before + now - t0,
+                      "steps_per_s": len(window) / max(now - t_window, 1e-9), **_mean_logs(window)}
             history["train"].append(record)
             window, t_window = [], now
             if progress is not None:
                 progress(step, record)
         if eval_every and (step % eval_every == 0 or step == steps):
             run_eval(step)
+        if resume is not None and logged and (step - last_saved >= resume.every or step == steps):
+            resume.save(ResumePoint(step=step, time_s=time_before + time.perf_counter() - t0, agent=agent.state_dict(),
+                                    buffer_generator=buffer.generator.get_state(), torch_rng=torch.get_rng_state(),
+                                    history=history, best=best.to_dict() if best is not None else None))
+            last_saved = step
     return agent, history
