@@ -24,7 +24,8 @@ from typing import Any, Callable
 
 import numpy as np
 
-from services.pipeline import PAPER_TABLE_III, SIZES, PipelineSizes, Run, _plain, manifest, shared_data, train_and_evaluate
+from services.pipeline import (PAPER_TABLE_III, SIZES, PipelineSizes, Run, _plain, manifest, run_config, shared_data,
+                              train_and_evaluate)
 
 METHODS = ("hr", "hpr", "rpr", "splc")
 ALGOS = ("iql", "cql", "td3bc")
@@ -123,7 +124,7 @@ def compare(spec: CompareSpec, out: Path, resume: bool = False, say: Callable[[s
     from services.evaluate import evaluate
 
     sizes = spec.sizes
-    run = Run(out, resume, say)
+    run = Run(out, resume, say, run_config(sizes, spec.world, 0))
     t0 = time.perf_counter()
     shared = shared_data(run, sizes, spec.world, list(spec.methods), seed=0)
     data_dir = Path(shared["data"])

@@ -108,17 +108,38 @@ def package_versions() -> dict[str, str]:
     return out
 
 
-class Run:
-    """A run directory with a step log; a finished step's outputs are reused on --resume."""
+class RunConfigError(ValueError):
+    """``--resume`` into a run directory made with other sizes, world or data seed."""
 
-    def __init__(self, root: Path, resume: bool, say: Callable[[str], None]) -> None:
+
+class Run:
+    """A run directory with a step log; a finished step's outputs are reused on --resume.
+
+    ``config`` (sizes, world, the seed of the shared data) is kept in ``run.json``: the steps of a
+    directory are only reused by a run of the same config, so that ``splc pipeline --method hr
+    --resume`` or ``splc compare --resume`` may add to a directory but a quick run never picks up a
+    paper-sized step (nor the reverse). A directory from before ``run.json`` is taken as it is."""
+
+    def __init__(self, root: Path, resume: bool, say: Callable[[str], None], config: dict[str, Any] | None = None) -> None:
         self.root, self.resume, self.say = root, resume, say
         self.steps: dict[str, dict[str, Any]] = {}
         self.lock = threading.Lock()  # steps may run in worker threads (splc compare)
         self.state_file = root / "steps.json"
+        config_file = root / "run.json"
+        if config is not None:
+            config = _plain(config)
+            if resume and config_file.exists():
+                saved = json.loads(config_file.read_text())
+                if saved != config:
+                    changed = sorted(k for k in set(saved) | set(config) if saved.get(k) != config.get(k))
+                    detail = ", ".join(f"{k}: {saved.get(k)!r} there, {config.get(k)!r} now" for k in changed)
+                    raise RunConfigError(f"--resume: {root} was made with another config ({detail}); "
+                                         "use another --out or the same settings")
         if resume and self.state_file.exists():
             self.steps = json.loads(self.state_file.read_text())
         root.mkdir(parents=True, exist_ok=True)
+        if config is not None:
+            config_file.write_text(json.dumps(config, indent=2, sort_keys=True))
 
     def step(self, name: str, fn: Callable[[], dict[str, Any]]) -> dict[str, Any]:
         if self.resume and name in self.steps:
@@ -205,32 +226,41 @@ def manifest(run: Run, config: dict[str, Any]) -> dict[str, Any]:
             "created": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())}
 
 
+def run_config(sizes: PipelineSizes, world: str, data_seed: int) -> dict[str, Any]:
+    """What a run directory's steps depend on besides the method, algorithm and RL seed (in the step names)."""
+    return {"sizes": sizes.as_dict(), "world": world, "data_seed": data_seed}
+
+
 def pipeline(profile: str, out: Path, world: str = "reference", algo: str = "iql", method: str = "splc", seed: int = 0,
              resume: bool = False, say: Callable[[str], None] = print, device: str = "cpu") -> dict[str, Any]:
     from services.evaluate import evaluate
     from services.evaluator.service import results_markdown
 
     sizes = SIZES[profile]
-    run = Run(out, resume, say)
+    run = Run(out, resume, say, run_config(sizes, world, seed))
     t0 = time.perf_counter()
     shared = shared_data(run, sizes, world, [method], seed, device=device)
     trained = train_and_evaluate(run, sizes, world, method, algo, seed, Path(shared["data"]), device=device)
     behaviour = run.step("evaluate-behaviour", lambda: {"out": str(out / "eval" / "behaviour"), **_plain(evaluate(
         "behaviour", out / "eval" / "behaviour", sizes.eval_episodes, world, label="behaviour (dataset policy)"))})
-    rows = [trained["eval"], behaviour]
+    # This run's policy first, then any other policies evaluated in this directory (an earlier
+    # ``--method hr --resume``, a compare's cells), then the behaviour policy: one table for the directory.
+    others = [v for k, v in run.steps.items() if k.startswith("evaluate-") and k not in (f"evaluate-{trained['method']}-{algo}-s{seed}",
+                                                                                          "evaluate-behaviour")]
+    rows = [trained["eval"], *others, behaviour]
+    labels = [r.get("method", "") for r in rows]
     wall = time.perf_counter() - t0
     results = {"profile": profile, "world": world, "sizes": sizes.as_dict(), "wall_s": wall, "methods": rows,
                "paper": {k: dict(zip(("success", "collision", "timeout", "nav_time_s"), v)) for k, v in PAPER_TABLE_III.items()
-                         if k == trained["label"]},
+                         if k in labels},
                "steps": {k: v.get("wall_s", 0.0) for k, v in run.steps.items()}}
     (out / "results.json").write_text(json.dumps(results, indent=2, default=str))
     paper_rows = [{"method": f"{k} (paper)", "success": v[0], "collision": v[1], "timeout": v[2], "nav_time_s": v[3],
                    "path_length_m": float("nan"), "discomfort": float("nan"), "min_separation_m": float("nan"), "jerk": float("nan")}
-                  for k, v in PAPER_TABLE_III.items() if k == trained["label"]]
+                  for k, v in PAPER_TABLE_III.items() if k in labels]
     (out / "results.md").write_text(f"# splc pipeline ({profile}, {world})\n\n" + results_markdown(rows + paper_rows)
                                     + f"\nWall time: {wall / 60:.1f} min.\n")
-    _figures(out, [(trained["label"], Path(trained["eval"]["out"]) / "trajectories"),
-                   ("behaviour", Path(behaviour["out"]) / "trajectories")])
+    _figures(out, [(r.get("method", ""), Path(r["out"]) / "trajectories") for r in rows])
     (out / "manifest.json").write_text(json.dumps(manifest(run, {"profile": profile, "world": world, "algo": algo,
                                                                   "method": method, "seed": seed, "device": device, **sizes.as_dict()}), indent=2))
     return results

@@ -37,6 +37,7 @@ def run_compare(args: argparse.Namespace) -> int:
     from services.cli.common import default_run_dir
     from services.compare import CompareSpec, compare
     from services.jobs import JobError
+    from services.pipeline import RunConfigError
     from services.pipeline import SIZES
 
     overrides = {k: v for k, v in {"transitions": args.transitions, "queries": args.queries, "reward_steps": args.reward_steps,
@@ -54,6 +55,9 @@ def run_compare(args: argparse.Namespace) -> int:
     except JobError as exc:
         print(f"splc compare: {exc} (run directory {out})")
         return 1
+    except RunConfigError as exc:
+        print(f"splc compare: {exc}")
+        return 2
     if args.json:
         print_json(results)
     else:

@@ -23,6 +23,7 @@ def add_pipeline_arguments(p: argparse.ArgumentParser) -> None:
 def run_pipeline(args: argparse.Namespace) -> int:
     from services.cli.common import default_run_dir
     from services.jobs import JobError
+    from services.pipeline import RunConfigError
     from services.pipeline import pipeline
 
     out = args.out or default_run_dir("pipeline", args.profile)
@@ -32,6 +33,9 @@ def run_pipeline(args: argparse.Namespace) -> int:
     except JobError as exc:
         print(f"splc pipeline: {exc} (run directory {out})")
         return 1
+    except RunConfigError as exc:
+        print(f"splc pipeline: {exc}")
+        return 2
     if args.json:
         print_json(results)
     else:

@@ -46,3 +46,61 @@ def test_each_reward_step_gets_the_profile_settings(tmp_path: Path, monkeypatch:
                       "action_frame": "world", "patience": 20, "seed": 3, "device": "cpu"}
     assert sorted(c["column"] for c in calls["relabel"]) == ["hr", "splc"]
     assert [c.get("normalise") for c in calls["relabel"] if c["column"] == "splc"] == [pipeline.REWARD_NORMALISATION]
+
+
+def test_resume_reuses_a_directory_only_with_the_same_sizes_world_and_data_seed(tmp_path: Path) -> None:
+    from services.pipeline import RunConfigError, run_config
+
+    quiet = lambda _: None  # noqa: E731
+    paper = run_config(SIZES["paper"], "reference", 0)
+    run = Run(tmp_path, resume=False, say=quiet, config=paper)
+    run.step("collect", lambda: {"out": "c"})
+    again = Run(tmp_path, resume=True, say=quiet, config=run_config(SIZES["paper"], "reference", 0))
+    assert again.step("collect", lambda: pytest.fail("a finished step ran again"))["out"] == "c"
+    with pytest.raises(RunConfigError, match=r"another config \(sizes: .*transitions"):
+        Run(tmp_path, resume=True, say=quiet, config=run_config(SIZES["quick"], "reference", 0))
+    with pytest.raises(RunConfigError, match="data_seed: 0 there, 1 now"):
+        Run(tmp_path, resume=True, say=quiet, config=run_config(SIZES["paper"], "reference", 1))
+    # without --resume the directory starts over, under the new config
+    Run(tmp_path, resume=False, say=quiet, config=run_config(SIZES["quick"], "reference", 1))
+    Run(tmp_path, resume=True, say=quiet, config=run_config(SIZES["quick"], "reference", 1))
+
+
+def test_a_directory_from_before_run_json_is_resumed_as_it_is(tmp_path: Path) -> None:
+    from services.pipeline import run_config
+
+    (tmp_path / "steps.json").write_text('{"collect": {"out": "c"}}')
+    run = Run(tmp_path, resume=True, say=lambda _: None, config=run_config(SIZES["paper"], "reference", 0))
+    assert run.steps["collect"]["out"] == "c" and (tmp_path / "run.json").exists()
+
+
+def test_results_show_every_policy_evaluated_in_the_directory(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """``splc pipeline --method hr --resume`` in a directory that holds SPLC-IQL: results.md has both, and the paper's rows."""
+    import json
+
+    import services.evaluate
+    from services.pipeline import run_config
+
+    def evaluation(label: str, success: float) -> dict[str, Any]:
+        return {"out": str(tmp_path / "eval" / label), "method": label, "episodes": 500.0, "success": success,
+                "collision": 1 - success, "timeout": 0.0, "nav_time_s": 11.0, "path_length_m": 9.0, "discomfort": 0.2,
+                "min_separation_m": 0.1, "jerk": 0.5}
+
+    Run(tmp_path, resume=False, say=lambda _: None, config=run_config(SIZES["paper"], "reference", 0))
+    (tmp_path / "steps.json").write_text(json.dumps({"evaluate-splc-iql-s0": evaluation("SPLC-IQL", 0.9)}))
+
+    def train_and_evaluate(run: Run, sizes: Any, world: str, method: str, algo: str, seed: int, data: Path, **kw: Any) -> dict[str, Any]:
+        ev = run.step(f"evaluate-{method}-{algo}-s{seed}", lambda: evaluation("HR-IQL", 0.8))
+        return {"method": method, "algo": algo, "seed": seed, "label": "HR-IQL", "policy": "p.pt", "eval": ev}
+
+    panels: list[list[tuple[str, Path]]] = []
+    monkeypatch.setattr(pipeline, "shared_data", lambda *a, **kw: {"data": str(tmp_path / "data")})
+    monkeypatch.setattr(pipeline, "train_and_evaluate", train_and_evaluate)
+    monkeypatch.setattr(pipeline, "_figures", lambda out, p: panels.append(p))
+    monkeypatch.setattr(services.evaluate, "evaluate", lambda *a, **kw: evaluation("behaviour (dataset policy)", 0.76))
+    results = pipeline.pipeline("paper", tmp_path, method="hr", resume=True, say=lambda _: None)
+    assert [r["method"] for r in results["methods"]] == ["HR-IQL", "SPLC-IQL", "behaviour (dataset policy)"]
+    assert set(results["paper"]) == {"HR-IQL", "SPLC-IQL"}
+    md = (tmp_path / "results.md").read_text()
+    assert "SPLC-IQL (paper)" in md and "HR-IQL (paper)" in md and "94.6" in md
+    assert [label for label, _ in panels[0]] == ["HR-IQL", "SPLC-IQL", "behaviour (dataset policy)"]
