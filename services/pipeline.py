@@ -258,8 +258,10 @@ def pipeline(profile: str, out: Path, world: str = "reference", algo: str = "iql
     paper_rows = [{"method": f"{k} (paper)", "success": v[0], "collision": v[1], "timeout": v[2], "nav_time_s": v[3],
                    "path_length_m": float("nan"), "discomfort": float("nan"), "min_separation_m": float("nan"), "jerk": float("nan")}
                   for k, v in PAPER_TABLE_III.items() if k in labels]
+    steps_s = sum(v.get("wall_s", 0.0) for v in run.steps.values())
     (out / "results.md").write_text(f"# splc pipeline ({profile}, {world})\n\n" + results_markdown(rows + paper_rows)
-                                    + f"\nWall time: {wall / 60:.1f} min.\n")
+                                    + f"\nWall time: {wall / 60:.1f} min; the directory's steps took {steps_s / 60:.1f} min"
+                                    + " (several at once in a compare, and over several runs with --resume).\n")
     _figures(out, [(r.get("method", ""), Path(r["out"]) / "trajectories") for r in rows])
     (out / "manifest.json").write_text(json.dumps(manifest(run, {"profile": profile, "world": world, "algo": algo,
                                                                   "method": method, "seed": seed, "device": device, **sizes.as_dict()}), indent=2))
