@@ -98,8 +98,11 @@ def test_a_stopped_reward_training_resumes_where_it_stopped(chain: dict[str, Pat
     tmp = chain["tmp"]
     out = tmp / f"r-stop-{stop}"
     args = ["reward", "train", "--labels", str(tmp / "l"), "--steps", "300", "--threads", "1", "--out", str(out)]
+    # A shell starts background jobs with SIGINT ignored, and Python then keeps ignoring it: give the command
+    # the default disposition, as in a terminal, whatever started pytest.
     proc = subprocess.Popen([sys.executable, "-m", "services.cli.main", *args, "--json"], cwd=tmp, text=True,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, env={**os.environ, "PYTHONPATH": str(REPO)})
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, env={**os.environ, "PYTHONPATH": str(REPO)},
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     try:
         deadline = time.monotonic() + 300
         while not (out / "resume.pt").exists() and proc.poll() is None and time.monotonic() < deadline:
