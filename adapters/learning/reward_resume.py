@@ -11,7 +11,6 @@ the run at hand is ignored (the caller logs it) rather than mixed in.
 """
 from __future__ import annotations
 
-import hashlib
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -21,6 +20,8 @@ import numpy as np
 import torch
 from torch import Tensor
 
+from adapters.learning import resume_file
+
 FORMAT = "splc-reward-resume/1"
 UNCHECKED = ("num_threads", "device", "patience")
 """Config fields a resumed run may change: where and on how many threads it runs, and when it stops early
@@ -29,12 +30,7 @@ UNCHECKED = ("num_threads", "device", "patience")
 
 def queries_fingerprint(arrays: dict[str, np.ndarray]) -> str:
     """sha256 over the queries' arrays in a fixed order (segments, actions, labels, timesteps)."""
-    h = hashlib.sha256()
-    for key in sorted(arrays):
-        a = np.ascontiguousarray(arrays[key])
-        h.update(f"{key}:{a.dtype.str}:{a.shape}".encode())
-        h.update(a.tobytes())
-    return h.hexdigest()
+    return resume_file.fingerprint((key, arrays[key]) for key in sorted(arrays))
 
 
 def comparable(config: dict[str, Any]) -> dict[str, Any]:
@@ -67,10 +63,7 @@ def save(path: Path, point: ResumePoint, config: dict[str, Any], fingerprint: st
             "generators": [_generator_state(g) for g in point.generators], "torch_rng": point.torch_rng,
             "history": point.history, "best": None if point.best is None else list(point.best),
             "best_state": point.best_state, "best_step": point.best_step}
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".tmp")
-    torch.save(blob, tmp)
-    tmp.replace(path)  # a kill while writing leaves the previous resume point intact
+    resume_file.save_atomic(path, blob)
 
 
 def load(path: Path, config: dict[str, Any], fingerprint: str,
@@ -79,23 +72,10 @@ def load(path: Path, config: dict[str, Any], fingerprint: str,
 
     ``complete`` fills in the saved config's missing fields with their defaults, so that a point written
     before a config field existed still matches a run that leaves that field at its default."""
-    if not path.exists():
-        return None, ""
-    try:
-        blob = torch.load(path, map_location="cpu", weights_only=True)
-    except Exception as exc:  # a truncated or foreign file: start afresh, say why
-        return None, f"unreadable resume point {path}: {exc}"
-    if not isinstance(blob, dict) or blob.get("format") != FORMAT:
-        return None, f"{path} is not a {FORMAT} file"
-    try:
-        saved = comparable(complete(dict(blob["config"])))
-    except (TypeError, ValueError) as exc:
-        return None, f"resume point {path} has a config this version cannot read: {exc}"
-    if saved != comparable(config):
-        changed = sorted(k for k in set(saved) | set(comparable(config)) if saved.get(k) != config.get(k))
-        return None, f"resume point {path} has another config ({', '.join(changed)})"
-    if blob["fingerprint"] != fingerprint:
-        return None, f"resume point {path} was made on other queries"
+    blob, why = resume_file.load_checked(path, FORMAT, comparable(config), fingerprint, "other queries",
+                                         lambda saved: comparable(complete(saved)))
+    if blob is None:
+        return None, why
     best = blob["best"]
     return ResumePoint(step=int(blob["step"]), early_stopped=bool(blob["early_stopped"]), train_s=float(blob["train_s"]),
                        model=blob["model"], optimizers=blob["optimizers"], queues=blob["queues"],

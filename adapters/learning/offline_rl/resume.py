@@ -12,13 +12,14 @@ than mixed in.
 """
 from __future__ import annotations
 
-import hashlib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Mapping
 
 import numpy as np
 import torch
+
+from adapters.learning import resume_file
 
 FORMAT = "splc-offline-rl-resume/1"
 UNCHECKED = ("device",)
@@ -29,12 +30,7 @@ continued from, and the agent's generator restarts from its seed when the device
 def data_fingerprint(arrays: Mapping[str, np.ndarray], rewards: np.ndarray, keys: tuple[str, ...] = (
         "observations", "next_observations", "actions", "terminals", "timeouts")) -> str:
     """sha256 over the reward column and the arrays training reads (shapes and dtypes included)."""
-    h = hashlib.sha256()
-    for name, a in [("rewards", rewards), *((k, arrays[k]) for k in keys if k in arrays)]:
-        a = np.ascontiguousarray(a)
-        h.update(f"{name}:{a.dtype.str}:{a.shape}".encode())
-        h.update(a.tobytes())
-    return h.hexdigest()
+    return resume_file.fingerprint([("rewards", rewards), *((k, arrays[k]) for k in keys if k in arrays)])
 
 
 @dataclass
@@ -85,30 +81,15 @@ def save(path: Path, point: ResumePoint, config: Mapping[str, Any], fingerprint:
     blob = {"format": FORMAT, "config": _comparable(config), "fingerprint": fingerprint, "step": point.step,
             "time_s": point.time_s, "agent": point.agent, "buffer_generator": point.buffer_generator,
             "torch_rng": point.torch_rng, "history": point.history, "best": point.best}
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".tmp")
-    torch.save(blob, tmp)
-    tmp.replace(path)  # a kill while writing leaves the previous point intact
+    resume_file.save_atomic(path, blob)
 
 
 def load(path: Path, config: Mapping[str, Any], fingerprint: str) -> tuple[ResumePoint | None, str]:
     """(the point, ""), (None, "") when there is no file, or (None, why it cannot be used)."""
-    path = Path(path)
-    if not path.exists():
-        return None, ""
-    try:
-        blob = torch.load(path, map_location="cpu", weights_only=True)
-    except Exception as exc:  # truncated or foreign: start afresh and say why
-        return None, f"unreadable resume point {path}: {exc}"
-    if not isinstance(blob, dict) or blob.get("format") != FORMAT:
-        return None, f"{path} is not a {FORMAT} file"
-    saved, wanted = dict(blob["config"]), _comparable(config)
-    if saved != wanted:
-        changed = sorted(k for k in set(saved) | set(wanted) if saved.get(k) != wanted.get(k))
-        return None, f"resume point {path} has another config ({', '.join(changed)})"
-    if blob["fingerprint"] != fingerprint:
-        return None, f"resume point {path} was made on other data or another reward column"
+    blob, why = resume_file.load_checked(path, FORMAT, _comparable(config), fingerprint,
+                                         "other data or another reward column", dict)
+    if blob is None:
+        return None, why
     return ResumePoint(step=int(blob["step"]), time_s=float(blob["time_s"]), agent=blob["agent"],
                        buffer_generator=blob["buffer_generator"], torch_rng=blob["torch_rng"],
                        history=blob["history"], best=blob["best"]), ""

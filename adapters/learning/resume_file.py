@@ -1,0 +1,56 @@
+"""What the reward learner's and the trainer's resume points share: the data fingerprint, the atomic
+write, and the checks a file must pass before a run continues from it."""
+from __future__ import annotations
+
+import hashlib
+from collections.abc import Callable, Iterable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+
+def fingerprint(named: Iterable[tuple[str, np.ndarray]]) -> str:
+    """sha256 over (name, array) pairs in the given order, shapes and dtypes included."""
+    h = hashlib.sha256()
+    for name, a in named:
+        a = np.ascontiguousarray(a)
+        h.update(f"{name}:{a.dtype.str}:{a.shape}".encode())
+        h.update(a.tobytes())
+    return h.hexdigest()
+
+
+def save_atomic(path: Path, blob: dict[str, Any]) -> None:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + ".tmp")
+    torch.save(blob, tmp)
+    tmp.replace(path)  # a kill while writing leaves the previous point intact
+
+
+def load_checked(path: Path, fmt: str, wanted: dict[str, Any], fingerprint: str, what_differs: str,
+                 comparable: Callable[[dict[str, Any]], dict[str, Any]]) -> tuple[dict[str, Any] | None, str]:
+    """(the file's contents, ""), (None, "") when there is none, or (None, why it cannot be used).
+
+    ``comparable`` turns the saved config into the form ``wanted`` is in (drops unchecked fields, fills
+    defaults); it may raise TypeError or ValueError for a config this version cannot read."""
+    path = Path(path)
+    if not path.exists():
+        return None, ""
+    try:
+        blob = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as exc:  # a truncated or foreign file: start afresh, say why
+        return None, f"unreadable resume point {path}: {exc}"
+    if not isinstance(blob, dict) or blob.get("format") != fmt:
+        return None, f"{path} is not a {fmt} file"
+    try:
+        saved = comparable(dict(blob["config"]))
+    except (TypeError, ValueError) as exc:
+        return None, f"resume point {path} has a config this version cannot read: {exc}"
+    if saved != wanted:
+        changed = sorted(k for k in set(saved) | set(wanted) if saved.get(k) != wanted.get(k))
+        return None, f"resume point {path} has another config ({', '.join(changed)})"
+    if blob["fingerprint"] != fingerprint:
+        return None, f"resume point {path} was made on {what_differs}"
+    return blob, ""
