@@ -94,7 +94,7 @@ def run(quick: bool = False, batch_size: int = 256, collect: int = 0) -> dict[st
     out["single_vs_peer_quoted"] = out["steps_per_s_single"] / PEER_QUOTED
     out["batched_vs_peer_quoted"] = out["steps_per_s_batched"] / PEER_QUOTED
     if collect:
-        from services.collect import collect as run_collect
+        from services.jobs.collect import collect as run_collect
 
         with tempfile.TemporaryDirectory() as tmp:
             info = run_collect("reference", collect, Path(tmp), progress=False)

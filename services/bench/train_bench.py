@@ -8,9 +8,9 @@ from pathlib import Path
 
 def run(quick: bool = False) -> dict[str, float]:
     from adapters.learning.offline_rl.bench import run as rl_bench
-    from adapters.learning.offline_rl.common import save_checkpoint
-    from adapters.learning.offline_rl.train import make_agent, make_config
-    from services.evaluate import evaluate
+    from adapters.learning.offline_rl.checkpoint import save_checkpoint
+    from adapters.learning.offline_rl.registry import make_agent, make_config
+    from services.jobs.evaluate import evaluate
 
     out = dict(rl_bench(quick=quick))
     episodes = 100 if quick else 500

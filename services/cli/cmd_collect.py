@@ -22,7 +22,7 @@ def add_collect_arguments(p: argparse.ArgumentParser) -> None:
 def run_collect(args: argparse.Namespace) -> int:
     from services.cli.common import default_run_dir
     from services.cli.cmd_dataset import dataset_stats
-    from services.collect import CollectError, collect
+    from services.jobs.collect import CollectError, collect
 
     if args.transitions < 1:
         print("splc collect: --transitions must be >= 1")

@@ -35,10 +35,10 @@ def add_compare_arguments(p: argparse.ArgumentParser) -> None:
 
 def run_compare(args: argparse.Namespace) -> int:
     from services.cli.common import default_run_dir
-    from services.compare import CompareSpec, compare
-    from services.jobs import JobError
-    from services.pipeline import RunConfigError
-    from services.pipeline import SIZES
+    from services.jobs.compare import CompareSpec, compare
+    from services.jobs.runner import JobError
+    from services.jobs.run_dir import RunConfigError
+    from services.jobs.sizes import SIZES
 
     overrides = {k: v for k, v in {"transitions": args.transitions, "queries": args.queries, "reward_steps": args.reward_steps,
                                    "rl_steps": args.rl_steps, "encoder": args.encoder, "eval_episodes": args.episodes,

@@ -23,9 +23,9 @@ def add_evaluate_arguments(p: argparse.ArgumentParser) -> None:
 
 def run_evaluate(args: argparse.Namespace) -> int:
     from services.cli.common import default_run_dir
-    from services.evaluate import evaluate
-    from services.evaluator.service import results_markdown
-    from services.jobs import JobError
+    from services.jobs.evaluate import evaluate
+    from services.report import results_markdown
+    from services.jobs.runner import JobError
 
     if args.perception == "tracker" and args.policy in ("behaviour", "orca"):
         print(f"splc evaluate: --perception tracker needs a checkpoint policy ({args.policy} reads the full state)")

@@ -24,8 +24,8 @@ def add_label_arguments(p: argparse.ArgumentParser) -> None:
 def run_label(args: argparse.Namespace) -> int:
     from services.cli.cmd_dataset import resolve_dataset
     from services.cli.common import default_run_dir
-    from services.jobs import JobError
-    from services.label import label
+    from services.jobs.runner import JobError
+    from services.jobs.label import label
 
     dataset = resolve_dataset(args.dataset)
     if not (dataset / "meta.json").exists():

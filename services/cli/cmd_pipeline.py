@@ -22,9 +22,9 @@ def add_pipeline_arguments(p: argparse.ArgumentParser) -> None:
 
 def run_pipeline(args: argparse.Namespace) -> int:
     from services.cli.common import default_run_dir
-    from services.jobs import JobError
-    from services.pipeline import RunConfigError
-    from services.pipeline import pipeline
+    from services.jobs.runner import JobError
+    from services.jobs.run_dir import RunConfigError
+    from services.jobs.pipeline import pipeline
 
     out = args.out or default_run_dir("pipeline", args.profile)
     try:

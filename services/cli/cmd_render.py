@@ -37,7 +37,7 @@ def run_render(args: argparse.Namespace) -> int:
             return _fail(f"--{name.replace('_', '-')} must be > 0, got {value}")
 
     from services.cli.cmd_dataset import resolve_dataset
-    from services.render import describe, load_track, render_episode_gif, render_episode_png
+    from services.report.figures import describe, load_track, render_episode_gif, render_episode_png
 
     dataset = resolve_dataset(args.dataset)
     try:

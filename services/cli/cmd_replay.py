@@ -17,7 +17,7 @@ def add_replay_arguments(p: argparse.ArgumentParser) -> None:
 
 def run_replay(args: argparse.Namespace) -> int:
     from adapters.bus import Bus, bus_config_from_args
-    from services.replay import replay
+    from services.jobs.replay import replay
 
     if args.speed < 0:
         print("splc replay: --speed must be >= 0")

@@ -47,8 +47,8 @@ def add_reward_arguments(p: argparse.ArgumentParser) -> None:
 def run_reward(args: argparse.Namespace) -> int:
     from services.cli.cmd_dataset import resolve_dataset
     from services.cli.common import default_run_dir
-    from services.jobs import JobError
-    from services.learning_jobs import relabel, train_reward
+    from services.jobs.runner import JobError
+    from services.jobs.learning import relabel, train_reward
 
     try:
         if args.action == "train":

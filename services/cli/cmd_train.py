@@ -36,8 +36,8 @@ def add_train_arguments(p: argparse.ArgumentParser) -> None:
 def run_train(args: argparse.Namespace) -> int:
     from services.cli.cmd_dataset import resolve_dataset
     from services.cli.common import default_run_dir
-    from services.jobs import JobError
-    from services.learning_jobs import train_policy
+    from services.jobs.runner import JobError
+    from services.jobs.learning import train_policy
 
     out = args.out or default_run_dir("train", f"{args.reward}-{args.algo}")
     try:

@@ -73,7 +73,7 @@ def make_policy(spec: str, world: CrowdConfig, device: str = "cpu", safety_space
         return OrcaBaseline(world, 0.1, safety_space, "behaviour")
     if spec == "orca":
         return OrcaBaseline(world, 0.0, safety_space, "orca")
-    from adapters.learning.offline_rl.common import load_checkpoint
+    from adapters.learning.offline_rl.checkpoint import load_checkpoint
 
     agent = load_checkpoint(spec, device=device)
     return ObservationPolicy(agent, getattr(agent, "name", spec))

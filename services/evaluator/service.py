@@ -26,6 +26,7 @@ from adapters.bus import Received
 from contracts import (ActionBatch, EvaluationFinished, RunFinished, RunRequest, TransitionBatch, WorldsState, keys)
 from services.evaluator.policies import ObservationPolicy, make_policy
 from services.runtime import ConfigError, Service, opt
+from services.report import results_markdown
 from services.sim.world_options import WorldOptions, config_id
 from splc_domain.evaluation import EpisodeTrace, summarize
 
@@ -197,12 +198,5 @@ class EvaluatorService(Service[EvaluatorConfig]):
         return out
 
 
-def results_markdown(rows: list[dict[str, object]]) -> str:
-    head = "| method | success | collision | timeout | time (s) | path (m) | discomfort | min sep. (m) | jerk (m/s³) |\n"
-    head += "|---|---|---|---|---|---|---|---|---|\n"
-    lines = []
-    for r in rows:
-        f = lambda k: float("nan") if r.get(k) is None else float(r[k])  # type: ignore[arg-type]  # noqa: E731
-        lines.append(f"| {r['method']} | {f('success'):.1%} | {f('collision'):.1%} | {f('timeout'):.1%} | {f('nav_time_s'):.2f} | "
-                     f"{f('path_length_m'):.2f} | {f('discomfort'):.3f} | {f('min_separation_m'):.3f} | {f('jerk'):.2f} |")
-    return head + "\n".join(lines) + "\n"
+
+#END

@@ -4,7 +4,7 @@
 
 * ``goal``: straight to the goal, ignoring pedestrians (tests and bring-up
   without a trained model; :func:`splc_domain.control.goal_action`);
-* a checkpoint path (``adapters.learning.offline_rl.common.save_checkpoint``
+* a checkpoint path (``adapters.learning.offline_rl.checkpoint.save_checkpoint``
   format: IQL, CQL or TD3+BC);
 * ``artifact:<sha256>``: the same, fetched over the bus by content hash
   (``adapters.artifacts.fetch``) into the local artifact cache.
@@ -100,7 +100,7 @@ def parse_spec(spec: str) -> tuple[str, str]:
 def load_checkpoint_policy(path: Path, name: str, device: str = "cpu", torch_threads: int = 1, **kw: float) -> CheckpointPolicy:
     import torch
 
-    from adapters.learning.offline_rl.common import load_checkpoint
+    from adapters.learning.offline_rl.checkpoint import load_checkpoint
 
     if torch_threads > 0:
         torch.set_num_threads(torch_threads)

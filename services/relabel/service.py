@@ -16,7 +16,7 @@ import dataclasses
 import time
 from pathlib import Path
 
-from services.job_service import JobConfig, JobService
+from services.runtime.job_service import JobConfig, JobService
 from services.runtime import ConfigError, opt
 
 

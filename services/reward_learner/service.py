@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from adapters.learning.metrics import auc_collision_vs_goal
-from services.job_service import JobConfig, JobService
+from services.runtime.job_service import JobConfig, JobService
 from services.runtime import ConfigError, opt
 
 @dataclasses.dataclass(frozen=True)

@@ -1,7 +1,7 @@
 """The robot bridge service (``python -m services.robot``): a TurtleBot 4 onto the SPLC bus.
 
 It builds a :class:`~adapters.turtlebot.robot.TurtleBotRobot` from its config
-and runs :class:`services.robot_bridge.RobotBridge` over it, so the SPLC side
+and runs :class:`adapters.bus.robot_bridge.RobotBridge` over it, so the SPLC side
 sees exactly the streams of the realtime simulator: ``splc/<robot>/odom``,
 ``splc/<robot>/scan`` out, ``splc/<robot>/cmd_vel`` in (and ``goal`` when one
 is configured). Switching between the emulator and a real robot changes only
@@ -15,7 +15,7 @@ import math
 from adapters.bus import BusError
 from adapters.turtlebot.robot import TurtleBotConfig, TurtleBotConfigError, TurtleBotRobot
 from services.robot.options import RosOptions
-from services.robot_bridge import BridgeRates, RobotBridge
+from adapters.bus.robot_bridge import BridgeRates, RobotBridge
 from services.runtime import ConfigError, Service, opt
 from services.runtime.service import EXIT_BUS
 

@@ -82,7 +82,7 @@ class SimService(Service[SimConfig]):
         from adapters.sim.lidar import LidarConfig
         from adapters.sim.robot import SimRobot
         from contracts import EpisodeEvent
-        from services.robot_bridge import BridgeRates, RobotBridge
+        from adapters.bus.robot_bridge import BridgeRates, RobotBridge
 
         cfg = self.config
         events = self.bus.publisher(EpisodeEvent, keys.stream(cfg.robot, EpisodeEvent.STREAM))

@@ -31,7 +31,7 @@ import numpy as np
 
 from adapters.bus import Received
 from contracts import ActionBatch, RunFinished, RunRequest, TransitionBatch, WorldsState, keys
-from services.job_service import JobConfig, JobService
+from services.runtime.job_service import JobConfig, JobService
 from services.runtime import ConfigError, opt
 from splc_domain.control.action_frame import ACTION_FRAMES, goal_bearing
 from splc_domain.evaluation import EpisodeTrace, summarize
@@ -160,9 +160,10 @@ class TrainerService(JobService):
 
     def work(self) -> tuple[dict[str, str], dict[str, float]]:
         from adapters import dataset_store
-        from adapters.learning.offline_rl.common import save_checkpoint
+        from adapters.learning.offline_rl.checkpoint import save_checkpoint
         from adapters.learning.offline_rl.resume import ResumeFile, data_fingerprint
-        from adapters.learning.offline_rl.train import BestPolicy, make_config, train
+        from adapters.learning.offline_rl.registry import make_config
+        from adapters.learning.offline_rl.train import BestPolicy, train
 
         cfg: TrainerConfig = self.config  # type: ignore[assignment]
         if cfg.threads:

@@ -28,8 +28,9 @@ ROBOT = "art0"
 
 def test_policy_from_an_artifact_drives_through_the_actuation_service(open_bus: Callable[[], Bus], bus_config: BusConfig,
                                                                        tmp_path: Path) -> None:
-    from adapters.learning.offline_rl.common import IQLConfig, save_checkpoint
-    from adapters.learning.offline_rl.train import make_agent
+    from adapters.learning.offline_rl.checkpoint import save_checkpoint
+    from adapters.learning.offline_rl.config import IQLConfig
+    from adapters.learning.offline_rl.registry import make_agent
 
     ckpt = save_checkpoint(tmp_path / "tiny.pt",
                            make_agent("iql", IQLConfig(kinematics="unicycle", hidden=32, enc_width=32, enc_ffn=64)))

@@ -16,8 +16,9 @@ pytestmark = pytest.mark.e2e
 
 
 def test_evaluate_a_checkpoint_on_tracked_pedestrians(tmp_path: Path) -> None:
-    from adapters.learning.offline_rl.common import IQLConfig, save_checkpoint
-    from adapters.learning.offline_rl.train import make_agent
+    from adapters.learning.offline_rl.checkpoint import save_checkpoint
+    from adapters.learning.offline_rl.config import IQLConfig
+    from adapters.learning.offline_rl.registry import make_agent
 
     ckpt = save_checkpoint(tmp_path / "tiny.pt", make_agent("iql", IQLConfig(kinematics="holonomic", hidden=32, enc_width=32, enc_ffn=64)))
     out = subprocess.run([sys.executable, "-m", "services.cli.main", "evaluate", str(ckpt), "--perception", "tracker", "--episodes", "6",

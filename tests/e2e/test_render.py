@@ -77,7 +77,7 @@ def test_bad_episode_and_bad_suffix_exit_2(collection: Path, tmp_path: Path) -> 
 def test_reconstructed_pedestrians_move_like_pedestrians(collection: Path) -> None:
     """Every episode's recovered paths are continuous: no step faster than v_pref (1 m/s) allows."""
     from adapters.dataset_store import load
-    from services.render import episode_track
+    from services.report.figures import episode_track
 
     arrays, meta = load(collection / "dataset")
     for ep in np.unique(arrays["episode"]):
@@ -89,7 +89,7 @@ def test_reconstructed_pedestrians_move_like_pedestrians(collection: Path) -> No
 
 def test_comparison_of_panels(collection: Path, tmp_path: Path) -> None:
     from adapters.dataset_store import load
-    from services.render import load_track, render_comparison
+    from services.report.figures import load_track, render_comparison
 
     loaded = load(collection / "dataset")
     out = render_comparison([("from a directory", collection, 0), ("from arrays", loaded, 1),

@@ -5,7 +5,8 @@ import math
 
 import pytest
 
-from services.compare import CompareSpec, aggregate, mean_ci95, table_markdown
+from services.jobs.compare import CompareSpec
+from services.report import aggregate, mean_ci95, table_markdown
 
 
 def test_ci_is_students_t_over_seeds() -> None:

@@ -7,8 +7,10 @@ from typing import Any
 
 import pytest
 
-from services import pipeline
-from services.pipeline import SIZES, Run, shared_data
+from services.jobs import pipeline
+from services.jobs.pipeline import shared_data
+from services.jobs.run_dir import Run
+from services.jobs.sizes import SIZES
 
 pytestmark = pytest.mark.unit
 
@@ -24,20 +26,20 @@ def test_the_paper_profile_has_the_paper_sizes() -> None:
 
 
 def test_each_reward_step_gets_the_profile_settings(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    import services.collect
-    import services.label
-    import services.learning_jobs
+    import services.jobs.collect
+    import services.jobs.label
+    import services.jobs.learning
 
     calls: dict[str, list[dict[str, Any]]] = {"reward": [], "relabel": []}
 
     def finished(out: Path) -> SimpleNamespace:
         return SimpleNamespace(outputs={"model": str(out / "reward_model.pt")}, metrics={})
 
-    monkeypatch.setattr(services.collect, "collect", lambda world, n, out, progress: {"transitions": n})
-    monkeypatch.setattr(services.label, "label", lambda dataset, ls, n, out, seed: {"queries": n})
-    monkeypatch.setattr(services.learning_jobs, "train_reward",
+    monkeypatch.setattr(services.jobs.collect, "collect", lambda world, n, out, progress: {"transitions": n})
+    monkeypatch.setattr(services.jobs.label, "label", lambda dataset, ls, n, out, seed: {"queries": n})
+    monkeypatch.setattr(services.jobs.learning, "train_reward",
                         lambda labels, out, method, dataset, **kw: calls["reward"].append({"method": method, **kw}) or finished(out))
-    monkeypatch.setattr(services.learning_jobs, "relabel",
+    monkeypatch.setattr(services.jobs.learning, "relabel",
                         lambda dataset, out, column, model=None, **kw: calls["relabel"].append({"column": column, **kw}) or finished(out))
     run = Run(tmp_path, resume=False, say=lambda _: None)
     shared_data(run, SIZES["paper"], "reference", ["splc", "hr"], seed=3)
@@ -49,7 +51,7 @@ def test_each_reward_step_gets_the_profile_settings(tmp_path: Path, monkeypatch:
 
 
 def test_resume_reuses_a_directory_only_with_the_same_sizes_world_and_data_seed(tmp_path: Path) -> None:
-    from services.pipeline import RunConfigError, run_config
+    from services.jobs.run_dir import RunConfigError, run_config
 
     quiet = lambda _: None  # noqa: E731
     paper = run_config(SIZES["paper"], "reference", 0)
@@ -67,7 +69,7 @@ def test_resume_reuses_a_directory_only_with_the_same_sizes_world_and_data_seed(
 
 
 def test_a_directory_from_before_run_json_is_resumed_as_it_is(tmp_path: Path) -> None:
-    from services.pipeline import run_config
+    from services.jobs.run_dir import run_config
 
     (tmp_path / "steps.json").write_text('{"collect": {"out": "c"}}')
     run = Run(tmp_path, resume=True, say=lambda _: None, config=run_config(SIZES["paper"], "reference", 0))
@@ -78,8 +80,9 @@ def test_results_show_every_policy_evaluated_in_the_directory(tmp_path: Path, mo
     """``splc pipeline --method hr --resume`` in a directory that holds SPLC-IQL: results.md has both, and the paper's rows."""
     import json
 
-    import services.evaluate
-    from services.pipeline import run_config
+    import services.jobs.evaluate
+    import services.report.figures
+    from services.jobs.run_dir import run_config
 
     def evaluation(label: str, success: float) -> dict[str, Any]:
         return {"out": str(tmp_path / "eval" / label), "method": label, "episodes": 500.0, "success": success,
@@ -96,8 +99,8 @@ def test_results_show_every_policy_evaluated_in_the_directory(tmp_path: Path, mo
     panels: list[list[tuple[str, Path]]] = []
     monkeypatch.setattr(pipeline, "shared_data", lambda *a, **kw: {"data": str(tmp_path / "data")})
     monkeypatch.setattr(pipeline, "train_and_evaluate", train_and_evaluate)
-    monkeypatch.setattr(pipeline, "_figures", lambda out, p: panels.append(p))
-    monkeypatch.setattr(services.evaluate, "evaluate", lambda *a, **kw: evaluation("behaviour (dataset policy)", 0.76))
+    monkeypatch.setattr(services.report.figures, "comparison_figures", lambda out, p: panels.append(p))
+    monkeypatch.setattr(services.jobs.evaluate, "evaluate", lambda *a, **kw: evaluation("behaviour (dataset policy)", 0.76))
     results = pipeline.pipeline("paper", tmp_path, method="hr", resume=True, say=lambda _: None)
     assert [r["method"] for r in results["methods"]] == ["HR-IQL", "SPLC-IQL", "behaviour (dataset policy)"]
     assert set(results["paper"]) == {"HR-IQL", "SPLC-IQL"}

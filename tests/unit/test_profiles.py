@@ -44,7 +44,7 @@ def test_extends_replaces_and_appends(tmp_path: Path) -> None:
 
 def test_instanced_profile_renames_every_service_and_its_overrides() -> None:
     """Concurrent runs of one job profile (splc compare --workers) must not share health tokens or status queries."""
-    from services.jobs import instanced
+    from services.jobs.runner import instanced
 
     base = load_profile("train")
     spec, overrides = instanced(base, {"trainer": {"steps": 5}, "train-sim": {"robot": "trainc1"}}, "c1")

@@ -1,10 +1,10 @@
-"""Pedestrian world positions recovered from robot-centric observations (services.render)."""
+"""Pedestrian world positions recovered from robot-centric observations (services.report.figures)."""
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from services.render import episode_track, pedestrians_world
+from services.report.figures import episode_track, pedestrians_world
 from splc_domain.crowd import CrowdWorld, get_profile
 
 pytestmark = pytest.mark.unit

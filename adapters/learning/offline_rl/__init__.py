@@ -13,9 +13,10 @@ Holonomic actions are learned in the observation's goal frame by default
 (``action_frame``), so ``act`` needs the goal's bearing
 (``splc_domain.control.goal_bearing``) to return a world-frame velocity.
 
-Modules: ``encoders`` (ST attention / DeepSets / MLP), ``networks`` (actor, critic and
-value heads), ``common`` (configs, bounds, buffer, checkpoints), ``iql``,
-``cql``, ``td3bc``, ``train`` (the loop), ``bench`` (gradient steps/s).
+Modules: ``config`` (settings, action bounds), ``buffer`` (replay buffer), ``agent`` (the agent
+base class, action space, normaliser), ``encoders`` (ST attention / DeepSets / MLP), ``networks``
+(actor, critic and value heads), ``iql``, ``cql``, ``td3bc``, ``registry`` (the algorithms by name),
+``checkpoint``, ``train`` (the loop), ``resume`` (resume points).
 ``train`` the function is not re-exported here: the package attribute of
 that name is the submodule once it has been imported.
 """
@@ -26,11 +27,11 @@ from typing import Any
 
 _LAZY = {
     "IQL": "iql", "CQL": "cql", "TD3BC": "td3bc",
-    "IQLConfig": "common", "CQLConfig": "common", "TD3BCConfig": "common", "OfflineRLConfig": "common",
-    "Batch": "common", "ReplayBuffer": "common", "ActionSpace": "common", "action_bounds": "common",
-    "save_checkpoint": "common", "load_checkpoint": "common", "set_seed": "common",
+    "IQLConfig": "config", "CQLConfig": "config", "TD3BCConfig": "config", "OfflineRLConfig": "config",
+    "action_bounds": "config", "Batch": "buffer", "ReplayBuffer": "buffer", "ActionSpace": "agent", "set_seed": "agent",
+    "save_checkpoint": "checkpoint", "load_checkpoint": "checkpoint",
     "STEncoder": "encoders", "DeepSetsEncoder": "encoders", "MLPEncoder": "encoders", "make_encoder": "encoders",
-    "make_agent": "train", "make_config": "train", "make_buffer": "train",
+    "make_agent": "registry", "make_config": "registry", "make_buffer": "registry",
 }
 
 __all__ = sorted(_LAZY)

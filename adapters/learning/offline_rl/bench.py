@@ -24,7 +24,7 @@ import numpy as np
 import torch
 
 from adapters.learning.offline_rl.synthetic import random_dataset
-from adapters.learning.offline_rl.train import make_agent, make_buffer, make_config
+from adapters.learning.offline_rl.registry import make_agent, make_buffer, make_config
 from adapters.learning.roofline import matmul_gflops, step_gflop
 
 TARGET_IQL_STEPS_PER_S = 100_000 / (30 * 60)  # 100k IQL steps in 30 minutes

@@ -31,9 +31,9 @@ import math
 import torch
 import torch.nn.functional as F
 
-from adapters.learning.offline_rl.common import (
-    Batch, CQLConfig, OfflineAgent, make_adam, optimizer_step, soft_update, tensor_stats, with_device,
-)
+from adapters.learning.offline_rl.agent import OfflineAgent, make_adam, optimizer_step, soft_update, tensor_stats, with_device
+from adapters.learning.offline_rl.buffer import Batch
+from adapters.learning.offline_rl.config import CQLConfig
 from adapters.learning.offline_rl.networks import TanhGaussianActor, TwinQ
 
 

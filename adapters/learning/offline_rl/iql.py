@@ -20,9 +20,9 @@ import copy
 import torch
 import torch.nn.functional as F
 
-from adapters.learning.offline_rl.common import (
-    Batch, IQLConfig, OfflineAgent, optimizer_step, soft_update, tensor_stats, with_device,
-)
+from adapters.learning.offline_rl.agent import OfflineAgent, optimizer_step, soft_update, tensor_stats, with_device
+from adapters.learning.offline_rl.buffer import Batch
+from adapters.learning.offline_rl.config import IQLConfig
 from adapters.learning.offline_rl.networks import GaussianActor, TwinQ, ValueNet
 
 

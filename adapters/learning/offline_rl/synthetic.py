@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from adapters.learning.offline_rl.common import Kinematics, action_bounds
+from adapters.learning.offline_rl.config import Kinematics, action_bounds
 
 TRAINING_BEARING = float(np.pi / 2)
 """Goal bearing of every synthetic row (robot at (0, -4), goal at (0, 4)); pass it to ``act``."""

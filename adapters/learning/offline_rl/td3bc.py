@@ -19,9 +19,9 @@ import copy
 import torch
 import torch.nn.functional as F
 
-from adapters.learning.offline_rl.common import (
-    Batch, OfflineAgent, TD3BCConfig, optimizer_step, soft_update, tensor_stats, with_device,
-)
+from adapters.learning.offline_rl.agent import OfflineAgent, optimizer_step, soft_update, tensor_stats, with_device
+from adapters.learning.offline_rl.buffer import Batch
+from adapters.learning.offline_rl.config import TD3BCConfig
 from adapters.learning.offline_rl.networks import DeterministicActor, TwinQ
 
 

@@ -18,9 +18,9 @@ from typing import Any
 import numpy as np
 import torch
 
-from adapters.learning.offline_rl.common import (
-    CONFIGS, OfflineAgent, OfflineRLConfig, ReplayBuffer, dataset_actions, set_seed,
-)
+from adapters.learning.offline_rl.agent import OfflineAgent, set_seed
+from adapters.learning.offline_rl.config import CONFIGS, OfflineRLConfig
+from adapters.learning.offline_rl.registry import make_agent, make_buffer, make_config
 from adapters.learning.offline_rl.resume import ResumeFile, ResumePoint
 from adapters.learning.stop import TrainingStopped
 
@@ -63,37 +63,6 @@ class BestPolicy:
     def restore(self, d: Mapping[str, Any]) -> None:
         self.step, self.record, self.state = d["step"], dict(d["record"]), d["state"]
         self._key = None if d["key"] is None else (float(d["key"][0]), float(d["key"][1]))
-
-
-def agent_classes() -> dict[str, type[OfflineAgent]]:
-    """algo name -> agent class (imported here so the package import stays light)."""
-    from adapters.learning.offline_rl.cql import CQL
-    from adapters.learning.offline_rl.iql import IQL
-    from adapters.learning.offline_rl.td3bc import TD3BC
-
-    return {"iql": IQL, "cql": CQL, "td3bc": TD3BC}
-
-
-def make_config(algo: str, **overrides: Any) -> OfflineRLConfig:
-    """The algorithm's default config with ``overrides`` applied (unknown names raise TypeError)."""
-    if algo not in CONFIGS:
-        raise ValueError(f"unknown algorithm {algo!r}; one of {sorted(CONFIGS)}")
-    return CONFIGS[algo](**overrides)
-
-
-def make_agent(algo: str, cfg: OfflineRLConfig | None = None) -> OfflineAgent:
-    classes = agent_classes()
-    if algo not in classes:
-        raise ValueError(f"unknown algorithm {algo!r}; one of {sorted(classes)}")
-    return classes[algo](cfg if cfg is not None else make_config(algo))
-
-
-def make_buffer(arrays: Mapping[str, np.ndarray], rewards: np.ndarray, cfg: OfflineRLConfig) -> ReplayBuffer:
-    # The buffer's stream is seeded apart from the agent's generator (seed + 1) and the init (seed).
-    # Actions enter in the frame the agent learns in (see OfflineRLConfig.action_frame).
-    arrays = {**arrays, "actions": dataset_actions(arrays, cfg)}
-    return ReplayBuffer(arrays, rewards, seed=cfg.seed + 2, device=cfg.device,
-                        timeouts_as_terminal=cfg.timeouts_as_terminal)
 
 
 def _mean_logs(logs: list[dict[str, float]]) -> dict[str, float]:

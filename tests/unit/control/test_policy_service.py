@@ -161,15 +161,16 @@ def test_non_finite_actions_are_not_published() -> None:
 
 @pytest.fixture(scope="module")
 def checkpoint(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    from adapters.learning.offline_rl.common import IQLConfig, save_checkpoint
-    from adapters.learning.offline_rl.train import make_agent
+    from adapters.learning.offline_rl.checkpoint import save_checkpoint
+    from adapters.learning.offline_rl.config import IQLConfig
+    from adapters.learning.offline_rl.registry import make_agent
 
     agent = make_agent("iql", IQLConfig(kinematics="unicycle", hidden=32, enc_width=32, enc_ffn=64))
     return save_checkpoint(tmp_path_factory.mktemp("ckpt") / "tiny.pt", agent)
 
 
 def test_checkpoint_policy_acts_on_the_simulators_observation(checkpoint: Path) -> None:
-    from adapters.learning.offline_rl.common import load_checkpoint
+    from adapters.learning.offline_rl.checkpoint import load_checkpoint
 
     pol = load_checkpoint_policy(checkpoint, "tiny.pt")
     assert isinstance(pol, CheckpointPolicy) and pol.kinematics == "unicycle" and pol.num_peds == 6

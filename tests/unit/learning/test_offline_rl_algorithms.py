@@ -8,12 +8,14 @@ import numpy as np
 import pytest
 import torch
 
-from adapters.learning.offline_rl.common import action_bounds, load_checkpoint, save_checkpoint
+from adapters.learning.offline_rl.checkpoint import load_checkpoint, save_checkpoint
+from adapters.learning.offline_rl.config import action_bounds
 from adapters.learning.offline_rl.cql import cql_logsumexp
 from adapters.learning.offline_rl.iql import advantage_weights, expectile_loss
 from adapters.learning.offline_rl.synthetic import TINY, TRAINING_BEARING, bandit_dataset, random_dataset
 from adapters.learning.offline_rl.td3bc import td3bc_lambda
-from adapters.learning.offline_rl.train import BestPolicy, make_agent, make_buffer, make_config, train
+from adapters.learning.offline_rl.registry import make_agent, make_buffer, make_config
+from adapters.learning.offline_rl.train import BestPolicy, train
 
 pytestmark = pytest.mark.unit
 ALGOS = ["iql", "cql", "td3bc"]

@@ -11,7 +11,8 @@ import torch
 from adapters.learning.offline_rl import resume as rl_resume
 from adapters.learning.offline_rl.resume import ResumeFile, data_fingerprint
 from adapters.learning.offline_rl.synthetic import TINY, random_dataset
-from adapters.learning.offline_rl.train import BestPolicy, make_config, train
+from adapters.learning.offline_rl.registry import make_config
+from adapters.learning.offline_rl.train import BestPolicy, train
 from adapters.learning.stop import TrainingStopped
 
 pytestmark = pytest.mark.unit

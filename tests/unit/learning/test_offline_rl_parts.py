@@ -9,9 +9,9 @@ import torch
 from torch import nn
 
 from adapters.learning.offline_rl import bench
-from adapters.learning.offline_rl.common import (
-    ActionSpace, ObsNormalizer, ReplayBuffer, action_bounds, soft_update,
-)
+from adapters.learning.offline_rl.agent import ActionSpace, ObsNormalizer, soft_update
+from adapters.learning.offline_rl.buffer import ReplayBuffer
+from adapters.learning.offline_rl.config import action_bounds
 from adapters.learning.offline_rl.synthetic import TINY, random_dataset
 
 pytestmark = pytest.mark.unit
@@ -87,9 +87,10 @@ def test_bench_quick_reports_each_algorithm(monkeypatch) -> None:
 
 def test_goal_frame_actions_are_rotated_in_and_out(tmp_path) -> None:
     """The buffer learns goal-frame actions; act() needs the bearing and answers in the world frame."""
-    from adapters.learning.offline_rl.common import dataset_actions, load_checkpoint, save_checkpoint
+    from adapters.learning.offline_rl.buffer import dataset_actions
+    from adapters.learning.offline_rl.checkpoint import load_checkpoint, save_checkpoint
     from adapters.learning.offline_rl.synthetic import TINY, TRAINING_BEARING, random_dataset
-    from adapters.learning.offline_rl.train import make_agent, make_config
+    from adapters.learning.offline_rl.registry import make_agent, make_config
 
     arrays = random_dataset(64)
     goal_cfg = make_config("iql", **TINY)

@@ -13,7 +13,7 @@ from typing import Any
 
 from adapters.bus import Bus
 from contracts import EpisodeEvent, RunFinished, TransitionBatch, keys
-from services.jobs import JobError, recorder_report, run_job, service_status
+from services.jobs.runner import JobError, recorder_report, run_job, service_status
 
 CollectError = JobError
 

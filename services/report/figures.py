@@ -373,3 +373,18 @@ def describe(track: EpisodeTrack) -> dict[str, Any]:
     """A JSON-able summary of what was drawn (for the CLI's --json)."""
     return {"episode": track.episode, "steps": track.steps, "duration_s": track.duration,
             "outcome": OUTCOME_NAMES.get(track.outcome, str(track.outcome)), "pedestrians": int(track.peds.shape[1])}
+
+
+def comparison_figures(out: Path, panels: list[tuple[str, Path]]) -> None:
+    """Fig. 4 style: the methods side by side on the first three test cases, in ``out/figures``."""
+    figs = out / "figures"
+    figs.mkdir(exist_ok=True)
+    usable = [(label, p) for label, p in panels if (p / "meta.json").exists()]
+    if not usable:
+        return
+    for case in range(3):
+        try:
+            render_comparison([(label, str(p), case) for label, p in usable], figs / f"test_case_{case}.png",
+                              title=f"test case {case} (seed {1000 + case})")
+        except ValueError:
+            continue

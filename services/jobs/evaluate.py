@@ -7,7 +7,7 @@ from typing import Any
 
 from adapters.bus import Bus
 from contracts import EvaluationFinished, keys
-from services.jobs import run_job
+from services.jobs.runner import run_job
 
 
 def evaluate(policy: str, out: Path, episodes: int = 500, world_profile: str = "reference", worlds: int = 500,

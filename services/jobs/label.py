@@ -7,7 +7,7 @@ from typing import Any
 
 from adapters.bus import Bus
 from contracts import LabelSetFinished, PreferenceQuery, keys
-from services.jobs import recorder_report, run_job
+from services.jobs.runner import recorder_report, run_job
 
 
 def label(dataset: Path, method: str, queries: int, out: Path, robot: str = "sim0", **options: Any) -> dict[str, Any]:

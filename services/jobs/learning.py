@@ -7,7 +7,7 @@ from typing import Any
 
 from adapters.bus import Bus
 from contracts import JobFinished, keys
-from services.jobs import JobError, run_job
+from services.jobs.runner import JobError, run_job
 
 
 def _job(profile: str, service: str, config: dict[str, Any], out: Path, extra: dict[str, dict[str, Any]] | None = None,

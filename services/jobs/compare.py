@@ -16,20 +16,19 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import math
 import time
 from concurrent.futures import ThreadPoolExecutor, as_completed
 from pathlib import Path
 from typing import Any, Callable
 
-import numpy as np
 
-from services.pipeline import (PAPER_TABLE_III, SIZES, PipelineSizes, Run, _plain, manifest, run_config, shared_data,
-                              train_and_evaluate)
+from services.jobs.pipeline import shared_data, train_and_evaluate
+from services.jobs.run_dir import Run, manifest, run_config
+from services.jobs.sizes import SIZES, PipelineSizes
+from services.report import aggregate, plain, table_markdown
 
 METHODS = ("hr", "hpr", "rpr", "splc")
 ALGOS = ("iql", "cql", "td3bc")
-METRICS = ("success", "collision", "timeout", "nav_time_s", "discomfort", "min_separation_m")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -53,75 +52,8 @@ class CompareSpec:
             raise ValueError(f"workers: at least 1, got {self.workers}")
 
 
-def mean_ci95(values: list[float]) -> tuple[float, float]:
-    """Mean and the half-width of its 95% confidence interval (Student's t over seeds; nan for one seed)."""
-    from scipy import stats
-
-    x = np.asarray([v for v in values if v is not None and math.isfinite(v)], dtype=np.float64)
-    if len(x) == 0:
-        return float("nan"), float("nan")
-    if len(x) == 1:
-        return float(x[0]), float("nan")
-    half = float(stats.t.ppf(0.975, len(x) - 1) * x.std(ddof=1) / math.sqrt(len(x)))
-    return float(x.mean()), half
-
-
-def aggregate(cells: list[dict[str, Any]]) -> list[dict[str, Any]]:
-    """One row per (method, algo): mean and 95% CI half-width of each metric over the seeds that finished."""
-    rows = []
-    groups: dict[str, list[dict[str, Any]]] = {}
-    for c in cells:
-        groups.setdefault(c["label"], []).append(c)
-    for label, group in groups.items():
-        row: dict[str, Any] = {"method": label, "seeds": sorted(c["seed"] for c in group), "n": len(group)}
-        for m in METRICS:
-            mean, half = mean_ci95([c["eval"].get(m) for c in group])
-            row[m], row[f"{m}_ci95"] = mean, half
-        paper = PAPER_TABLE_III.get(label)
-        if paper:
-            row["paper"] = dict(zip(("success", "collision", "timeout", "nav_time_s"), paper))
-        rows.append(row)
-    return rows
-
-
-def _pm(mean: float, half: float, pct: bool) -> str:
-    if not math.isfinite(mean):
-        return "-"
-    scale, unit = (100.0, "%") if pct else (1.0, "")
-    text = f"{mean * scale:.1f}{unit}" if pct else f"{mean:.2f}"
-    return text + (f" ± {half * scale:.1f}" if pct and math.isfinite(half) else f" ± {half:.2f}" if math.isfinite(half) else "")
-
-
-def table_markdown(rows: list[dict[str, Any]], rewards: dict[str, dict[str, float]], behaviour: dict[str, Any] | None) -> str:
-    out = ["| method | seeds | success | collision | timeout | time (s) | paper success | paper coll. | paper timeout | paper time (s) |",
-           "|---|---|---|---|---|---|---|---|---|---|"]
-    for r in rows:
-        p = r.get("paper")
-        paper = (f"{p['success']:.1%} | {p['collision']:.1%} | {p['timeout']:.1%} | {p['nav_time_s']:.2f}" if p else "- | - | - | -")
-        out.append(f"| {r['method']} | {r['n']} | {_pm(r['success'], r['success_ci95'], True)} | {_pm(r['collision'], r['collision_ci95'], True)} | "
-                   f"{_pm(r['timeout'], r['timeout_ci95'], True)} | {_pm(r['nav_time_s'], r['nav_time_s_ci95'], False)} | {paper} |")
-    if behaviour:
-        out.append(f"| behaviour (dataset policy) | - | {behaviour['success']:.1%} | {behaviour['collision']:.1%} | {behaviour['timeout']:.1%} | "
-                   f"{behaviour.get('nav_time_s') or float('nan'):.2f} | 76.2% | 23.6% | 0.2% | 11.70 |")
-    text = "\n".join(out) + "\n\nMeans over seeds ± the half-width of the 95% confidence interval (Student's t); paper: Table III (one run).\n"
-    if rewards:
-        text += "\n| reward | held-out accuracy | AUC collision vs goal | mean r, last 1 s before goal | mean r, last 1 s before collision |\n|---|---|---|---|---|\n"
-        for m, info in rewards.items():
-            text += (f"| {m.upper()} | {_num(info, 'heldout_accuracy')} | {_num(info, 'auc_collision_vs_goal')} | "
-                     f"{_num(info, 'mean_reward_goal_approach')} | {_num(info, 'mean_reward_before_collision')} |\n")
-        text += "\nHR is handcrafted: it has no held-out preference accuracy (-).\n" if "hr" in rewards else ""
-        text += "\nAUC on the reward column the policies trained on (after normalisation; a rank statistic, so z-scoring does not change it).\n"
-    return text
-
-
-def _num(info: dict[str, float], key: str) -> str:
-    """A table cell: the value to 3 decimals, or "-" where the reward has no such figure (HR's held-out accuracy)."""
-    v = info.get(key)
-    return "-" if v is None or v != v else f"{v:.3f}"
-
-
 def compare(spec: CompareSpec, out: Path, resume: bool = False, say: Callable[[str], None] = print) -> dict[str, Any]:
-    from services.evaluate import evaluate
+    from services.jobs.evaluate import evaluate
 
     sizes = spec.sizes
     run = Run(out, resume, say, run_config(sizes, spec.world, 0))
@@ -153,7 +85,7 @@ def compare(spec: CompareSpec, out: Path, resume: bool = False, say: Callable[[s
             cells.append(cell)
             e = cell["eval"]
             say(f"{cell['label']} seed {s}: success {e['success']:.1%}, collision {e['collision']:.1%}, timeout {e['timeout']:.1%}")
-    behaviour = run.step("evaluate-behaviour", lambda: {"out": str(out / "eval" / "behaviour"), **_plain(evaluate(
+    behaviour = run.step("evaluate-behaviour", lambda: {"out": str(out / "eval" / "behaviour"), **plain(evaluate(
         "behaviour", out / "eval" / "behaviour", sizes.eval_episodes, spec.world, label="behaviour (dataset policy)"))})
     order = {(m, a): i for i, (m, a) in enumerate((m, a) for a in spec.algos for m in spec.methods)}
     cells.sort(key=lambda c: (order[(c["method"], c["algo"])], c["seed"]))
@@ -162,7 +94,7 @@ def compare(spec: CompareSpec, out: Path, resume: bool = False, say: Callable[[s
     results = {"spec": {**dataclasses.asdict(spec), "sizes": sizes.as_dict()}, "wall_s": wall, "table": rows,
                "rewards": rewards, "cells": [{k: c[k] for k in ("method", "algo", "seed", "label", "policy")} | {"eval": c["eval"]} for c in cells],
                "failed": failed, "behaviour": behaviour}
-    (out / "compare.json").write_text(json.dumps(_plain(results), indent=2, default=str))
+    (out / "compare.json").write_text(json.dumps(plain(results), indent=2, default=str))
     (out / "compare.md").write_text(f"# splc compare ({spec.world}, {len(cells)} runs, {wall / 60:.1f} min)\n\n"
                                     + table_markdown(rows, rewards, behaviour)
                                     + (f"\nFailed cells: {failed}\n" if failed else ""))

@@ -1,0 +1,143 @@
+"""The three algorithms' settings (defaults: the reference IQL and CORL) and the robot's action bounds."""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+
+from adapters.learning.offline_rl.encoders import ENCODERS
+from splc_domain.control.action_frame import ACTION_FRAMES
+
+Kinematics = Literal["holonomic", "unicycle"]
+
+
+@dataclass
+class OfflineRLConfig:
+    """Settings every algorithm shares. Defaults: the reference IQL / CORL."""
+
+    # -- problem --
+    obs_dim: int = 78                      # 6 pedestrians x 13 features
+    action_dim: int = 2
+    kinematics: Kinematics = "holonomic"   # holonomic (vx, vy) in [-1,1]^2; unicycle v in [0,1], omega in [-1,1]
+    action_frame: Literal["world", "goal"] = "goal"  # holonomic: learn (vx, vy) in the observation's goal frame
+    #                                        (rotated back on acting; splc_domain.control.action_frame) or, as the
+    #                                        reference, in the world frame. Unicycle (v, omega) is frame-free.
+    # -- networks --
+    encoder: Literal["attention", "deepsets", "mlp"] = "attention"  # reference ST encoder, per-pedestrian
+    #                                        MLP + mean (DeepSets), or CORL's plain MLP on the raw state
+    num_peds: int = 6                      # attention encoder: rows of the observation
+    ped_features: int = 13                 # attention encoder: features per row
+    enc_width: int = 128                   # attention encoder: token width
+    enc_heads: int = 4
+    enc_ffn: int = 512                     # attention encoder: feed-forward inner width
+    set_width: int = 128                   # deepsets encoder: per-pedestrian MLP width
+    set_layers: int = 2                    # deepsets encoder: per-pedestrian MLP layers
+    mlp_enc_layers: int = 0                # mlp encoder: trunk layers before the heads; 0 = identity (CORL MLPs exactly)
+    mlp_enc_hidden: int = 256
+    hidden: int = 256                      # head width
+    shared_critic_encoder: bool = True     # twin Q heads on one encoder (reference IQL) or one encoder each
+    # -- learning --
+    gamma: float = 0.99
+    tau: float = 0.005                     # Polyak rate of target networks
+    batch_size: int = 256
+    max_steps: int = 100_000               # length of the run; the cosine schedules span it
+    reward_scale: float = 1.0              # r <- r*scale + bias inside update (CORL's modify_reward knobs)
+    reward_bias: float = 0.0
+    # -- data --
+    normalize_obs: bool = False            # z-score observations (CORL default on; the reference uses none)
+    obs_std_eps: float = 1e-3              # added to the std, as CORL
+    timeouts_as_terminal: bool = True      # reference: done = terminals, timeouts included
+    # -- runtime --
+    seed: int = 0
+    device: str = "cpu"
+    fused_adam: bool = True                # one fused Adam kernel per optimizer (same maths, fewer launches)
+
+    def __post_init__(self) -> None:
+        if self.kinematics not in ("holonomic", "unicycle"):
+            raise ValueError(f"kinematics must be holonomic or unicycle, got {self.kinematics!r}")
+        if self.encoder not in ENCODERS:
+            raise ValueError(f"encoder must be one of {ENCODERS}, got {self.encoder!r}")
+        if self.action_frame not in ACTION_FRAMES:
+            raise ValueError(f"action_frame must be one of {ACTION_FRAMES}, got {self.action_frame!r}")
+        if self.action_dim != 2:
+            raise ValueError("both kinematics have 2-dimensional actions")
+
+    @property
+    def goal_frame(self) -> bool:
+        """Whether actions are learned in the goal frame (holonomic only: (v, omega) needs no rotation)."""
+        return self.action_frame == "goal" and self.kinematics == "holonomic"
+
+
+@dataclass
+class IQLConfig(OfflineRLConfig):
+    """Implicit Q-Learning (CORL iql.py / reference crowd_nav/offline/iql.py)."""
+
+    expectile: float = 0.7                 # CORL iql_tau: V regresses to this expectile of Q_target
+    beta: float = 3.0                      # inverse temperature of the advantage weights
+    exp_adv_max: float = 100.0             # clip of exp(beta * A)
+    actor_lr: float = 3e-4
+    qf_lr: float = 3e-4
+    vf_lr: float = 3e-4
+    actor_cosine: bool = True              # CosineAnnealingLR(actor, T_max=max_steps)
+    hidden_layers: int = 2
+    log_std_min: float = -20.0
+    log_std_max: float = 2.0
+
+
+@dataclass
+class CQLConfig(OfflineRLConfig):
+    """Conservative Q-Learning on SAC (CORL cql.py TrainConfig)."""
+
+    shared_critic_encoder: bool = False    # CORL has two independent critics
+    policy_lr: float = 3e-5
+    qf_lr: float = 3e-4
+    alpha_multiplier: float = 1.0
+    use_automatic_entropy_tuning: bool = True  # SAC alpha, its Adam at policy_lr as CORL
+    target_entropy: float | None = None    # None: -action_dim
+    backup_entropy: bool = False
+    target_update_period: int = 1
+    cql_n_actions: int = 10
+    cql_importance_sample: bool = True
+    cql_lagrange: bool = False
+    cql_target_action_gap: float = -1.0
+    cql_temp: float = 1.0
+    cql_alpha: float = 10.0                # CORL TrainConfig and MuJoCo yaml value (ContinuousCQL's own default is 5)
+    cql_max_target_backup: bool = False
+    cql_clip_diff_min: float = -math.inf
+    cql_clip_diff_max: float = math.inf
+    orthogonal_init: bool = True           # critic heads (encoders keep their own init)
+    q_hidden_layers: int = 3
+    actor_hidden_layers: int = 3
+    bc_steps: int = 0                      # first steps with a behaviour-cloning actor loss
+    log_std_multiplier: float = 1.0
+    log_std_offset: float = -1.0
+    # reward_scale/bias stay 1/0 (inherited): CORL's dataclass declares them twice so its
+    # effective defaults are the AntMaze 5/-1; the MuJoCo yaml sets 1/0.
+
+
+@dataclass
+class TD3BCConfig(OfflineRLConfig):
+    """TD3+BC (CORL td3_bc.py)."""
+
+    shared_critic_encoder: bool = False    # CORL has two independent critics
+    alpha: float = 2.5                     # lambda = alpha / mean|Q(s, pi(s))|
+    policy_noise: float = 0.2              # target smoothing noise, in units of the half-range (CORL: x max_action)
+    noise_clip: float = 0.5
+    policy_freq: int = 2
+    actor_lr: float = 3e-4
+    critic_lr: float = 3e-4
+    hidden_layers: int = 2
+
+
+CONFIGS: dict[str, type[OfflineRLConfig]] = {"iql": IQLConfig, "cql": CQLConfig, "td3bc": TD3BCConfig}
+
+
+def action_bounds(kinematics: Kinematics) -> tuple[np.ndarray, np.ndarray]:
+    """(low, high) per action dimension for the robot's kinematics."""
+    if kinematics == "holonomic":
+        return np.array([-1.0, -1.0], np.float32), np.array([1.0, 1.0], np.float32)
+    if kinematics == "unicycle":
+        return np.array([0.0, -1.0], np.float32), np.array([1.0, 1.0], np.float32)
+    raise ValueError(f"unknown kinematics {kinematics!r}")

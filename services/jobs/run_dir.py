@@ -1,0 +1,95 @@
+"""A run directory: its step log (``steps.json``, reused by ``--resume``), its config
+(``run.json``) and its manifest (config, git revision, package versions, artifact hashes)."""
+from __future__ import annotations
+
+import json
+import subprocess
+import threading
+import time
+from importlib import metadata
+from pathlib import Path
+from typing import Any, Callable
+
+from adapters.artifacts import sha256_file
+from services.jobs.sizes import PipelineSizes
+from services.report import plain
+
+def git_revision() -> str:
+    try:
+        return subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True, check=True,
+                              cwd=Path(__file__).resolve().parents[2]).stdout.strip()
+    except (OSError, subprocess.CalledProcessError):
+        return "unknown"
+
+
+def package_versions() -> dict[str, str]:
+    names = ("eclipse-zenoh", "msgpack", "mcap", "numpy", "numba", "torch", "pymunk", "filterpy", "scipy", "rosbags", "matplotlib")
+    out = {}
+    for n in names:
+        try:
+            out[n] = metadata.version(n)
+        except metadata.PackageNotFoundError:
+            out[n] = "absent"
+    return out
+
+
+class RunConfigError(ValueError):
+    """``--resume`` into a run directory made with other sizes, world or data seed."""
+
+
+class Run:
+    """A run directory with a step log; a finished step's outputs are reused on --resume.
+
+    ``config`` (sizes, world, the seed of the shared data) is kept in ``run.json``: the steps of a
+    directory are only reused by a run of the same config, so that ``splc pipeline --method hr
+    --resume`` or ``splc compare --resume`` may add to a directory but a quick run never picks up a
+    paper-sized step (nor the reverse). A directory from before ``run.json`` is taken as it is."""
+
+    def __init__(self, root: Path, resume: bool, say: Callable[[str], None], config: dict[str, Any] | None = None) -> None:
+        self.root, self.resume, self.say = root, resume, say
+        self.steps: dict[str, dict[str, Any]] = {}
+        self.lock = threading.Lock()  # steps may run in worker threads (splc compare)
+        self.state_file = root / "steps.json"
+        config_file = root / "run.json"
+        if config is not None:
+            config = plain(config)
+            if resume and config_file.exists():
+                saved = json.loads(config_file.read_text())
+                if saved != config:
+                    changed = sorted(k for k in set(saved) | set(config) if saved.get(k) != config.get(k))
+                    detail = ", ".join(f"{k}: {saved.get(k)!r} there, {config.get(k)!r} now" for k in changed)
+                    raise RunConfigError(f"--resume: {root} was made with another config ({detail}); "
+                                         "use another --out or the same settings")
+        if resume and self.state_file.exists():
+            self.steps = json.loads(self.state_file.read_text())
+        root.mkdir(parents=True, exist_ok=True)
+        if config is not None:
+            config_file.write_text(json.dumps(config, indent=2, sort_keys=True))
+
+    def step(self, name: str, fn: Callable[[], dict[str, Any]]) -> dict[str, Any]:
+        if self.resume and name in self.steps:
+            self.say(f"{name}: reusing {self.steps[name].get('out', '')}")
+            return self.steps[name]
+        self.say(f"{name} ...")
+        t0 = time.perf_counter()
+        result = fn()
+        result["wall_s"] = time.perf_counter() - t0
+        with self.lock:
+            self.steps[name] = result
+            self.state_file.write_text(json.dumps(self.steps, indent=2, default=str))
+        self.say(f"{name}: done in {result['wall_s']:.0f} s")
+        return result
+
+
+def manifest(run: Run, config: dict[str, Any]) -> dict[str, Any]:
+    hashes: dict[str, str] = {}
+    for p in sorted(run.root.rglob("*")):
+        if p.is_file() and p.suffix in (".pt", ".npz", ".mcap") or p.name == "meta.json":
+            hashes[str(p.relative_to(run.root))] = sha256_file(p)
+    return {"config": config, "git_revision": git_revision(), "packages": package_versions(), "artifacts": hashes,
+            "created": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())}
+
+
+def run_config(sizes: PipelineSizes, world: str, data_seed: int) -> dict[str, Any]:
+    """What a run directory's steps depend on besides the method, algorithm and RL seed (in the step names)."""
+    return {"sizes": sizes.as_dict(), "world": world, "data_seed": data_seed}

@@ -1,0 +1,62 @@
+"""The pipeline's sizes (``quick``, ``paper``) and the learning recipe every size shares."""
+from __future__ import annotations
+
+import dataclasses
+from typing import Any
+
+
+@dataclasses.dataclass(frozen=True)
+class PipelineSizes:
+    transitions: int
+    queries: int
+    reward_steps: int
+    reward_ensemble: int
+    rl_steps: int
+    reward_batch: int = 256
+    encoder: str = "attention"
+    eval_episodes: int = 500
+    eval_every: int = 0
+    periodic_episodes: int = 20
+    keep_best: bool = False
+    reward_validation: float = 0.0
+    """Share of the reward's training queries that picks its logged state (validation accuracy, then loss)."""
+    reward_patience: int = 0
+    """Log steps (100 steps each) without a better validation score before the reward stops early (0: never)."""
+    reward_action_frame: str = "world"
+    """Frame of the actions the reward models read. Goal-frame actions rank the labels better but gave the quick
+    profile a worse policy (82.6% against 90.8%, one seed each; README, "What limits the reward's held-out accuracy")."""
+
+    def as_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+
+SIZES = {
+    # Fits the 20-minute budget on a 2-core machine (see the README for the measured run).
+    # The reward model follows the reference's recipe there (batch 64, a few hundred steps): the Table II
+    # batch of 256 runs at about 1.05 steps/s on 2 cores.
+    # The policy uses the DeepSets encoder there (IQL about 28 steps/s on 2 cores; the attention encoder
+    # about 7), and learns its actions in the goal frame (the trainer's default; README, "What the policy needed").
+    # Its policy is the best of the periodic evaluations (every 2k steps, 200 episodes on the validation
+    # seeds 22000-22199, never the test cases): closed-loop success swings between nearby checkpoints.
+    "quick": PipelineSizes(transitions=200_000, queries=800, reward_steps=300, reward_ensemble=1, rl_steps=24_000,
+                           reward_batch=64, encoder="deepsets", eval_every=2000, periodic_episodes=200, keep_best=True),
+    # The paper's sizes (Table II and Experiments): 500k transitions, 2,000 queries, 10,000 reward steps, 100,000 RL steps.
+    # Same policy recipe as quick (DeepSets, best of the periodic evaluations): the attention encoder ran at
+    # 7.4 IQL steps/s here (100k steps: ~3.8 h) and cloned the behaviour far worse (README). About 2.6 h of
+    # reward training (1.05 steps/s in the pipeline) plus ~60 min of IQL on 2 cores; --resume continues an
+    # interrupted run, the reward from its last resume point (every 100 steps).
+    # 10k steps at batch 256 are ~1,400 passes over 1,800 training queries, so the reward model keeps the
+    # state that does best on a tenth of them (the reference code stops early at 96.8% training accuracy).
+    # It stops once 2,000 steps have not improved on that state: in the first paper run validation peaked at
+    # step 300 and its loss rose from step 500 while training accuracy went to 0.99 (1,300 steps).
+    "paper": PipelineSizes(transitions=500_000, queries=2000, reward_steps=10_000, reward_ensemble=1, rl_steps=100_000,
+                           encoder="deepsets", eval_every=5000, periodic_episodes=200, keep_best=True,
+                           reward_validation=0.1, reward_patience=20),
+}
+
+REWARD_NORMALISATION = "zscore"
+LEARNED_REWARD_SCALE = 0.1
+"""The z-scored learned rewards enter the RL update at std 0.1: at std 1, IQL's advantage weights
+exp(beta * A) concentrate on few transitions and the policy fell apart (quick data, 200 test episodes:
+39.8% at scale 1 and 15k steps, 80% at scale 0.1 and 20k steps; README, "What the policy needed")."""
+METHOD_LABELS = {"splc": ("splc", "splc"), "hpr": ("hpr", "hpr"), "rpr": ("hpr", "rpr")}  # method -> (label set, reward method)

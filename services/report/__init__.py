@@ -1,0 +1,8 @@
+"""The run directories' reports: tables (``tables``, light) and figures (``figures``, matplotlib).
+
+The figures are imported from ``services.report.figures`` where drawn, so that writing a table
+never loads matplotlib."""
+from services.report.tables import (METRICS, PAPER_TABLE_III, aggregate, mean_ci95, paper_row, plain, results_markdown,
+                                    table_markdown)
+
+__all__ = ["METRICS", "PAPER_TABLE_III", "aggregate", "mean_ci95", "paper_row", "plain", "results_markdown", "table_markdown"]

@@ -1,0 +1,109 @@
+"""Tables of the run directories: one evaluation's row, a pipeline's ``results.md``, Table III over
+seeds (``compare.md``), next to the paper's numbers."""
+from __future__ import annotations
+
+import json
+import math
+from typing import Any
+
+import numpy as np
+
+PAPER_TABLE_III: dict[str, tuple[float, float, float, float]] = {  # success, collision, timeout, time s
+    "HR-IQL": (0.934, 0.062, 0.004, 11.95), "HPR-IQL": (0.932, 0.068, 0.000, 11.10),
+    "RPR-IQL": (0.922, 0.078, 0.000, 11.06), "SPLC-IQL": (0.946, 0.054, 0.000, 11.37),
+    "HR-CQL": (0.364, 0.636, 0.000, 11.05), "HPR-CQL": (0.826, 0.174, 0.000, 10.86),
+    "RPR-CQL": (0.862, 0.138, 0.000, 10.75), "SPLC-CQL": (0.954, 0.046, 0.000, 11.18),
+    "HR-TD3BC": (0.824, 0.130, 0.046, 13.70), "HPR-TD3BC": (0.622, 0.070, 0.308, 16.74),
+    "RPR-TD3BC": (0.790, 0.126, 0.084, 14.63), "SPLC-TD3BC": (0.906, 0.074, 0.020, 11.90),
+}
+PAPER_BEHAVIOUR = (0.762, 0.236, 0.002, 11.70)  # the paper's behaviour policy: success, collision, timeout, time s
+METRICS = ("success", "collision", "timeout", "nav_time_s", "discomfort", "min_separation_m")
+
+
+def plain(value: Any) -> Any:
+    """``value`` as plain JSON data (paths and numpy scalars as text and numbers)."""
+    return json.loads(json.dumps(value, default=str))
+
+
+def paper_row(label: str) -> dict[str, float] | None:
+    """The paper's Table III figures of ``label`` (e.g. ``SPLC-IQL``), or None."""
+    v = PAPER_TABLE_III.get(label)
+    return dict(zip(("success", "collision", "timeout", "nav_time_s"), v)) if v else None
+
+
+def results_markdown(rows: list[dict[str, object]]) -> str:
+    head = "| method | success | collision | timeout | time (s) | path (m) | discomfort | min sep. (m) | jerk (m/s³) |\n"
+    head += "|---|---|---|---|---|---|---|---|---|\n"
+    lines = []
+    for r in rows:
+        f = lambda k: float("nan") if r.get(k) is None else float(r[k])  # type: ignore[arg-type]  # noqa: E731
+        lines.append(f"| {r['method']} | {f('success'):.1%} | {f('collision'):.1%} | {f('timeout'):.1%} | {f('nav_time_s'):.2f} | "
+                     f"{f('path_length_m'):.2f} | {f('discomfort'):.3f} | {f('min_separation_m'):.3f} | {f('jerk'):.2f} |")
+    return head + "\n".join(lines) + "\n"
+
+
+def mean_ci95(values: list[float]) -> tuple[float, float]:
+    """Mean and the half-width of its 95% confidence interval (Student's t over seeds; nan for one seed)."""
+    from scipy import stats
+
+    x = np.asarray([v for v in values if v is not None and math.isfinite(v)], dtype=np.float64)
+    if len(x) == 0:
+        return float("nan"), float("nan")
+    if len(x) == 1:
+        return float(x[0]), float("nan")
+    half = float(stats.t.ppf(0.975, len(x) - 1) * x.std(ddof=1) / math.sqrt(len(x)))
+    return float(x.mean()), half
+
+
+def aggregate(cells: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """One row per (method, algo): mean and 95% CI half-width of each metric over the seeds that finished."""
+    rows = []
+    groups: dict[str, list[dict[str, Any]]] = {}
+    for c in cells:
+        groups.setdefault(c["label"], []).append(c)
+    for label, group in groups.items():
+        row: dict[str, Any] = {"method": label, "seeds": sorted(c["seed"] for c in group), "n": len(group)}
+        for m in METRICS:
+            mean, half = mean_ci95([c["eval"].get(m) for c in group])
+            row[m], row[f"{m}_ci95"] = mean, half
+        paper = paper_row(label)
+        if paper:
+            row["paper"] = paper
+        rows.append(row)
+    return rows
+
+
+def _pm(mean: float, half: float, pct: bool) -> str:
+    if not math.isfinite(mean):
+        return "-"
+    scale, unit = (100.0, "%") if pct else (1.0, "")
+    text = f"{mean * scale:.1f}{unit}" if pct else f"{mean:.2f}"
+    return text + (f" ± {half * scale:.1f}" if pct and math.isfinite(half) else f" ± {half:.2f}" if math.isfinite(half) else "")
+
+
+def table_markdown(rows: list[dict[str, Any]], rewards: dict[str, dict[str, float]], behaviour: dict[str, Any] | None) -> str:
+    out = ["| method | seeds | success | collision | timeout | time (s) | paper success | paper coll. | paper timeout | paper time (s) |",
+           "|---|---|---|---|---|---|---|---|---|---|"]
+    for r in rows:
+        p = r.get("paper")
+        paper = (f"{p['success']:.1%} | {p['collision']:.1%} | {p['timeout']:.1%} | {p['nav_time_s']:.2f}" if p else "- | - | - | -")
+        out.append(f"| {r['method']} | {r['n']} | {_pm(r['success'], r['success_ci95'], True)} | {_pm(r['collision'], r['collision_ci95'], True)} | "
+                   f"{_pm(r['timeout'], r['timeout_ci95'], True)} | {_pm(r['nav_time_s'], r['nav_time_s_ci95'], False)} | {paper} |")
+    if behaviour:
+        out.append(f"| behaviour (dataset policy) | - | {behaviour['success']:.1%} | {behaviour['collision']:.1%} | {behaviour['timeout']:.1%} | "
+                   f"{behaviour.get('nav_time_s') or float('nan'):.2f} | " + " | ".join(f"{v:.1%}" for v in PAPER_BEHAVIOUR[:3]) + f" | {PAPER_BEHAVIOUR[3]:.2f} |")
+    text = "\n".join(out) + "\n\nMeans over seeds ± the half-width of the 95% confidence interval (Student's t); paper: Table III (one run).\n"
+    if rewards:
+        text += "\n| reward | held-out accuracy | AUC collision vs goal | mean r, last 1 s before goal | mean r, last 1 s before collision |\n|---|---|---|---|---|\n"
+        for m, info in rewards.items():
+            text += (f"| {m.upper()} | {_num(info, 'heldout_accuracy')} | {_num(info, 'auc_collision_vs_goal')} | "
+                     f"{_num(info, 'mean_reward_goal_approach')} | {_num(info, 'mean_reward_before_collision')} |\n")
+        text += "\nHR is handcrafted: it has no held-out preference accuracy (-).\n" if "hr" in rewards else ""
+        text += "\nAUC on the reward column the policies trained on (after normalisation; a rank statistic, so z-scoring does not change it).\n"
+    return text
+
+
+def _num(info: dict[str, float], key: str) -> str:
+    """A table cell: the value to 3 decimals, or "-" where the reward has no such figure (HR's held-out accuracy)."""
+    v = info.get(key)
+    return "-" if v is None or v != v else f"{v:.3f}"
