@@ -5,6 +5,8 @@ import pytest
 
 from services.cli.cmd_status import print_table
 
+pytestmark = pytest.mark.unit
+
 
 def test_columns_never_run_together(capsys: pytest.CaptureFixture[str]) -> None:
     rows = [{"service": "reward", "kind": "reward_learner", "state": "ready", "pid": 19782, "uptime_s": 324.5,

@@ -7,6 +7,8 @@ import pytest
 
 from services.compare import CompareSpec, aggregate, mean_ci95, table_markdown
 
+pytestmark = pytest.mark.unit
+
 
 def test_ci_is_students_t_over_seeds() -> None:
     mean, half = mean_ci95([0.90, 0.92, 0.94])
