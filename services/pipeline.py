@@ -43,25 +43,25 @@ class PipelineSizes:
     """Log steps (100 steps each) without a better validation score before the reward stops early (0: never)."""
     reward_action_frame: str = "world"
     """Frame of the actions the reward models read. Goal-frame actions rank the labels better but gave the quick
-    profile a worse policy (82.6% against 90.8%, one seed each; README, "What limits the reward's held-out accuracy")."""
+    profile a worse policy (82.6% against 90.8%, one seed each; docs/experiments.md, "What limits the reward's held-out accuracy")."""
 
     def as_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
 
 
 SIZES = {
-    # Fits the 20-minute budget on a 2-core machine (see the README for the measured run).
+    # Fits the 20-minute budget on a 2-core machine (see docs/experiments.md, "The quick pipeline", for the measured run).
     # The reward model follows the reference's recipe there (batch 64, a few hundred steps): the Table II
     # batch of 256 runs at about 1.05 steps/s on 2 cores.
     # The policy uses the DeepSets encoder there (IQL about 28 steps/s on 2 cores; the attention encoder
-    # about 7), and learns its actions in the goal frame (the trainer's default; README, "What the policy needed").
+    # about 7), and learns its actions in the goal frame (the trainer's default; docs/experiments.md, "What the policy needed").
     # Its policy is the best of the periodic evaluations (every 2k steps, 200 episodes on the validation
     # seeds 22000-22199, never the test cases): closed-loop success swings between nearby checkpoints.
     "quick": PipelineSizes(transitions=200_000, queries=800, reward_steps=300, reward_ensemble=1, rl_steps=24_000,
                            reward_batch=64, encoder="deepsets", eval_every=2000, periodic_episodes=200, keep_best=True),
     # The paper's sizes (Table II and Experiments): 500k transitions, 2,000 queries, 10,000 reward steps, 100,000 RL steps.
     # Same policy recipe as quick (DeepSets, best of the periodic evaluations): the attention encoder ran at
-    # 7.4 IQL steps/s here (100k steps: ~3.8 h) and cloned the behaviour far worse (README). About 2.6 h of
+    # 7.4 IQL steps/s here (100k steps: ~3.8 h) and cloned the behaviour far worse (docs/experiments.md). About 2.6 h of
     # reward training (1.05 steps/s in the pipeline) plus ~60 min of IQL on 2 cores; --resume continues an
     # interrupted run, the reward from its last resume point (every 100 steps).
     # 10k steps at batch 256 are ~1,400 passes over 1,800 training queries, so the reward model keeps the
@@ -77,7 +77,7 @@ REWARD_NORMALISATION = "zscore"
 LEARNED_REWARD_SCALE = 0.1
 """The z-scored learned rewards enter the RL update at std 0.1: at std 1, IQL's advantage weights
 exp(beta * A) concentrate on few transitions and the policy fell apart (quick data, 200 test episodes:
-39.8% at scale 1 and 15k steps, 80% at scale 0.1 and 20k steps; README, "What the policy needed")."""
+39.8% at scale 1 and 15k steps, 80% at scale 0.1 and 20k steps; docs/experiments.md, "What the policy needed")."""
 METHOD_LABELS = {"splc": ("splc", "splc"), "hpr": ("hpr", "hpr"), "rpr": ("hpr", "rpr")}  # method -> (label set, reward method)
 
 
@@ -184,7 +184,8 @@ def shared_data(run: Run, sizes: PipelineSizes, world: str, methods: list[str], 
             action_frame=sizes.reward_action_frame, patience=sizes.reward_patience, seed=seed, device=device)))
         # A Bradley-Terry model on equal-length segments cannot see a constant added to every step's reward,
         # yet the offline RL return depends on it through episode ends (a positive offset rewards surviving
-        # to the time limit). z-scoring fixes the offset at zero; measured in the first quick runs (README).
+        # to the time limit). z-scoring fixes the offset at zero; measured in the first quick runs
+        # (docs/experiments.md, "Earlier: the reward's offset").
         columns[m] = run.step(f"relabel-{m}", lambda rm=reward_method, model=rw["outputs"]["model"]: _job_result(
             relabel(dataset, data_dir, rm, Path(model), normalise=REWARD_NORMALISATION)))
     return {"dataset": str(dataset), "data": str(data_dir), "columns": columns, "collect": col}

@@ -1,9 +1,9 @@
 """A dataset's actions in the frame a learner reads them in (``splc_domain.control.action_frame``).
 
 The observation is goal-relative, the stored action a world-frame velocity. The policy learns its
-actions in the goal frame (README, "What the policy needed"); a reward model reading them there can
+actions in the goal frame (docs/experiments.md, "What the policy needed"); a reward model reading them there can
 tell where its last action takes the robot relative to the pedestrians, which a collision label
-depends on (README, "What limits the reward's held-out accuracy").
+depends on (docs/experiments.md, "What limits the reward's held-out accuracy").
 """
 from __future__ import annotations
 

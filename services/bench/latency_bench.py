@@ -120,7 +120,7 @@ also runs a cycle on each new action (``react_to_actions``, rate-limited by
 for the watchdog and steady republishing. The policy's own 10 Hz timer
 would add up to another 100 ms: the profiles set
 ``policy.tick_on_perception = true`` for this reason. Figures measured on
-the 2-core development machine are in the README ("The robot path").
+the 2-core development machine are in docs/experiments.md ("The robot path: latency").
 
 Numbers depend on the machine's load: five Python services and the bench
 share its cores, and the bench's own receipt times carry its GIL.

@@ -52,7 +52,7 @@ class RewardLearnerConfig(JobConfig):
     """Frame of the actions the model reads: "world" (as stored) or "goal" (the observation's frame; needs
     ``dataset``, whose robot and goal positions give each step's bearing). Goal-frame actions ranked the
     500k labels better (held-out 0.89 against 0.815) but gave the quick pipeline a worse policy (82.6%
-    against 90.8%, one seed each; README), so world stays the default."""
+    against 90.8%, one seed each; docs/experiments.md), so world stays the default."""
     seed: int = opt(0, ge=0)
     """Seed of the split, the initialisation and the minibatches."""
     device: str = "cpu"

@@ -11,7 +11,7 @@ policy's output is rotated back by the bearing just before it is executed.
 
 Measured on the quick dataset (200k transitions, behaviour cloning with the
 per-pedestrian set encoder, 200 test episodes): world-frame targets 51.5%
-success, goal-frame targets 89.0% (README, "What the policy needed").
+success, goal-frame targets 89.0% (docs/experiments.md, "What the policy needed").
 """
 from __future__ import annotations
 

@@ -11,7 +11,7 @@ pedestrian, flattened to ``num_peds * feat`` (6 x 13 = 78).
   pedestrian's row, mean pooled, with the robot's own features appended. Also
   order-free, and several times cheaper than the attention block on a CPU; on
   the quick dataset it imitated the behaviour policy far better than the plain
-  MLP in closed loop (README, "What the policy needed").
+  MLP in closed loop (docs/experiments.md, "What the policy needed").
 * ``MLPEncoder`` is the plain-MLP alternative. With ``layers=0`` (the default)
   it is the identity, so a head MLP on top of it is exactly CORL's MLP on the
   raw observation.

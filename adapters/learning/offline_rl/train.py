@@ -34,7 +34,7 @@ class BestPolicy:
 
     Best = highest success, then fewer collisions; on a tie the later step wins (more training,
     a smaller learning rate). Closed-loop success swings by tens of points between nearby
-    checkpoints (README, "What the policy needed"), so the last state is a noisy pick. Choose on
+    checkpoints (docs/experiments.md, "What the policy needed"), so the last state is a noisy pick. Choose on
     episodes that are not the test cases: the trainer's periodic evaluation uses seeds 22000+.
     """
 
