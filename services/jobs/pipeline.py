@@ -42,7 +42,8 @@ def shared_data(run: Run, sizes: PipelineSizes, world: str, methods: list[str], 
             action_frame=sizes.reward_action_frame, patience=sizes.reward_patience, seed=seed, device=device)))
         # A Bradley-Terry model on equal-length segments cannot see a constant added to every step's reward,
         # yet the offline RL return depends on it through episode ends (a positive offset rewards surviving
-        # to the time limit). z-scoring fixes the offset at zero; measured in the first quick runs (README).
+        # to the time limit). z-scoring fixes the offset at zero; measured in the first quick runs
+        # (docs/experiments.md, "Earlier: the reward's offset").
         columns[m] = run.step(f"relabel-{m}", lambda rm=reward_method, model=rw["outputs"]["model"]: _job_result(
             relabel(dataset, data_dir, rm, Path(model), normalise=REWARD_NORMALISATION)))
     return {"dataset": str(dataset), "data": str(data_dir), "columns": columns, "collect": col}
