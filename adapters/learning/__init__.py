@@ -3,9 +3,10 @@
     reward_models    PreferenceTransformer (SPLC), MLPReward (HPR/RPR), Ensemble     [torch]
     reward_training  RewardTrainConfig, train_reward, save/load_reward_model          [torch]
     relabel          relabel (sliding / episode windows), normalisation               [torch]
-    reward_bench     run(): training steps/s and relabelling throughput              [torch]
-    queries          PreferenceQueries, the training data container                 [numpy]
-    metrics          reward_auc                                                     [numpy]
+    synthetic        synthetic queries and datasets for benchmarks and tests        [numpy]
+
+The numpy-only parts (queries, metrics, windows, normalisation, minibatch streams) are in
+``splc_domain.learning``; ``PreferenceQueries`` and ``reward_auc`` are re-exported here.
 
 Importing this package does not import torch: the torch-backed names below are resolved
 lazily on first attribute access, so light consumers (CLI help, contracts, dashboards)
@@ -16,8 +17,8 @@ from __future__ import annotations
 import importlib
 from typing import Any
 
-from adapters.learning.metrics import reward_auc
-from adapters.learning.queries import PreferenceQueries
+from splc_domain.learning.metrics import reward_auc
+from splc_domain.learning.queries import PreferenceQueries
 
 _LAZY = {
     "PreferenceTransformer": "reward_models", "MLPReward": "reward_models", "Ensemble": "reward_models",

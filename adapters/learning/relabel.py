@@ -44,54 +44,12 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
-from adapters.learning.metrics import reward_auc
 from adapters.learning.reward_models import Ensemble, MLPReward, PreferenceTransformer
+from splc_domain.learning.normalise import NORMALISATIONS, Normalise, normalise_rewards
+from splc_domain.learning.windows import episode_pieces, episode_positions, sliding_windows
 
 Window = Literal["sliding", "episode"]
-Normalise = Literal["none", "minmax", "zscore", "traj_range"]
-NORMALISATIONS = ("none", "minmax", "zscore", "traj_range")
 FAST_CHUNK = 1024  # windows per pass of the one-layer shortcut; see _pt_sliding_fast
-
-
-def episode_positions(episode: np.ndarray, step: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
-    """(position of each transition inside its episode run, run start index), both (N,) int64.
-
-    Raises if an episode id appears in two separate runs (the dataset must be contiguous per
-    episode) or, when ``step`` is given, if steps do not advance by 1 inside an episode."""
-    ep = np.asarray(episode)
-    n = len(ep)
-    if ep.ndim != 1:
-        raise ValueError(f"episode must be 1-D, got {ep.shape}")
-    if n == 0:
-        return np.zeros(0, np.int64), np.zeros(0, np.int64)
-    starts = np.flatnonzero(np.r_[True, ep[1:] != ep[:-1]])
-    if len(np.unique(ep[starts])) != len(starts):
-        raise ValueError("episode ids are not contiguous: an episode appears in more than one run")
-    run_start = np.repeat(starts, np.diff(np.r_[starts, n]))
-    pos = np.arange(n, dtype=np.int64) - run_start
-    if step is not None:
-        st = np.asarray(step)
-        if st.shape != (n,):
-            raise ValueError(f"step must be ({n},), got {st.shape}")
-        inner = pos[1:] > 0
-        if np.any(np.diff(st.astype(np.int64))[inner] != 1):
-            raise ValueError("step does not advance by 1 inside an episode")
-    return pos, run_start.astype(np.int64)
-
-
-def sliding_windows(pos: np.ndarray, length: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """For windows ending at each t: (index (N, L), timesteps (N, L), mask (N, L)).
-
-    Left-padded: real steps at the right end with timesteps 0..k-1, k = min(L, pos_t + 1);
-    padded slots point at t itself (any valid row would do), timestep 0, mask False."""
-    n = len(pos)
-    t = np.arange(n, dtype=np.int64)[:, None]
-    back = (length - 1 - np.arange(length, dtype=np.int64))[None, :]   # steps back from t
-    k = np.minimum(length, pos + 1)[:, None]
-    mask = back < k
-    index = np.where(mask, t - back, t)
-    timesteps = np.where(mask, k - 1 - back, 0)
-    return index, timesteps, mask
 
 
 def _members(model: nn.Module) -> list[nn.Module]:
@@ -178,21 +136,13 @@ def _sliding_generic(m: nn.Module, obs: Tensor, act: Tensor, pos: np.ndarray, le
     return out
 
 
-def _episode_pieces(pos: np.ndarray, run_start: np.ndarray, max_len: int) -> tuple[np.ndarray, np.ndarray]:
-    """(start, length) of every piece: episodes cut into consecutive pieces of <= max_len."""
-    n = len(pos)
-    # every episode start has pos 0, so the next piece start also ends a piece at episode ends
-    starts = np.flatnonzero(pos % max_len == 0)
-    return starts, np.diff(np.r_[starts, n])
-
-
 def _episode_rewards(model: nn.Module, obs: Tensor, act: Tensor, pos: np.ndarray, run_start: np.ndarray,
                      max_len: int, batch_tokens: int) -> Tensor:
     """Per-step outputs over whole-episode pieces, grouped by exact piece length so every
     forward pass is unpadded (the same values as right-padding plus a mask)."""
     n = obs.shape[0]
     out = torch.empty(n, device=obs.device)
-    starts, lengths = _episode_pieces(pos, run_start, max_len)
+    starts, lengths = episode_pieces(pos, run_start, max_len)
     for t_len in np.unique(lengths):
         group = starts[lengths == t_len]
         per_pass = max(1, batch_tokens // int(t_len))
@@ -203,26 +153,6 @@ def _episode_rewards(model: nn.Module, obs: Tensor, act: Tensor, pos: np.ndarray
             r = model.step_rewards(obs[idx], act[idx], ts.expand(idx.shape[0], -1))
             out[idx.reshape(-1)] = r.reshape(-1)
     return out
-
-
-def normalise_rewards(rewards: np.ndarray, run_start: np.ndarray, mode: Normalise = "none",
-                      scale: float = 1.0) -> np.ndarray:
-    """Apply one of NORMALISATIONS (see module docstring); degenerate spreads leave the scale alone."""
-    r = np.asarray(rewards, dtype=np.float64)
-    if mode == "none" or len(r) == 0:
-        return r.astype(np.float32)
-    if mode == "minmax":
-        lo, hi = r.min(), r.max()
-        return ((r - lo) / (hi - lo) if hi > lo else np.zeros_like(r)).astype(np.float32)
-    if mode == "zscore":
-        sd = r.std()
-        return ((r - r.mean()) / (sd if sd > 0 else 1.0)).astype(np.float32)
-    if mode == "traj_range":
-        _, run_id = np.unique(run_start, return_inverse=True)
-        returns = np.bincount(run_id, weights=r)
-        spread = returns.max() - returns.min()
-        return (r * scale / (spread if spread > 0 else 1.0)).astype(np.float32)
-    raise ValueError(f"normalise must be one of {NORMALISATIONS}, got {mode!r}")
 
 
 def relabel(model: nn.Module, observations: np.ndarray, actions: np.ndarray, episode: np.ndarray,
@@ -284,4 +214,4 @@ def relabel(model: nn.Module, observations: np.ndarray, actions: np.ndarray, epi
     return normalise_rewards(rewards, run_start, normalise, scale)
 
 
-__all__ = ["relabel", "reward_auc", "normalise_rewards", "episode_positions", "sliding_windows", "NORMALISATIONS"]
+__all__ = ["relabel", "Window"]

@@ -34,10 +34,11 @@ import torch
 from torch import Tensor, nn
 
 from adapters.learning import reward_resume
-from adapters.learning.queries import PreferenceQueries, as_queries, split_indices
 from adapters.learning.reward_models import (AGGREGATIONS, Ensemble, MLPReward, PreferenceTransformer, architecture,
                                              build_model, softmax_ce)
 from adapters.learning.stop import TrainingStopped
+from splc_domain.learning.batches import MinibatchStream
+from splc_domain.learning.queries import PreferenceQueries, as_queries, split_indices
 
 FORMAT = "splc-reward-model/1"
 
@@ -53,7 +54,7 @@ class RewardTrainConfig:
     """"pt": Preference Transformer (SPLC); "mlp": Markovian MLP reward (HPR, RPR)."""
     ensemble: int = 3
     """Members, trained independently, predictions averaged. 3 as in the reference; on a
-    2-core CPU each member costs one full training run (see reward_bench)."""
+    2-core CPU each member costs one full training run (see services/bench/reward_bench.py)."""
     optimizer: Literal["adamw", "adam"] = "adamw"
     """AdamW (Table II). "adam" = plain Adam, the reference's choice (weight_decay ignored)."""
     lr: float = 1e-4
@@ -105,7 +106,7 @@ class RewardTrainConfig:
     ped_features: int = 13
     """Features per pedestrian row of the observation (``permute_peds`` cuts obs_dim into rows of this size)."""
     action_frame: Literal["world", "goal"] = "world"
-    """Frame of the actions the model reads (``adapters.learning.action_frames``): "world", the stored
+    """Frame of the actions the model reads (``splc_domain.control.action_frame.actions_in_frame``): "world", the stored
     velocities, or "goal", rotated into the observation's frame. Training does not convert: the caller
     gives queries in this frame, and relabelling converts the dataset's actions the same way."""
     validation_fraction: float = 0.0
@@ -232,24 +233,6 @@ def _reproducible(seed: int, device: torch.device, threads: int | None) -> Itera
         finally:
             torch.use_deterministic_algorithms(was_det, warn_only=was_warn)
             torch.set_num_threads(was_threads)
-
-
-class _Batches:
-    """Epoch-wise shuffled minibatches of the training indices, one stream per member.
-
-    Each epoch is a fresh permutation cut into floor(n / batch) batches (the remainder is
-    dropped, so every step sees a full batch; it is drawn in a later epoch's permutation)."""
-
-    def __init__(self, index: np.ndarray, batch: int, rng: np.random.Generator) -> None:
-        self.index, self.batch, self.rng = index, min(batch, len(index)), rng
-        self._queue: list[np.ndarray] = []
-
-    def next(self) -> np.ndarray:
-        if not self._queue:
-            perm = self.rng.permutation(self.index)
-            n = len(perm) // self.batch
-            self._queue = [perm[i * self.batch:(i + 1) * self.batch] for i in range(n)][::-1]
-        return self._queue.pop()
 
 
 def _tensors(q: PreferenceQueries, device: torch.device) -> dict[str, Tensor]:
@@ -408,7 +391,7 @@ def train_reward(cfg: RewardTrainConfig, queries: PreferenceQueries | Mapping[st
         opt_cls = torch.optim.AdamW if cfg.optimizer == "adamw" else torch.optim.Adam
         opt_kw = {"weight_decay": cfg.weight_decay} if cfg.optimizer == "adamw" else {}
         optims = [opt_cls(m.parameters(), lr=cfg.lr, **opt_kw) for m in model.members]
-        streams = [_Batches(train_idx, cfg.batch_size, rng) for rng in member_rngs]
+        streams = [MinibatchStream(train_idx, cfg.batch_size, rng) for rng in member_rngs]
         acc_loss, acc_correct, acc_counted, acc_n = 0.0, 0, 0, 0
         early_stopped, step = False, 0
         val_q = q.take(val_idx) if len(val_idx) else None
@@ -425,7 +408,7 @@ def train_reward(cfg: RewardTrainConfig, queries: PreferenceQueries | Mapping[st
                     opt.load_state_dict(state)
                 member_rngs = point.generators
                 for stream, rng, queue in zip(streams, member_rngs, point.queues):
-                    stream.rng, stream._queue = rng, [t.numpy() for t in queue]
+                    stream.restore(rng, [t.numpy() for t in queue])
                 torch.set_rng_state(point.torch_rng)
                 history, best, best_state, best_step = point.history, point.best, point.best_state, point.best_step
                 early_stopped, step, train_before, resumed_from = point.early_stopped, point.step, point.train_s, point.step
@@ -459,7 +442,7 @@ def train_reward(cfg: RewardTrainConfig, queries: PreferenceQueries | Mapping[st
                     reward_resume.save(resume_path, reward_resume.ResumePoint(
                         step=step, early_stopped=early_stopped, train_s=train_before + time.perf_counter() - t0,
                         model=model.state_dict(), optimizers=[o.state_dict() for o in optims],
-                        queues=[[torch.as_tensor(b) for b in st._queue] for st in streams], generators=member_rngs,
+                        queues=[[torch.as_tensor(b) for b in st.pending()] for st in streams], generators=member_rngs,
                         torch_rng=torch.get_rng_state(), history=history, best=best, best_state=best_state,
                         best_step=best_step), cfg.to_dict(), fingerprint)
                     last_saved = step

@@ -7,7 +7,7 @@ from pathlib import Path
 
 
 def run(quick: bool = False) -> dict[str, float]:
-    from adapters.learning.offline_rl.bench import run as rl_bench
+    from services.bench.offline_rl_bench import run as rl_bench
     from adapters.learning.offline_rl.checkpoint import save_checkpoint
     from adapters.learning.offline_rl.registry import make_agent, make_config
     from services.jobs.evaluate import evaluate

@@ -32,7 +32,7 @@ def run_bench(args: argparse.Namespace) -> int:
 
         result = run_latency(duration_s=args.duration, quick=args.quick)
     elif args.target == "reward":
-        from adapters.learning.reward_bench import run as run_reward
+        from services.bench.reward_bench import run as run_reward
 
         result = run_reward(quick=args.quick)
     elif args.target == "train":

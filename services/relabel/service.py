@@ -69,7 +69,7 @@ class RelabelService(JobService):
             from adapters.learning.relabel import relabel
             from adapters.learning.reward_training import load_reward_model
 
-            from adapters.learning.action_frames import actions_in_frame
+            from splc_domain.control.action_frame import actions_in_frame
 
             model, tcfg, report = load_reward_model(cfg.reward_model, cfg.device)
             actions = actions_in_frame(arrays, tcfg.action_frame)  # the frame the model was trained to read
@@ -81,7 +81,7 @@ class RelabelService(JobService):
         wall = time.perf_counter() - t0
         dataset_store.add_reward_column(out, cfg.column, rewards, info)
         n = len(rewards)
-        from adapters.learning.metrics import auc_collision_vs_goal
+        from splc_domain.learning.metrics import auc_collision_vs_goal
 
         try:  # the same reward-sense check as the reward learner's, here for every column (HR included)
             sense = auc_collision_vs_goal(rewards, arrays)

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from adapters.learning.metrics import auc_collision_vs_goal
+from splc_domain.learning.metrics import auc_collision_vs_goal
 from services.runtime.job_service import JobConfig, JobService
 from services.runtime import ConfigError, opt
 
@@ -85,7 +85,7 @@ class RewardLearnerService(JobService):
 
     def work(self) -> tuple[dict[str, str], dict[str, float]]:
         from adapters import dataset_store, preference_store
-        from adapters.learning.action_frames import actions_in_frame
+        from splc_domain.control.action_frame import actions_in_frame
         from adapters.learning.relabel import relabel
         from adapters.learning.reward_training import RewardTrainConfig, save_reward_model, train_reward
 
@@ -156,7 +156,7 @@ class RewardLearnerService(JobService):
 def segment_actions(data: dict[str, np.ndarray], starts: np.ndarray, stored: np.ndarray, frame: str) -> np.ndarray:
     """(M, L, 2) actions of the segments starting at dataset rows ``starts``, in ``frame``. The labels'
     own copy ``stored`` must be those rows' actions: labels of another dataset fail here, not silently."""
-    from adapters.learning.action_frames import actions_in_frame
+    from splc_domain.control.action_frame import actions_in_frame
 
     index = np.asarray(starts, dtype=np.int64)[:, None] + np.arange(stored.shape[1])
     if index.max(initial=-1) >= len(data["actions"]) or not np.allclose(np.asarray(data["actions"])[index], stored, atol=1e-6):

@@ -16,6 +16,7 @@ success, goal-frame targets 89.0% (docs/experiments.md, "What the policy needed"
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 
 import numpy as np
 
@@ -43,4 +44,19 @@ def goal_to_world(actions: np.ndarray, bearing: np.ndarray | float) -> np.ndarra
     return rotate_xy(np.asarray(actions, dtype=np.float64).reshape(-1, 2), np.asarray(bearing, dtype=np.float64))
 
 
-__all__ = ["ACTION_FRAMES", "GOAL_FRAME_HALF_RANGE", "goal_bearing", "goal_to_world", "world_to_goal"]
+def actions_in_frame(arrays: Mapping[str, np.ndarray], frame: str, index: np.ndarray | None = None) -> np.ndarray:
+    """A dataset's float32 actions of the transitions ``index`` (any shape; None: all) in ``frame`` ("world" or "goal")."""
+    if frame not in ACTION_FRAMES:
+        raise ValueError(f"action frame {frame!r}: one of {ACTION_FRAMES}")
+    take = (lambda a: np.asarray(a)) if index is None else (lambda a: np.asarray(a)[index])
+    actions = take(arrays["actions"]).astype(np.float32)
+    if frame == "world":
+        return actions
+    missing = [k for k in ("robot_pos", "robot_goal") if k not in arrays]
+    if missing:
+        raise ValueError(f"action_frame 'goal' needs the dataset fields {missing} (or use action_frame 'world')")
+    bearing = goal_bearing(take(arrays["robot_pos"]), take(arrays["robot_goal"]))
+    return world_to_goal(actions.reshape(-1, 2), bearing).reshape(actions.shape).astype(np.float32)
+
+
+__all__ = ["ACTION_FRAMES", "GOAL_FRAME_HALF_RANGE", "actions_in_frame", "goal_bearing", "goal_to_world", "world_to_goal"]

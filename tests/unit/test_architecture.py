@@ -3,6 +3,7 @@ and importing the crowd world or a contract never imports torch."""
 from __future__ import annotations
 
 import ast
+import graphlib
 import subprocess
 import sys
 from pathlib import Path
@@ -11,6 +12,7 @@ import pytest
 
 pytestmark = pytest.mark.unit
 REPO = Path(__file__).resolve().parents[2]
+PACKAGES = ("contracts", "splc_domain", "adapters", "services", "tests")
 FORBIDDEN_IN_DOMAIN = {"zenoh", "msgpack", "mcap", "torch", "pymunk", "rosbags", "adapters", "services", "contracts", "tqdm"}
 
 
@@ -58,3 +60,61 @@ def test_architecture_doc_lists_every_contract_and_service() -> None:
     services = [p.parent.name for p in (REPO / "services").glob("*/__main__.py") if p.parent.name != "cli"]
     absent = [s for s in services if f"`services.{s}`" not in doc]
     assert not absent, f"docs/architecture.md lacks services {absent}"
+
+
+def module_name(path: Path, root: Path) -> str:
+    parts = list(path.relative_to(root).with_suffix("").parts)
+    return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+
+
+def import_graph(root: Path, packages: tuple[str, ...] = PACKAGES) -> dict[str, set[str]]:
+    """module -> the project modules it imports, counting every import statement, also those inside
+    functions: a late import that breaks a cycle at run time is still a cycle in the design."""
+    files = {module_name(p, root): p for pkg in packages for p in (root / pkg).rglob("*.py")}
+    graph: dict[str, set[str]] = {m: set() for m in files}
+    for module, path in files.items():
+        package = module if path.name == "__init__.py" else module.rpartition(".")[0]
+        for node in ast.walk(ast.parse(path.read_text(), filename=str(path))):
+            if isinstance(node, ast.Import):
+                targets = [a.name for a in node.names]
+            elif isinstance(node, ast.ImportFrom):
+                base = node.module or ""
+                if node.level:  # relative: climb from this module's package
+                    anchor = package.split(".")[:len(package.split(".")) - node.level + 1]
+                    base = ".".join(anchor + ([base] if base else []))
+                targets = [base, *(f"{base}.{a.name}" for a in node.names)]
+            else:
+                continue
+            for target in targets:
+                while target and target not in files:  # `from pkg import name`: the deepest module named
+                    target = target.rpartition(".")[0]
+                # Importing one's own enclosing package runs its __init__ first anyway: not a cycle.
+                if target and target != module and not module.startswith(target + "."):
+                    graph[module].add(target)
+    return graph
+
+
+def import_cycle(graph: dict[str, set[str]]) -> list[str]:
+    """One cycle of the graph as [a, b, ..., a], or [] when it has none."""
+    try:
+        graphlib.TopologicalSorter(graph).prepare()
+    except graphlib.CycleError as exc:
+        return list(exc.args[1])
+    return []
+
+
+def test_the_cycle_finder_finds_a_cycle_through_a_late_import(tmp_path: Path) -> None:
+    pkg = tmp_path / "services"
+    pkg.mkdir()
+    (pkg / "__init__.py").write_text("")
+    (pkg / "a.py").write_text("from services.b import f\n")
+    (pkg / "b.py").write_text("def f():\n    from services import a  # late, as a cycle is usually hidden\n")
+    (pkg / "c.py").write_text("from . import a\n")
+    graph = import_graph(tmp_path, ("services",))
+    assert graph["services.c"] == {"services.a"}
+    assert sorted(set(import_cycle(graph))) == ["services.a", "services.b"]
+
+
+def test_no_import_cycle_anywhere_in_the_tree() -> None:
+    cycle = import_cycle(import_graph(REPO))
+    assert not cycle, "import cycle: " + " -> ".join(cycle)

@@ -7,7 +7,7 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from adapters.learning.action_frames import actions_in_frame
+from splc_domain.control.action_frame import actions_in_frame
 from adapters.learning.offline_rl.config import OfflineRLConfig
 
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from adapters.learning.metrics import auc_collision_vs_goal
+from splc_domain.learning.metrics import auc_collision_vs_goal
 
 pytestmark = pytest.mark.unit
 

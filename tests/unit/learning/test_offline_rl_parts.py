@@ -8,7 +8,7 @@ import pytest
 import torch
 from torch import nn
 
-from adapters.learning.offline_rl import bench
+from services.bench import offline_rl_bench as bench
 from adapters.learning.offline_rl.agent import ActionSpace, ObsNormalizer, soft_update
 from adapters.learning.offline_rl.buffer import ReplayBuffer
 from adapters.learning.offline_rl.config import action_bounds

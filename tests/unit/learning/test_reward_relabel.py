@@ -5,9 +5,11 @@ import numpy as np
 import pytest
 import torch
 
-from adapters.learning.metrics import reward_auc
-from adapters.learning.relabel import episode_positions, normalise_rewards, relabel, sliding_windows
-from adapters.learning.reward_bench import synthetic_dataset
+from splc_domain.learning.metrics import reward_auc
+from adapters.learning.relabel import relabel
+from splc_domain.learning.normalise import normalise_rewards
+from splc_domain.learning.windows import episode_positions, sliding_windows
+from adapters.learning.synthetic import synthetic_dataset
 from adapters.learning.reward_models import Ensemble, MLPReward, PreferenceTransformer
 
 pytestmark = pytest.mark.unit

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 import torch
 
-from adapters.learning.queries import PreferenceQueries, split_indices
+from splc_domain.learning.queries import PreferenceQueries, split_indices
 from adapters.learning.reward_models import Ensemble, MLPReward, PreferenceTransformer
 from adapters.learning.reward_training import (RewardTrainConfig, _mix, evaluate_reward, load_reward_model,
                                                permute_rows, save_reward_model, train_reward)

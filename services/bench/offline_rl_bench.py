@@ -1,13 +1,13 @@
 """Gradient steps per second of IQL, CQL and TD3+BC (batch 256, attention encoder).
 
-    python -m adapters.learning.offline_rl.bench [--quick] [--threads 2] [--device cpu] [--json]
+    python -m services.bench.offline_rl_bench [--quick] [--threads 2] [--device cpu] [--json]
 
 Synthetic data of the real shapes (78-dim observations, 2-dim actions).
 Each algorithm is warmed up, then timed over several windows; the reported
 rate is the median window (robust to other processes sharing the CPU), the
 best window is reported too. ``load_avg`` records how busy the machine was.
 
-``roofline`` says what the IQL target asks of the machine (see ``adapters.learning.roofline``):
+``roofline`` says what the IQL target asks of the machine (see ``services.bench.roofline``):
 the FLOPs of one IQL update with this encoder at batch 256, this CPU's matmul rate on the
 encoder's largest product (pedestrian rows x width x 4 width), and the step rate that rate
 would allow if every FLOP ran at it.
@@ -25,7 +25,7 @@ import torch
 
 from adapters.learning.offline_rl.synthetic import random_dataset
 from adapters.learning.offline_rl.registry import make_agent, make_buffer, make_config
-from adapters.learning.roofline import matmul_gflops, step_gflop
+from services.bench.roofline import matmul_gflops, step_gflop
 
 TARGET_IQL_STEPS_PER_S = 100_000 / (30 * 60)  # 100k IQL steps in 30 minutes
 

@@ -6,7 +6,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from adapters.learning.action_frames import actions_in_frame
+from splc_domain.control.action_frame import actions_in_frame
 from adapters.learning.reward_training import RewardTrainConfig
 from services.reward_learner.service import segment_actions
 from services.runtime import ConfigError

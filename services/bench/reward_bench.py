@@ -1,6 +1,6 @@
 """Reward-model speed on this machine: PT training steps/s and relabelling throughput.
 
-    python -m adapters.learning.reward_bench [--quick]     (prints JSON)
+    python -m services.bench.reward_bench [--quick]     (prints JSON)
 
 Everything reported is measured, nothing is extrapolated: each figure comes with the step
 count or transition count it was measured on. Training figures come from ``train_reward``
@@ -30,37 +30,13 @@ from typing import Any
 import numpy as np
 import torch
 
-from adapters.learning.queries import PreferenceQueries
 from adapters.learning.relabel import relabel
-from adapters.learning.roofline import matmul_gflops, step_gflop
 from adapters.learning.reward_training import RewardTrainConfig, build_reward_model, train_reward
-
-OBS_DIM, ACT_DIM, LENGTH = 78, 2, 15
+from adapters.learning.synthetic import ACT_DIM, LENGTH, OBS_DIM, synthetic_dataset, synthetic_queries
+from services.bench.roofline import matmul_gflops, step_gflop
+from splc_domain.learning.queries import PreferenceQueries
 TARGET_STEPS_PER_S = 10_000 / (15 * 60)
 TARGET_TRANSITIONS_PER_S = 500_000 / 120
-
-
-def synthetic_queries(m: int, length: int = LENGTH, seed: int = 0) -> PreferenceQueries:
-    """Random segments; the label prefers the larger mean of feature 0 (learnable, not that it matters here)."""
-    rng = np.random.default_rng(seed)
-    obs0 = rng.standard_normal((m, length, OBS_DIM), dtype=np.float32)
-    obs1 = rng.standard_normal((m, length, OBS_DIM), dtype=np.float32)
-    act0 = rng.uniform(-1, 1, (m, length, ACT_DIM)).astype(np.float32)
-    act1 = rng.uniform(-1, 1, (m, length, ACT_DIM)).astype(np.float32)
-    p1 = (obs1[:, :, 0].mean(1) > obs0[:, :, 0].mean(1)).astype(np.float32) * 0.8 + 0.1
-    return PreferenceQueries(obs0, obs1, act0, act1, np.broadcast_to(np.arange(length), (m, length)),
-                             np.stack([1 - p1, p1], axis=1))
-
-
-def synthetic_dataset(n: int, seed: int = 0) -> dict[str, np.ndarray]:
-    """n transitions in episodes of 40..97 steps (the SPLC dataset's range), the last one cut."""
-    rng = np.random.default_rng(seed)
-    lengths = rng.integers(40, 98, size=n // 40 + 1)
-    episode = np.repeat(np.arange(len(lengths)), lengths)[:n]
-    starts = np.r_[0, np.cumsum(lengths)[:-1]]
-    step = np.arange(n) - np.repeat(starts, lengths)[:n]
-    return {"observations": rng.standard_normal((n, OBS_DIM), dtype=np.float32),
-            "actions": rng.uniform(-1, 1, (n, ACT_DIM)).astype(np.float32), "episode": episode, "step": step}
 
 
 def _train_rate(ensemble: int, steps: int, queries: PreferenceQueries, batch: int = 256) -> dict[str, Any]:
