@@ -95,11 +95,11 @@ def import_graph(root: Path, packages: tuple[str, ...] = PACKAGES) -> dict[str, 
 
 
 def import_cycle(graph: dict[str, set[str]]) -> list[str]:
-    """One cycle of the graph as [a, b, ..., a], or [] when it has none."""
+    """One cycle of the graph as [a, b, ..., a] (a imports b), or [] when it has none."""
     try:
         graphlib.TopologicalSorter(graph).prepare()
     except graphlib.CycleError as exc:
-        return list(exc.args[1])
+        return list(reversed(exc.args[1]))  # graphlib lists each module before the one that imports it
     return []
 
 
