@@ -118,3 +118,15 @@ def test_the_cycle_finder_finds_a_cycle_through_a_late_import(tmp_path: Path) ->
 def test_no_import_cycle_anywhere_in_the_tree() -> None:
     cycle = import_cycle(import_graph(REPO))
     assert not cycle, "import cycle: " + " -> ".join(cycle)
+
+
+TIERS = ("unit", "training", "integration", "e2e")
+
+
+@pytest.mark.parametrize("path", sorted((REPO / "tests").rglob("test_*.py")), ids=lambda p: str(p.relative_to(REPO / "tests")))
+def test_every_test_file_carries_the_tier_marker_of_its_folder(path: Path) -> None:
+    """``-m unit`` (and each other tier) selects whole files, so a file without its marker would silently
+    drop out of the tier it sits in."""
+    markers = [t for t in TIERS if f"pytestmark = pytest.mark.{t}" in path.read_text()]
+    folder = path.relative_to(REPO / "tests").parts[0]
+    assert markers == [folder], f"{path.name}: markers {markers}, folder {folder}/"

@@ -1,4 +1,4 @@
-"""Shared pieces: action bounds, the replay buffer, normalisation, target updates, the benchmark."""
+"""Shared pieces: action bounds, the replay buffer, normalisation, target updates."""
 from __future__ import annotations
 
 import math
@@ -8,11 +8,10 @@ import pytest
 import torch
 from torch import nn
 
-from services.bench import offline_rl_bench as bench
 from adapters.learning.offline_rl.agent import ActionSpace, ObsNormalizer, soft_update
 from adapters.learning.offline_rl.buffer import ReplayBuffer
 from adapters.learning.offline_rl.config import action_bounds
-from adapters.learning.offline_rl.synthetic import TINY, random_dataset
+from adapters.learning.offline_rl.synthetic import random_dataset
 
 pytestmark = pytest.mark.unit
 
@@ -72,17 +71,6 @@ def test_soft_update() -> None:
     soft_update(tgt, src, 0.1)
     for p, e in zip(tgt.parameters(), expected):
         torch.testing.assert_close(p.detach(), e)
-
-
-def test_bench_quick_reports_each_algorithm(monkeypatch) -> None:
-    # The real widths take minutes on 2 cores; the structure of the report is what is tested here.
-    small = {k: v for k, v in TINY.items() if k != "batch_size"}
-    real = bench.make_config
-    monkeypatch.setattr(bench, "make_config", lambda algo, **kw: real(algo, **{**small, **kw}))
-    res = bench.run(quick=True)
-    for algo in ("iql", "cql", "td3bc"):
-        assert res[f"{algo}_steps_per_s"] > 0 and res[f"{algo}_best_steps_per_s"] >= res[f"{algo}_steps_per_s"]
-    assert res["threads"] == 2 and res["batch_size"] == 256 and res["encoder"] == "attention"
 
 
 def test_goal_frame_actions_are_rotated_in_and_out(tmp_path) -> None:

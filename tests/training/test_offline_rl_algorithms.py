@@ -17,7 +17,7 @@ from adapters.learning.offline_rl.td3bc import td3bc_lambda
 from adapters.learning.offline_rl.registry import make_agent, make_buffer, make_config
 from adapters.learning.offline_rl.train import BestPolicy, train
 
-pytestmark = pytest.mark.unit
+pytestmark = pytest.mark.training
 ALGOS = ["iql", "cql", "td3bc"]
 # Learning rates raised from CORL's so a few hundred updates show the trend. CQL also
 # scales the reward: its entropy bonus and conservative penalty do not scale with it,

@@ -13,7 +13,7 @@ from adapters.learning.reward_models import Ensemble, MLPReward, PreferenceTrans
 from adapters.learning.reward_training import (RewardTrainConfig, _mix, evaluate_reward, load_reward_model,
                                                permute_rows, save_reward_model, train_reward)
 
-pytestmark = pytest.mark.unit
+pytestmark = pytest.mark.training
 
 
 @pytest.fixture(autouse=True)

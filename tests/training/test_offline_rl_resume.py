@@ -15,7 +15,7 @@ from adapters.learning.offline_rl.registry import make_config
 from adapters.learning.offline_rl.train import BestPolicy, train
 from adapters.learning.stop import TrainingStopped
 
-pytestmark = pytest.mark.unit
+pytestmark = pytest.mark.training
 STEPS = 120
 
 
