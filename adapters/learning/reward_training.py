@@ -235,7 +235,8 @@ def _reproducible(seed: int, device: torch.device, threads: int | None) -> Itera
             torch.set_num_threads(was_threads)
 
 
-def _tensors(q: PreferenceQueries, device: torch.device) -> dict[str, Tensor]:
+def query_tensors(q: PreferenceQueries, device: torch.device) -> dict[str, Tensor]:
+    """The queries as tensors on ``device`` (the fields a training step and an evaluation read)."""
     t = {k: torch.as_tensor(getattr(q, k), device=device) for k in ("obs0", "obs1", "act0", "act1", "timesteps", "y")}
     if q.mask is not None:
         t["mask"] = torch.as_tensor(q.mask, device=device)
@@ -246,7 +247,7 @@ def _arrays(q: PreferenceQueries) -> dict[str, np.ndarray]:
     return {k: getattr(q, k) for k in ("obs0", "obs1", "act0", "act1", "timesteps", "y", "mask") if getattr(q, k) is not None}
 
 
-def _scores(model: nn.Module, b: Mapping[str, Tensor]) -> tuple[Tensor, Tensor]:
+def segment_scores(model: nn.Module, b: Mapping[str, Tensor]) -> tuple[Tensor, Tensor]:
     """Both segments in one forward pass: (S0, S1), each (B,)."""
     mask = b.get("mask")
     both = model(torch.cat([b["obs0"], b["obs1"]]), torch.cat([b["act0"], b["act1"]]),
@@ -302,8 +303,8 @@ def evaluate_reward(model: nn.Module, queries: PreferenceQueries | Mapping[str, 
     member_correct = [0] * len(members)
     try:
         for start in range(0, len(q), batch):
-            b = _tensors(q.take(np.arange(start, min(start + batch, len(q)))), dev)
-            outs = [_scores(m, b) for m in members]
+            b = query_tensors(q.take(np.arange(start, min(start + batch, len(q)))), dev)
+            outs = [segment_scores(m, b) for m in members]
             s0 = torch.stack([o[0] for o in outs]).mean(0)
             s1 = torch.stack([o[1] for o in outs]).mean(0)
             loss_sum += float(softmax_ce(s0, s1, b["y"]).sum())
@@ -336,7 +337,7 @@ def _member_step(member: nn.Module, opt: torch.optim.Optimizer, data: Mapping[st
         b_loss = {k: torch.cat([b[k], mixed[k]]) for k in mixed}
     else:
         b_loss = b
-    s0, s1 = _scores(member, b_loss)
+    s0, s1 = segment_scores(member, b_loss)
     loss = preference_loss(s0, s1, b_loss["y"], b_loss["weight"])
     opt.zero_grad(set_to_none=True)
     loss.backward()
@@ -386,7 +387,7 @@ def train_reward(cfg: RewardTrainConfig, queries: PreferenceQueries | Mapping[st
     with _reproducible(cfg.seed, device, cfg.num_threads):
         model = build_reward_model(cfg, q.obs_dim, q.act_dim).to(device)
         model.train()
-        data = _tensors(q, device)
+        data = query_tensors(q, device)
         data["weight"] = torch.as_tensor(weight, device=device)
         opt_cls = torch.optim.AdamW if cfg.optimizer == "adamw" else torch.optim.Adam
         opt_kw = {"weight_decay": cfg.weight_decay} if cfg.optimizer == "adamw" else {}

@@ -72,14 +72,14 @@ def _relabel_rate(ensemble: int, data: dict[str, np.ndarray], window: str, fast:
 
 def roofline(queries: PreferenceQueries, batch: int = 256, repeats: int = 5) -> dict[str, Any]:
     """FLOPs of one PT training step (one member) and the best matmul rate of this machine."""
-    from adapters.learning.reward_training import _scores, _tensors, preference_loss
+    from adapters.learning.reward_training import preference_loss, query_tensors, segment_scores
 
     cfg = RewardTrainConfig(ensemble=1, batch_size=batch)
     with torch.random.fork_rng(devices=[]):
         torch.manual_seed(0)
         member = build_reward_model(cfg, OBS_DIM, ACT_DIM).members[0].train()  # type: ignore[union-attr]
-    b = {k: v[:batch] for k, v in _tensors(queries, torch.device("cpu")).items()}
-    gflop = step_gflop(lambda: preference_loss(*_scores(member, b), b["y"]).backward())
+    b = {k: v[:batch] for k, v in query_tensors(queries, torch.device("cpu")).items()}
+    gflop = step_gflop(lambda: preference_loss(*segment_scores(member, b), b["y"]).backward())
     tokens, dim, ffn = 2 * batch * 2 * LENGTH, cfg.embed_dim, 4 * cfg.embed_dim  # both segments, state + action tokens
     gflops = matmul_gflops(tokens, dim, ffn, repeats)
     return {"gflop_per_step": gflop, "matmul_gflops": gflops, "matmul_shape": [tokens, dim, ffn],
