@@ -24,6 +24,22 @@ def free_port() -> int:
         return int(s.getsockname()[1])
 
 
+@pytest.fixture(autouse=True)
+def torch_threads(request: pytest.FixtureRequest) -> Iterator[None]:
+    """``pytest.mark.torch_threads(n)``: torch uses at most n threads in the test. Tiny models run fastest
+    on one thread, and a shared 2-core machine stays responsive; torch is not imported otherwise."""
+    marker = request.node.get_closest_marker("torch_threads")
+    if marker is None:
+        yield
+        return
+    import torch
+
+    before = torch.get_num_threads()
+    torch.set_num_threads(min(int(marker.args[0]), before))
+    yield
+    torch.set_num_threads(before)
+
+
 @pytest.fixture(scope="session", autouse=True)
 def private_hub() -> Iterator[str]:
     """Profiles the tests launch (``splc collect``, jobs, ``splc up``) meet on a hub of this session's own,

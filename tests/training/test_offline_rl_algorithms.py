@@ -17,7 +17,7 @@ from adapters.learning.offline_rl.td3bc import td3bc_lambda
 from adapters.learning.offline_rl.registry import make_agent, make_buffer, make_config
 from adapters.learning.offline_rl.train import BestPolicy, train
 
-pytestmark = pytest.mark.training
+pytestmark = [pytest.mark.training, pytest.mark.torch_threads(2)]
 ALGOS = ["iql", "cql", "td3bc"]
 # Learning rates raised from CORL's so a few hundred updates show the trend. CQL also
 # scales the reward: its entropy bonus and conservative penalty do not scale with it,
@@ -26,13 +26,6 @@ FAST = {"iql": dict(actor_lr=3e-3, qf_lr=3e-3, vf_lr=3e-3),
         "cql": dict(policy_lr=3e-3, qf_lr=3e-3, reward_scale=10.0),
         "td3bc": dict(actor_lr=3e-3, critic_lr=3e-3)}
 
-
-@pytest.fixture(autouse=True)
-def _two_threads():
-    before = torch.get_num_threads()
-    torch.set_num_threads(min(2, before))
-    yield
-    torch.set_num_threads(before)
 
 
 def tiny(algo: str, **kw):

@@ -15,16 +15,9 @@ from adapters.learning.offline_rl.registry import make_config
 from adapters.learning.offline_rl.train import BestPolicy, train
 from adapters.learning.stop import TrainingStopped
 
-pytestmark = pytest.mark.training
+pytestmark = [pytest.mark.training, pytest.mark.torch_threads(2)]
 STEPS = 120
 
-
-@pytest.fixture(autouse=True)
-def _two_threads():
-    before = torch.get_num_threads()
-    torch.set_num_threads(min(2, before))
-    yield
-    torch.set_num_threads(before)
 
 
 def params(agent: Any) -> torch.Tensor:

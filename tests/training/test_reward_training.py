@@ -13,16 +13,9 @@ from adapters.learning.reward_models import Ensemble, MLPReward, PreferenceTrans
 from adapters.learning.reward_training import (RewardTrainConfig, _mix, evaluate_reward, load_reward_model,
                                                permute_rows, save_reward_model, train_reward)
 
-pytestmark = pytest.mark.training
+pytestmark = [pytest.mark.training, pytest.mark.torch_threads(1)]
 
 
-@pytest.fixture(autouse=True)
-def _one_thread():  # type: ignore[no-untyped-def]
-    """Tiny models run fastest on one thread, and a shared 2-core box stays responsive."""
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(before)
 OBS, ACT, L = 6, 2, 8
 
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import ast
 import graphlib
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -127,6 +128,7 @@ TIERS = ("unit", "training", "integration", "e2e")
 def test_every_test_file_carries_the_tier_marker_of_its_folder(path: Path) -> None:
     """``-m unit`` (and each other tier) selects whole files, so a file without its marker would silently
     drop out of the tier it sits in."""
-    markers = [t for t in TIERS if f"pytestmark = pytest.mark.{t}" in path.read_text()]
+    line = next((ln for ln in path.read_text().splitlines() if ln.startswith("pytestmark = ")), "")
+    markers = [t for t in TIERS if re.search(rf"\bpytest\.mark\.{t}\b", line)]
     folder = path.relative_to(REPO / "tests").parts[0]
     assert markers == [folder], f"{path.name}: markers {markers}, folder {folder}/"

@@ -13,16 +13,9 @@ from adapters.learning.reward_models import (Ensemble, MLPReward, PreferenceTran
                                              encoder_layer_rows, softmax_ce)
 from adapters.learning.reward_training import preference_loss
 
-pytestmark = pytest.mark.unit
+pytestmark = [pytest.mark.unit, pytest.mark.torch_threads(1)]
 
 
-@pytest.fixture(autouse=True)
-def _one_thread():  # type: ignore[no-untyped-def]
-    """Tiny models run fastest on one thread, and a shared 2-core box stays responsive."""
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(before)
 REPO = Path(__file__).resolve().parents[3]
 OBS, ACT, L = 78, 2, 15
 

@@ -12,16 +12,9 @@ from splc_domain.learning.windows import episode_positions, sliding_windows
 from adapters.learning.synthetic import synthetic_dataset
 from adapters.learning.reward_models import Ensemble, MLPReward, PreferenceTransformer
 
-pytestmark = pytest.mark.unit
+pytestmark = [pytest.mark.unit, pytest.mark.torch_threads(1)]
 
 
-@pytest.fixture(autouse=True)
-def _one_thread():  # type: ignore[no-untyped-def]
-    """Tiny models run fastest on one thread, and a shared 2-core box stays responsive."""
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(before)
 OBS, ACT = 6, 2
 
 
