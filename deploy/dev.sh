@@ -20,6 +20,6 @@ setup() {
 case "${1:-}" in
   setup) setup ;;
   test) setup; shift; exec "$VENV/bin/python" -m pytest "$@" ;;
-  run) setup; shift; exec "$VENV/bin/splc" pipeline --profile quick "$@" ;;
+  run) setup; shift; exec "$VENV/bin/splc" pipeline --size quick "$@" ;;
   *) echo "usage: deploy/dev.sh {setup|test|run} [args...]" >&2; exit 2 ;;
 esac

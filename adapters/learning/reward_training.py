@@ -53,7 +53,9 @@ class RewardTrainConfig:
     """"pt": Preference Transformer (SPLC); "mlp": Markovian MLP reward (HPR, RPR)."""
     ensemble: int = 3
     """Members, trained independently, predictions averaged. 3 as in the reference; on a
-    2-core CPU each member costs one full training run (see reward_bench)."""
+    2-core CPU each member costs one full training run (see reward_bench). Jobs (``splc reward
+    train``, the pipeline) do not use this default: they run the reward learner's ``ensemble`` (1),
+    which ``RewardLearnerConfig.train_config`` passes for every recipe."""
     optimizer: Literal["adamw", "adam"] = "adamw"
     """AdamW (Table II). "adam" = plain Adam, the reference's choice (weight_decay ignored)."""
     lr: float = 1e-4
@@ -114,7 +116,8 @@ class RewardTrainConfig:
     last state is kept. The held-out split is never used for this choice."""
     patience: int | None = None
     """With a validation split: stop once this many log steps in a row have not improved on the kept state
-    (``steps`` stays the cap). None: train all ``steps``."""
+    (``steps`` stays the cap). None: train all ``steps`` (the reward learner's 0, converted in its
+    ``train_config``)."""
     log_every: int = 100
     """Steps between ``progress`` calls (and history entries); the last step is always logged."""
     eval_batch: int = 1024

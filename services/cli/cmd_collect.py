@@ -1,19 +1,20 @@
-"""``splc collect --profile {paper,reference} --transitions N --out DIR``."""
+"""``splc collect --world {paper,reference} --transitions N --out DIR``."""
 from __future__ import annotations
 
 import argparse
 import json
 from pathlib import Path
 
-from services.cli.common import add_json_flag, print_json
+from services.cli.common import add_json_flag, add_old_spelling, print_json
 
 
 def add_collect_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--profile", choices=("reference", "paper"), default="reference", help="world profile")
+    world = p.add_argument("--world", choices=("reference", "paper"), default="reference", help="world profile")
+    add_old_spelling(p, "--profile", world)  # deprecated: PROFILE names deploy profiles (splc up)
     p.add_argument("--transitions", type=int, default=20_000, help="dataset size (the paper: 500000)")
-    p.add_argument("--out", type=Path, help="directory for recordings/ and dataset/ (default runs/collect/<profile>__<time>)")
+    p.add_argument("--out", type=Path, help="directory for recordings/ and dataset/ (default runs/collect/<world>__<time>)")
     p.add_argument("--worlds", type=int, default=64, help="worlds stepped together")
-    p.add_argument("--noise", type=float, help="behaviour policy action noise std (default: the profile preset, 0.1)")
+    p.add_argument("--noise", type=float, help="behaviour policy action noise std (default: the world's preset, 0.1)")
     p.add_argument("--safety-space", type=float, help="behaviour policy ORCA safety space, m (default: reference 0.05, paper 0.2)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     add_json_flag(p)
@@ -27,10 +28,10 @@ def run_collect(args: argparse.Namespace) -> int:
     if args.transitions < 1:
         print("splc collect: --transitions must be >= 1")
         return 2
-    out = args.out or default_run_dir("collect", args.profile)
+    out = args.out or default_run_dir("collect", args.world)
     knobs = {k: v for k, v in (("noise_std", args.noise), ("safety_space", args.safety_space)) if v is not None}
     try:
-        info = collect(args.profile, args.transitions, out, args.worlds, behaviour=knobs, progress=not args.no_progress)
+        info = collect(args.world, args.transitions, out, args.worlds, behaviour=knobs, progress=not args.no_progress)
     except CollectError as exc:
         print(f"splc collect: {exc} (logs in {out / 'run' / 'logs'})")
         return 1

@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import argparse
 from pathlib import Path
+from typing import Any
 
 from services.cli.common import add_json_flag, print_json
 
@@ -23,6 +24,12 @@ def add_dataset_arguments(p: argparse.ArgumentParser) -> None:
 
 def resolve_dataset(path: Path) -> Path:
     return path / "dataset" if (path / "dataset" / "meta.json").exists() else path
+
+
+def with_dataset_resolved(settings: dict[str, Any]) -> dict[str, Any]:
+    """A job's settings whose ``dataset`` may name a collection (``splc collect --out``): then its dataset/."""
+    given = settings.get("dataset")
+    return {**settings, "dataset": str(resolve_dataset(Path(given)))} if given else settings
 
 
 def dataset_stats(path: Path) -> dict[str, object]:

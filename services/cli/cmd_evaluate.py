@@ -4,13 +4,14 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from services.cli.common import add_json_flag, print_json
+from services.cli.common import add_json_flag, add_old_spelling, print_json
 
 
 def add_evaluate_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("policy", help="policy checkpoint (.pt), or behaviour (the dataset's noisy ORCA) or orca")
     p.add_argument("--episodes", type=int, default=500, help="test episodes, seeds 1000+k (the paper: 500)")
-    p.add_argument("--profile", choices=("reference", "paper"), default="reference", help="world profile")
+    world = p.add_argument("--world", choices=("reference", "paper"), default="reference", help="world profile")
+    add_old_spelling(p, "--profile", world)  # deprecated: PROFILE names deploy profiles (splc up)
     p.add_argument("--worlds", type=int, default=500, help="worlds stepped in parallel")
     p.add_argument("--label", default="", help="method name in the results")
     p.add_argument("--out", type=Path, help="results directory (default runs/eval/<label>__<time>)")
@@ -32,7 +33,7 @@ def run_evaluate(args: argparse.Namespace) -> int:
         return 2
     out = args.out or default_run_dir("eval", args.label or Path(args.policy).stem)
     try:
-        result = evaluate(args.policy, out, args.episodes, args.profile, args.worlds, args.label, device=args.device,
+        result = evaluate(args.policy, out, args.episodes, args.world, args.worlds, args.label, device=args.device,
                           perception=args.perception)
     except JobError as exc:
         print(f"splc evaluate: {exc} (logs in {out / 'run' / 'logs'})")

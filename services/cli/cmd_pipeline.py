@@ -1,16 +1,17 @@
-"""``splc pipeline [--profile quick|paper] [--out DIR]``: the users' main job."""
+"""``splc pipeline [--size quick|paper] [--out DIR]``: the users' main job."""
 from __future__ import annotations
 
 import argparse
 from pathlib import Path
 
-from services.cli.common import add_json_flag, print_json
+from services.cli.common import add_json_flag, add_old_spelling, print_json
 
 
 def add_pipeline_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--profile", choices=("quick", "paper"), default="quick",
-                   help="quick: fits 20 min on 2 cores; paper: 500k transitions, 2,000 queries, 10k reward and 100k RL steps")
-    p.add_argument("--out", type=Path, help="run directory (default runs/pipeline/<profile>__<time>)")
+    size = p.add_argument("--size", choices=("quick", "paper"), default="quick",
+                          help="quick: fits 20 min on 2 cores; paper: 500k transitions, 2,000 queries, 10k reward and 100k RL steps")
+    add_old_spelling(p, "--profile", size)  # deprecated: PROFILE names deploy profiles (splc up)
+    p.add_argument("--out", type=Path, help="run directory (default runs/pipeline/<size>__<time>)")
     p.add_argument("--world", choices=("reference", "paper"), default="reference", help="world profile")
     p.add_argument("--algo", choices=("iql", "cql", "td3bc"), default="iql", help="offline RL algorithm")
     p.add_argument("--method", choices=("splc", "hr", "hpr", "rpr"), default="splc", help="reward")
@@ -26,9 +27,9 @@ def run_pipeline(args: argparse.Namespace) -> int:
     from services.jobs.run_dir import RunConfigError
     from services.jobs.pipeline import pipeline
 
-    out = args.out or default_run_dir("pipeline", args.profile)
+    out = args.out or default_run_dir("pipeline", args.size)
     try:
-        results = pipeline(args.profile, out, args.world, args.algo, args.method, args.seed, args.resume,
+        results = pipeline(args.size, out, args.world, args.algo, args.method, args.seed, args.resume,
                            say=lambda s: print(f"pipeline | {s}", flush=True), device=args.device)
     except JobError as exc:
         print(f"splc pipeline: {exc} (run directory {out})")

@@ -71,8 +71,8 @@ def compare(spec: CompareSpec, out: Path, resume: bool = False, say: Callable[[s
     cells: list[dict[str, Any]] = []
     failed: list[dict[str, str]] = []
     with ThreadPoolExecutor(max_workers=spec.workers) as pool:
-        futures = {pool.submit(train_and_evaluate, run, sizes, spec.world, m, a, s, data_dir,
-                               instance=f"c{i}" if spec.workers > 1 else "", threads=threads): (m, a, s)
+        futures = {pool.submit(train_and_evaluate, run, sizes, sizes.trainer_config(data_dir, m, a, s, spec.world, threads),
+                               instance=f"c{i}" if spec.workers > 1 else ""): (m, a, s)
                    for i, (m, a, s) in enumerate(plan)}
         for fut in as_completed(futures):
             m, a, s = futures[fut]

@@ -1,18 +1,41 @@
 """Reward training, relabelling and policy training as jobs: each its own process, run
-through the launcher, finished when its JobFinished arrives."""
+through the launcher, finished when its JobFinished arrives.
+
+Each helper takes the service's config (built by a command's flags or by ``PipelineSizes``) and
+sets only what the job owns: the output directory, the bus namespaces and absolute data paths.
+"""
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
-from typing import Any
 
 from adapters.bus import Bus
 from contracts import JobFinished, keys
 from services.jobs.runner import JobError, run_job
+from services.relabel.service import RelabelConfig
+from services.reward_learner.service import RewardLearnerConfig
+from services.runtime.config import config_to_dict
+from services.runtime.job_service import JobConfig
+from services.trainer.service import TrainerConfig
 
 
-def _job(profile: str, service: str, config: dict[str, Any], out: Path, extra: dict[str, dict[str, Any]] | None = None,
+def trainer_world(world: str) -> dict[str, str]:
+    """The trainer's settings that follow from the world profile: its evaluations' world and its robot's actions."""
+    return {"eval_profile": world, "kinematics": "unicycle" if world == "paper" else "holonomic"}
+
+
+def _absolute(path: str) -> str:
+    """A data path the service reads however it is started; empty stays empty (an unset optional path)."""
+    return str(Path(path).resolve()) if path else path
+
+
+def _job(profile: str, service: str, config: JobConfig, out: Path, extra: dict[str, dict[str, object]] | None = None,
          robot: str = "sim0", instance: str = "") -> JobFinished:
-    overrides = {service: {"out_dir": str(out), "robot": robot, **config}, **(extra or {})}
+    job = dataclasses.replace(config, out_dir=str(out), robot=robot)
+    # Every setting goes to the service, so that it runs exactly this config, but for the two that are not
+    # the job's: the launcher names each process, and the deploy profile keeps its log level.
+    settings = {k: v for k, v in config_to_dict(job).items() if k not in ("name", "log_level")}
+    overrides = {service: settings, **(extra or {})}
 
     def expected(_m: JobFinished, _b: Bus) -> dict[str, int]:
         return {}
@@ -25,27 +48,21 @@ def _job(profile: str, service: str, config: dict[str, Any], out: Path, extra: d
     return msg
 
 
-def train_reward(labels: Path, out: Path, method: str = "splc", dataset: Path | None = None, **options: Any) -> JobFinished:
-    cfg = {"labels": str(labels.resolve()), "method": method, **options}
-    if dataset is not None:
-        cfg["dataset"] = str(dataset.resolve())
-    return _job("reward", "reward", cfg, out)
+def train_reward(config: RewardLearnerConfig, out: Path) -> JobFinished:
+    return _job("reward", "reward", dataclasses.replace(config, labels=_absolute(config.labels),
+                                                         dataset=_absolute(config.dataset)), out)
 
 
-def relabel(dataset: Path, out: Path, column: str, reward_model: Path | None = None, **options: Any) -> JobFinished:
-    cfg = {"dataset": str(dataset.resolve()), "column": column, **options}
-    if reward_model is not None:
-        cfg["reward_model"] = str(reward_model.resolve())
-    return _job("relabel", "relabel", cfg, out)
+def relabel(config: RelabelConfig, out: Path) -> JobFinished:
+    return _job("relabel", "relabel", dataclasses.replace(config, dataset=_absolute(config.dataset),
+                                                           reward_model=_absolute(config.reward_model)), out)
 
 
-def train_policy(dataset: Path, out: Path, algo: str = "iql", reward: str = "splc", steps: int = 100_000,
-                 eval_every: int = 0, world_profile: str = "reference", instance: str = "", **options: Any) -> JobFinished:
-    """``instance`` (e.g. ``c3``) gives the run its own service names and robot namespaces, so that
-    several trainings share one machine's bus at once."""
+def train_policy(config: TrainerConfig, out: Path, instance: str = "") -> JobFinished:
+    """A simulator of the config's ``eval_profile`` world serves the periodic evaluations. ``instance``
+    (e.g. ``c3``) gives the run its own service names and robot namespaces, so that several trainings
+    share one machine's bus at once."""
     eval_robot = f"train{instance}" if instance else "train0"
-    cfg = {"dataset": str(dataset.resolve()), "algo": algo, "reward": reward, "steps": steps, "eval_every": eval_every,
-           "eval_profile": world_profile, "kinematics": "unicycle" if world_profile == "paper" else "holonomic",
-           "eval_robot": eval_robot, **options}
-    return _job("train", "trainer", cfg, out, {"train-sim": {"profile": world_profile, "robot": eval_robot}},
+    job = dataclasses.replace(config, dataset=_absolute(config.dataset), eval_robot=eval_robot)
+    return _job("train", "trainer", job, out, {"train-sim": {"profile": config.eval_profile, "robot": eval_robot}},
                 robot=f"job{instance}" if instance else "sim0", instance=instance)

@@ -10,8 +10,9 @@ from pathlib import Path
 from typing import Any, Callable
 
 from services.jobs.run_dir import Run, manifest, run_config
-from services.jobs.sizes import LEARNED_REWARD_SCALE, METHOD_LABELS, REWARD_NORMALISATION, SIZES, PipelineSizes
+from services.jobs.sizes import METHOD_LABELS, SIZES, PipelineSizes, relabel_config
 from services.report import PAPER_TABLE_III, paper_row, plain, results_markdown
+from services.trainer.service import TrainerConfig
 
 
 def shared_data(run: Run, sizes: PipelineSizes, world: str, methods: list[str], seed: int,
@@ -32,20 +33,18 @@ def shared_data(run: Run, sizes: PipelineSizes, world: str, methods: list[str], 
     columns = {}
     for m in methods:
         if m == "hr":
-            r = run.step("relabel-hr", lambda: _job_result(relabel(dataset, data_dir, "hr")))
+            r = run.step("relabel-hr", lambda: _job_result(relabel(relabel_config(dataset, "hr"), data_dir)))
             columns[m] = r
             continue
         label_set, reward_method = METHOD_LABELS[m]
         rw = run.step(f"reward-{m}", lambda lbl=label_set, rm=reward_method: _job_result(train_reward(
-            root / "labels" / lbl, root / "reward" / rm, rm, dataset, steps=sizes.reward_steps, ensemble=sizes.reward_ensemble,
-            batch_size=sizes.reward_batch, validation_fraction=sizes.reward_validation,
-            action_frame=sizes.reward_action_frame, patience=sizes.reward_patience, seed=seed, device=device)))
+            sizes.reward_config(root / "labels" / lbl, rm, dataset, seed, device), root / "reward" / rm)))
         # A Bradley-Terry model on equal-length segments cannot see a constant added to every step's reward,
         # yet the offline RL return depends on it through episode ends (a positive offset rewards surviving
         # to the time limit). z-scoring fixes the offset at zero; measured in the first quick runs
         # (docs/experiments.md, "Earlier: the reward's offset").
         columns[m] = run.step(f"relabel-{m}", lambda rm=reward_method, model=rw["outputs"]["model"]: _job_result(
-            relabel(dataset, data_dir, rm, Path(model), normalise=REWARD_NORMALISATION)))
+            relabel(relabel_config(dataset, rm, Path(model)), data_dir)))
     return {"dataset": str(dataset), "data": str(data_dir), "columns": columns, "collect": col}
 
 
@@ -53,34 +52,30 @@ def _job_result(msg: Any) -> dict[str, Any]:
     return {"outputs": dict(msg.outputs), "metrics": dict(msg.metrics), "out": next(iter(msg.outputs.values()), "")}
 
 
-def train_and_evaluate(run: Run, sizes: PipelineSizes, world: str, method: str, algo: str, seed: int, data_dir: Path,
-                       instance: str = "", threads: int = 0, device: str = "cpu") -> dict[str, Any]:
-    """``instance`` and ``threads``: see :func:`services.jobs.learning.train_policy` (concurrent cells);
-    ``device``: the trainer's torch device."""
+def train_and_evaluate(run: Run, sizes: PipelineSizes, trainer: TrainerConfig, instance: str = "") -> dict[str, Any]:
+    """Trains ``trainer`` and tests its policy on ``sizes.eval_episodes`` episodes of the world it trained for;
+    ``instance``: see :func:`services.jobs.learning.train_policy` (concurrent cells)."""
     from services.jobs.evaluate import evaluate
     from services.jobs.learning import train_policy
 
+    method, algo, seed, world = trainer.reward, trainer.algo, trainer.seed, trainer.eval_profile
     tag = f"{method}-{algo}-s{seed}"
-    tr = run.step(f"train-{tag}", lambda: _job_result(train_policy(
-        data_dir, run.root / "policy" / tag, algo, method, sizes.rl_steps, sizes.eval_every, world, seed=seed,
-        encoder=sizes.encoder, instance=instance, threads=threads, eval_episodes=sizes.periodic_episodes, device=device,
-        keep_best=sizes.keep_best and sizes.eval_every > 0,
-        reward_scale=1.0 if method in ("hr", "env") else LEARNED_REWARD_SCALE)))
+    tr = run.step(f"train-{tag}", lambda: _job_result(train_policy(trainer, run.root / "policy" / tag, instance=instance)))
     label = f"{method.upper()}-{algo.upper()}"
     ev = run.step(f"evaluate-{tag}", lambda: {"out": str(run.root / "eval" / tag), **plain(evaluate(
         tr["outputs"]["policy"], run.root / "eval" / tag, sizes.eval_episodes, world, label=label, instance=instance))})
     return {"method": method, "algo": algo, "seed": seed, "label": label, "policy": tr["outputs"]["policy"], "eval": ev}
 
 
-def pipeline(profile: str, out: Path, world: str = "reference", algo: str = "iql", method: str = "splc", seed: int = 0,
+def pipeline(size: str, out: Path, world: str = "reference", algo: str = "iql", method: str = "splc", seed: int = 0,
              resume: bool = False, say: Callable[[str], None] = print, device: str = "cpu") -> dict[str, Any]:
     from services.jobs.evaluate import evaluate
 
-    sizes = SIZES[profile]
+    sizes = SIZES[size]
     run = Run(out, resume, say, run_config(sizes, world, seed))
     t0 = time.perf_counter()
     shared = shared_data(run, sizes, world, [method], seed, device=device)
-    trained = train_and_evaluate(run, sizes, world, method, algo, seed, Path(shared["data"]), device=device)
+    trained = train_and_evaluate(run, sizes, sizes.trainer_config(Path(shared["data"]), method, algo, seed, world, device=device))
     behaviour = run.step("evaluate-behaviour", lambda: {"out": str(out / "eval" / "behaviour"), **plain(evaluate(
         "behaviour", out / "eval" / "behaviour", sizes.eval_episodes, world, label="behaviour (dataset policy)"))})
     # This run's policy first, then any other policies evaluated in this directory (an earlier
@@ -90,7 +85,7 @@ def pipeline(profile: str, out: Path, world: str = "reference", algo: str = "iql
     rows = [trained["eval"], *others, behaviour]
     labels = [r.get("method", "") for r in rows]
     wall = time.perf_counter() - t0
-    results = {"profile": profile, "world": world, "sizes": sizes.as_dict(), "wall_s": wall, "methods": rows,
+    results = {"profile": size, "world": world, "sizes": sizes.as_dict(), "wall_s": wall, "methods": rows,
                "paper": {k: paper_row(k) for k in PAPER_TABLE_III if k in labels},
                "steps": {k: v.get("wall_s", 0.0) for k, v in run.steps.items()}}
     (out / "results.json").write_text(json.dumps(results, indent=2, default=str))
@@ -98,12 +93,12 @@ def pipeline(profile: str, out: Path, world: str = "reference", algo: str = "iql
                    "path_length_m": float("nan"), "discomfort": float("nan"), "min_separation_m": float("nan"), "jerk": float("nan")}
                   for k, v in PAPER_TABLE_III.items() if k in labels]
     steps_s = sum(v.get("wall_s", 0.0) for v in run.steps.values())
-    (out / "results.md").write_text(f"# splc pipeline ({profile}, {world})\n\n" + results_markdown(rows + paper_rows)
+    (out / "results.md").write_text(f"# splc pipeline ({size}, {world})\n\n" + results_markdown(rows + paper_rows)
                                     + f"\nWall time: {wall / 60:.1f} min; the directory's steps took {steps_s / 60:.1f} min"
                                     + " (several at once in a compare, and over several runs with --resume).\n")
     from services.report.figures import comparison_figures
 
     comparison_figures(out, [(r.get("method", ""), Path(r["out"]) / "trajectories") for r in rows])
-    (out / "manifest.json").write_text(json.dumps(manifest(run, {"profile": profile, "world": world, "algo": algo,
+    (out / "manifest.json").write_text(json.dumps(manifest(run, {"profile": size, "world": world, "algo": algo,
                                                                   "method": method, "seed": seed, "device": device, **sizes.as_dict()}), indent=2))
     return results

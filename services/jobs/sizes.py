@@ -2,35 +2,63 @@
 from __future__ import annotations
 
 import dataclasses
+from pathlib import Path
 from typing import Any
+
+from services.jobs.learning import trainer_world
+from services.relabel.service import RelabelConfig
+from services.reward_learner.service import RewardLearnerConfig
+from services.runtime import build_config
+from services.trainer.service import TrainerConfig
 
 
 @dataclasses.dataclass(frozen=True)
 class PipelineSizes:
+    """The settings a size gives each job; a field that a size leaves out keeps the service's default."""
+
     transitions: int
     queries: int
     reward_steps: int
-    reward_ensemble: int
     rl_steps: int
-    reward_batch: int = 256
-    encoder: str = "attention"
+    reward_ensemble: int = RewardLearnerConfig.ensemble
+    reward_batch: int = RewardLearnerConfig.batch_size
+    encoder: str = TrainerConfig.encoder
     eval_episodes: int = 500
-    eval_every: int = 0
-    periodic_episodes: int = 20
-    keep_best: bool = False
-    reward_validation: float = 0.0
+    """Test episodes of the final evaluation (the paper's 500)."""
+    eval_every: int = TrainerConfig.eval_every
+    periodic_episodes: int = TrainerConfig.eval_episodes
+    keep_best: bool = TrainerConfig.keep_best
+    reward_validation: float = RewardLearnerConfig.validation_fraction
     """Share of the reward's training queries that picks its logged state (validation accuracy, then loss)."""
-    reward_patience: int = 0
+    reward_patience: int = RewardLearnerConfig.patience
     """Log steps (100 steps each) without a better validation score before the reward stops early (0: never)."""
-    reward_action_frame: str = "world"
+    reward_action_frame: str = RewardLearnerConfig.action_frame
     """Frame of the actions the reward models read. Goal-frame actions rank the labels better but gave the quick
-    profile a worse policy (82.6% against 90.8%, one seed each; docs/experiments.md, "What limits the reward's held-out accuracy")."""
+    size a worse policy (82.6% against 90.8%, one seed each; docs/experiments.md, "What limits the reward's held-out accuracy")."""
 
     def as_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
 
+    def reward_config(self, labels: Path, method: str, dataset: Path, seed: int, device: str = "cpu") -> RewardLearnerConfig:
+        """The reward learner's job on ``labels`` (indexing ``dataset``) at these sizes."""
+        return build_config(RewardLearnerConfig, {
+            "labels": str(labels), "method": method, "dataset": str(dataset), "steps": self.reward_steps,
+            "ensemble": self.reward_ensemble, "batch_size": self.reward_batch, "validation_fraction": self.reward_validation,
+            "patience": self.reward_patience, "action_frame": self.reward_action_frame, "seed": seed, "device": device})
+
+    def trainer_config(self, dataset: Path, reward: str, algo: str, seed: int, world: str, threads: int = 0,
+                       device: str = "cpu") -> TrainerConfig:
+        """The trainer's job on ``dataset``'s ``reward`` column at these sizes; the best periodic evaluation's
+        policy is kept when there are periodic evaluations to choose from."""
+        return build_config(TrainerConfig, {
+            "dataset": str(dataset), "reward": reward, "algo": algo, "seed": seed, **trainer_world(world),
+            "steps": self.rl_steps, "encoder": self.encoder, "eval_every": self.eval_every,
+            "eval_episodes": self.periodic_episodes, "keep_best": self.keep_best and self.eval_every > 0,
+            "reward_scale": 1.0 if reward in ("hr", "env") else LEARNED_REWARD_SCALE, "threads": threads, "device": device})
+
 
 SIZES = {
+    # Both sizes train one reward-model member, the reward learner's default (its ``ensemble`` says why).
     # Fits the 20-minute budget on a 2-core machine (see docs/experiments.md, "The quick pipeline", for the measured run).
     # The reward model follows the reference's recipe there (batch 64, a few hundred steps): the Table II
     # batch of 256 runs at about 1.05 steps/s on 2 cores.
@@ -38,7 +66,7 @@ SIZES = {
     # about 7), and learns its actions in the goal frame (the trainer's default; docs/experiments.md, "What the policy needed").
     # Its policy is the best of the periodic evaluations (every 2k steps, 200 episodes on the validation
     # seeds 22000-22199, never the test cases): closed-loop success swings between nearby checkpoints.
-    "quick": PipelineSizes(transitions=200_000, queries=800, reward_steps=300, reward_ensemble=1, rl_steps=24_000,
+    "quick": PipelineSizes(transitions=200_000, queries=800, reward_steps=300, rl_steps=24_000,
                            reward_batch=64, encoder="deepsets", eval_every=2000, periodic_episodes=200, keep_best=True),
     # The paper's sizes (Table II and Experiments): 500k transitions, 2,000 queries, 10,000 reward steps, 100,000 RL steps.
     # Same policy recipe as quick (DeepSets, best of the periodic evaluations): the attention encoder ran at
@@ -49,7 +77,7 @@ SIZES = {
     # state that does best on a tenth of them (the reference code stops early at 96.8% training accuracy).
     # It stops once 2,000 steps have not improved on that state: in the first paper run validation peaked at
     # step 300 and its loss rose from step 500 while training accuracy went to 0.99 (1,300 steps).
-    "paper": PipelineSizes(transitions=500_000, queries=2000, reward_steps=10_000, reward_ensemble=1, rl_steps=100_000,
+    "paper": PipelineSizes(transitions=500_000, queries=2000, reward_steps=10_000, rl_steps=100_000,
                            encoder="deepsets", eval_every=5000, periodic_episodes=200, keep_best=True,
                            reward_validation=0.1, reward_patience=20),
 }
@@ -60,3 +88,9 @@ LEARNED_REWARD_SCALE = 0.1
 exp(beta * A) concentrate on few transitions and the policy fell apart (quick data, 200 test episodes:
 39.8% at scale 1 and 15k steps, 80% at scale 0.1 and 20k steps; docs/experiments.md, "What the policy needed")."""
 METHOD_LABELS = {"splc": ("splc", "splc"), "hpr": ("hpr", "hpr"), "rpr": ("hpr", "rpr")}  # method -> (label set, reward method)
+
+
+def relabel_config(dataset: Path, column: str, model: Path | None = None) -> RelabelConfig:
+    """Relabelling of ``dataset`` with ``column``: a learned column is z-scored (REWARD_NORMALISATION), hr is as it is."""
+    learned = {"reward_model": str(model), "normalise": REWARD_NORMALISATION} if model is not None else {}
+    return build_config(RelabelConfig, {"dataset": str(dataset), "column": column, **learned})

@@ -25,9 +25,9 @@ class RelabelConfig(JobConfig):
     dataset: str = ""
     """Input dataset directory."""
     column: str = "splc"
-    """Name of the reward column to write (splc, hpr, rpr, hr, ...)."""
+    """Name of the reward column to write (splc, hpr, rpr, ...); hr writes the handcrafted reward, without a model."""
     reward_model: str = ""
-    """Reward model file (reward_model.pt); empty with column hr."""
+    """Reward model file (reward_model.pt); none with column hr."""
     window: str = opt("sliding", choices=("sliding", "episode"))
     """sliding: L-step window ending at t (Preference Transformer); episode: whole episodes (reference code)."""
     length: int = opt(15, ge=1, le=100)

@@ -10,12 +10,17 @@ from __future__ import annotations
 import dataclasses
 import json
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from adapters.learning.metrics import auc_collision_vs_goal
 from services.runtime.job_service import JobConfig, JobService
 from services.runtime import ConfigError, opt
+
+if TYPE_CHECKING:  # the library imports torch: only the job loads it
+    from adapters.learning.reward_training import RewardTrainConfig
+
 
 @dataclasses.dataclass(frozen=True)
 class RewardLearnerConfig(JobConfig):
@@ -75,6 +80,22 @@ class RewardLearnerConfig(JobConfig):
         if self.action_frame == "goal" and not self.dataset:
             raise ConfigError("dataset: action_frame 'goal' needs the dataset the labels index (its robot and goal positions)")
 
+    def train_config(self) -> RewardTrainConfig:
+        """The library's training config of this job: the method's recipe (``RewardTrainConfig.paper``,
+        ``hpr``, ``rpr``) with every setting declared above taken from here, so that a job never runs a
+        library default that differs from this config's (the recipes' ensemble is 3; a job's is
+        ``ensemble``). The library says "none" with None where this config says 0 (patience, threads):
+        this is the one place that converts."""
+        from adapters.learning.reward_training import RewardTrainConfig
+
+        recipe = {"splc": RewardTrainConfig.paper, "hpr": RewardTrainConfig.hpr, "rpr": RewardTrainConfig.rpr}[self.method]
+        per_method = {"model": self.model or None, "lr": self.lr, "weight_decay": self.weight_decay}  # None: the recipe's
+        return recipe(ensemble=self.ensemble, steps=self.steps, batch_size=self.batch_size, mixup_alpha=self.mixup_alpha,
+                      heldout_fraction=self.heldout_fraction, validation_fraction=self.validation_fraction,
+                      patience=self.patience or None, permute_peds=self.permute_peds, action_frame=self.action_frame,
+                      seed=self.seed, device=self.device, num_threads=self.threads or None,
+                      **{k: v for k, v in per_method.items() if v is not None})
+
 
 class RewardLearnerService(JobService):
     """Learns a reward from preferences (Preference Transformer or MLP ensemble)."""
@@ -87,26 +108,11 @@ class RewardLearnerService(JobService):
         from adapters import dataset_store, preference_store
         from adapters.learning.action_frames import actions_in_frame
         from adapters.learning.relabel import relabel
-        from adapters.learning.reward_training import RewardTrainConfig, save_reward_model, train_reward
+        from adapters.learning.reward_training import save_reward_model, train_reward
 
         cfg: RewardLearnerConfig = self.config  # type: ignore[assignment]
         arrays, meta = preference_store.load(cfg.labels)
-        preset = {"splc": RewardTrainConfig.paper, "hpr": RewardTrainConfig.hpr, "rpr": RewardTrainConfig.rpr}[cfg.method]
-        common: dict[str, object] = dict(ensemble=cfg.ensemble, steps=cfg.steps, batch_size=cfg.batch_size,
-                                         heldout_fraction=cfg.heldout_fraction, seed=cfg.seed, device=cfg.device,
-                                         validation_fraction=cfg.validation_fraction, permute_peds=cfg.permute_peds,
-                                         action_frame=cfg.action_frame, patience=cfg.patience or None)
-        if cfg.threads:
-            common["num_threads"] = cfg.threads
-        if cfg.model:
-            common["model"] = cfg.model
-        if cfg.lr is not None:
-            common["lr"] = cfg.lr
-        if cfg.weight_decay is not None:
-            common["weight_decay"] = cfg.weight_decay
-        if cfg.method == "rpr":
-            common["mixup_alpha"] = cfg.mixup_alpha
-        tcfg = preset(**common)
+        tcfg = cfg.train_config()
         family = tcfg.model
         length = arrays["obs0"].shape[1]
         queries = {k: arrays[k] for k in ("obs0", "obs1", "act0", "act1", "y")}

@@ -15,6 +15,7 @@ import textwrap
 import tomllib
 import types
 import typing
+from collections.abc import Collection, Mapping
 from functools import cache
 from pathlib import Path
 from typing import Any, TypeVar, get_args, get_origin, get_type_hints
@@ -154,28 +155,64 @@ def load_file(path: str | Path) -> dict[str, Any]:
     return data
 
 
-def add_config_arguments(parser: argparse.ArgumentParser, cls: type[ServiceConfig]) -> None:
-    """One ``--field-name`` flag per field, documented by the field's docstring."""
-    docs = field_docs(cls)
-    g = parser.add_argument_group(f"{cls.__name__} (also settable in the --config file)")
+def add_config_arguments(parser: argparse.ArgumentParser, cls: type[ServiceConfig], *, skip: Collection[str] = (),
+                         flags: Mapping[str, str] | None = None, required: Collection[str] = (),
+                         switches: bool = False, config_file: bool = True) -> None:
+    """One ``--field-name`` flag per field, documented by the field's docstring.
+
+    A command that runs the service as a job generates its flags here too, so that each setting keeps the
+    one default and the one help text of its field: ``skip`` names the fields the command sets itself,
+    ``flags`` keeps an older spelling (field -> flag), ``required`` flags must be given, and with
+    ``switches`` a bool field is a flag without a value that turns it on (``--keep-best``) instead of one
+    taking true/false. Unset flags are None, so that they override neither the defaults nor the file.
+    """
+    names = {f.name for f in dataclasses.fields(cls)}
+    unknown = sorted((set(skip) | set(flags or {}) | set(required)) - names)
+    if unknown:
+        raise TypeError(f"{cls.__name__} has no fields {unknown}")
+    docs, hints = field_docs(cls), get_type_hints(cls)
+    title = f"{cls.__name__} (also settable in the --config file)" if config_file else f"{cls.__name__} settings"
+    g = parser.add_argument_group(title)
     for f in dataclasses.fields(cls):
-        flag = "--" + f.name.replace("_", "-")
-        default = f.default if f.default is not dataclasses.MISSING else None
-        extra = f" [default: {default!r}]"
-        if "choices" in f.metadata:
-            extra += f" one of {list(f.metadata['choices'])}"
-        g.add_argument(flag, dest=f"cfg__{f.name}", default=None, metavar="VALUE", help=(docs.get(f.name, "") + extra).replace("%", "%%"))  # argparse formats help with %
-    parser.add_argument("--config", metavar="FILE", help="profile file (TOML or JSON) with settings for this service")
+        if f.name in skip:
+            continue
+        flag = (flags or {}).get(f.name, "--" + f.name.replace("_", "-"))
+        switch = switches and hints[f.name] is bool
+        kind = _switch(cls, f) if switch else {"metavar": _metavar(f)}
+        g.add_argument(flag, dest=f"cfg__{f.name}", default=None, required=f.name in required,
+                       help=_help(f, docs.get(f.name, ""), shows_default=not (switch or f.name in required)), **kind)
+    if config_file:
+        parser.add_argument("--config", metavar="FILE", help="profile file (TOML or JSON) with settings for this service")
+
+
+def _switch(cls: type, f: dataclasses.Field[Any]) -> dict[str, Any]:
+    if f.default is not False:  # a flag without a value can only turn a setting on
+        raise TypeError(f"{cls.__name__}.{f.name}: a switch needs the default False, not {f.default!r}")
+    return {"action": "store_const", "const": True}
+
+
+def _metavar(f: dataclasses.Field[Any]) -> str:
+    choices = f.metadata.get("choices")
+    return "{" + ",".join(map(str, choices)) + "}" if choices and all(choices) else "VALUE"
+
+
+def _help(f: dataclasses.Field[Any], doc: str, shows_default: bool) -> str:
+    extra = f" [default: {f.default!r}]" if shows_default and f.default is not dataclasses.MISSING else ""
+    if "choices" in f.metadata and _metavar(f) == "VALUE":  # otherwise the metavar shows them
+        extra += f" one of {list(f.metadata['choices'])}"
+    return (doc + extra).replace("%", "%%")  # argparse formats help with %
+
+
+def flag_values(cls: type[ServiceConfig], args: argparse.Namespace) -> dict[str, Any]:
+    """The settings given as flags (see :func:`add_config_arguments`), by field name."""
+    given = ((f.name, getattr(args, f"cfg__{f.name}", None)) for f in dataclasses.fields(cls))
+    return {name: v for name, v in given if v is not None}
 
 
 def config_from_args(cls: type[C], args: argparse.Namespace) -> C:
     values: dict[str, Any] = dict(load_file(args.config)) if getattr(args, "config", None) else {}
     values.pop("bus", None)  # the bus table is read by the bus adapter
-    for f in dataclasses.fields(cls):
-        v = getattr(args, f"cfg__{f.name}", None)
-        if v is not None:
-            values[f.name] = v
-    return build_config(cls, values)
+    return build_config(cls, {**values, **flag_values(cls, args)})
 
 
 def config_to_dict(cfg: ServiceConfig) -> dict[str, Any]:

@@ -43,8 +43,8 @@ EVAL_SEED_START = 22000
 class TrainerConfig(JobConfig):
     dataset: str = ""
     """Dataset directory (relabelled datasets carry reward_<column>.npy)."""
-    reward: str = opt("env", choices=("env", "hr", "hpr", "rpr", "splc"))
-    """Reward column: env (the simulator's), hr (handcrafted), hpr, rpr, splc (learned)."""
+    reward: str = opt("splc", choices=("env", "hr", "hpr", "rpr", "splc"))
+    """Reward column: env (the simulator's), hr (handcrafted), hpr, rpr, splc (learned; the project's method)."""
     algo: str = opt("iql", choices=("iql", "cql", "td3bc"))
     """Offline RL algorithm (CORL defaults)."""
     encoder: str = opt("attention", choices=("attention", "deepsets", "mlp"))

@@ -1,6 +1,7 @@
-"""``splc pipeline``'s profiles: the paper's sizes, and what each reward step is asked to do."""
+"""``splc pipeline``'s sizes: the paper's, and what each reward and training step is asked to do."""
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 from types import SimpleNamespace
 from typing import Any
@@ -10,12 +11,12 @@ import pytest
 from services.jobs import pipeline
 from services.jobs.pipeline import shared_data
 from services.jobs.run_dir import Run
-from services.jobs.sizes import SIZES
+from services.jobs.sizes import LEARNED_REWARD_SCALE, REWARD_NORMALISATION, SIZES
 
 pytestmark = pytest.mark.unit
 
 
-def test_the_paper_profile_has_the_paper_sizes() -> None:
+def test_the_paper_size_has_the_papers_sizes() -> None:
     paper = SIZES["paper"]
     assert (paper.transitions, paper.queries, paper.reward_steps, paper.reward_batch, paper.rl_steps) == (
         500_000, 2000, 10_000, 256, 100_000)
@@ -25,29 +26,66 @@ def test_the_paper_profile_has_the_paper_sizes() -> None:
     assert {s.reward_action_frame for s in SIZES.values()} == {"world"}
 
 
-def test_each_reward_step_gets_the_profile_settings(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+def test_each_reward_step_gets_the_sizes_settings(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     import services.jobs.collect
     import services.jobs.label
     import services.jobs.learning
+    from services.relabel.service import RelabelConfig
+    from services.reward_learner.service import RewardLearnerConfig
 
-    calls: dict[str, list[dict[str, Any]]] = {"reward": [], "relabel": []}
+    calls: dict[str, list[Any]] = {"reward": [], "relabel": []}
 
-    def finished(out: Path) -> SimpleNamespace:
+    # The fakes leave the files each step's config is checked against: a dataset, labels, a model.
+    def collected(world: str, n: int, out: Path, progress: bool) -> dict[str, int]:
+        (out / "dataset").mkdir(parents=True)
+        (out / "dataset" / "meta.json").write_text("{}")
+        return {"transitions": n}
+
+    def labelled(dataset: Path, ls: str, n: int, out: Path, seed: int) -> dict[str, int]:
+        out.mkdir(parents=True)
+        (out / "preferences.npz").write_bytes(b"")
+        return {"queries": n}
+
+    def trained(cfg: RewardLearnerConfig, out: Path) -> SimpleNamespace:
+        calls["reward"].append(cfg)
+        out.mkdir(parents=True)
+        (out / "reward_model.pt").write_bytes(b"")
         return SimpleNamespace(outputs={"model": str(out / "reward_model.pt")}, metrics={})
 
-    monkeypatch.setattr(services.jobs.collect, "collect", lambda world, n, out, progress: {"transitions": n})
-    monkeypatch.setattr(services.jobs.label, "label", lambda dataset, ls, n, out, seed: {"queries": n})
-    monkeypatch.setattr(services.jobs.learning, "train_reward",
-                        lambda labels, out, method, dataset, **kw: calls["reward"].append({"method": method, **kw}) or finished(out))
-    monkeypatch.setattr(services.jobs.learning, "relabel",
-                        lambda dataset, out, column, model=None, **kw: calls["relabel"].append({"column": column, **kw}) or finished(out))
+    def relabelled(cfg: RelabelConfig, out: Path) -> SimpleNamespace:
+        calls["relabel"].append(cfg)
+        return SimpleNamespace(outputs={"dataset": str(out)}, metrics={})
+
+    monkeypatch.setattr(services.jobs.collect, "collect", collected)
+    monkeypatch.setattr(services.jobs.label, "label", labelled)
+    monkeypatch.setattr(services.jobs.learning, "train_reward", trained)
+    monkeypatch.setattr(services.jobs.learning, "relabel", relabelled)
     run = Run(tmp_path, resume=False, say=lambda _: None)
     shared_data(run, SIZES["paper"], "reference", ["splc", "hr"], seed=3)
     (reward,) = calls["reward"]
-    assert reward == {"method": "splc", "steps": 10_000, "ensemble": 1, "batch_size": 256, "validation_fraction": 0.1,
-                      "action_frame": "world", "patience": 20, "seed": 3, "device": "cpu"}
-    assert sorted(c["column"] for c in calls["relabel"]) == ["hr", "splc"]
-    assert [c.get("normalise") for c in calls["relabel"] if c["column"] == "splc"] == [pipeline.REWARD_NORMALISATION]
+    asked = {"method": "splc", "steps": 10_000, "ensemble": 1, "batch_size": 256, "validation_fraction": 0.1,
+             "action_frame": "world", "patience": 20, "seed": 3, "device": "cpu",
+             "labels": str(tmp_path / "labels" / "splc"), "dataset": str(tmp_path / "collect" / "dataset")}
+    assert reward == dataclasses.replace(RewardLearnerConfig(), **asked)  # every other setting is the service's default
+    columns = {c.column: c for c in calls["relabel"]}
+    assert sorted(columns) == ["hr", "splc"]
+    assert columns["splc"].normalise == REWARD_NORMALISATION and columns["splc"].reward_model.endswith("reward_model.pt")
+    assert columns["hr"] == RelabelConfig(dataset=str(tmp_path / "collect" / "dataset"), column="hr")
+
+
+def test_each_training_gets_the_sizes_settings(tmp_path: Path) -> None:
+    from services.trainer.service import TrainerConfig
+
+    (tmp_path / "meta.json").write_text("{}")
+    quick = SIZES["quick"]
+    cfg = quick.trainer_config(tmp_path, "splc", "td3bc", 2, "paper", threads=1)
+    asked = {"dataset": str(tmp_path), "reward": "splc", "algo": "td3bc", "seed": 2, "eval_profile": "paper",
+             "kinematics": "unicycle", "steps": 24_000, "encoder": "deepsets", "eval_every": 2000, "eval_episodes": 200,
+             "keep_best": True, "reward_scale": LEARNED_REWARD_SCALE, "threads": 1}
+    assert cfg == dataclasses.replace(TrainerConfig(), **asked)
+    assert quick.trainer_config(tmp_path, "hr", "iql", 0, "reference").reward_scale == 1.0  # the handcrafted reward as it is
+    no_periodic = dataclasses.replace(quick, eval_every=0)  # splc compare --eval-every 0: the last state, nothing to choose from
+    assert not no_periodic.trainer_config(tmp_path, "splc", "iql", 0, "reference").keep_best
 
 
 def test_resume_reuses_a_directory_only_with_the_same_sizes_world_and_data_seed(tmp_path: Path) -> None:
@@ -92,11 +130,14 @@ def test_results_show_every_policy_evaluated_in_the_directory(tmp_path: Path, mo
     Run(tmp_path, resume=False, say=lambda _: None, config=run_config(SIZES["paper"], "reference", 0))
     (tmp_path / "steps.json").write_text(json.dumps({"evaluate-splc-iql-s0": evaluation("SPLC-IQL", 0.9)}))
 
-    def train_and_evaluate(run: Run, sizes: Any, world: str, method: str, algo: str, seed: int, data: Path, **kw: Any) -> dict[str, Any]:
+    def train_and_evaluate(run: Run, sizes: Any, trainer: Any, **kw: Any) -> dict[str, Any]:
+        method, algo, seed = trainer.reward, trainer.algo, trainer.seed
         ev = run.step(f"evaluate-{method}-{algo}-s{seed}", lambda: evaluation("HR-IQL", 0.8))
         return {"method": method, "algo": algo, "seed": seed, "label": "HR-IQL", "policy": "p.pt", "eval": ev}
 
     panels: list[list[tuple[str, Path]]] = []
+    (tmp_path / "data").mkdir()
+    (tmp_path / "data" / "meta.json").write_text("{}")  # the relabelled dataset the trainer's config names
     monkeypatch.setattr(pipeline, "shared_data", lambda *a, **kw: {"data": str(tmp_path / "data")})
     monkeypatch.setattr(pipeline, "train_and_evaluate", train_and_evaluate)
     monkeypatch.setattr(services.report.figures, "comparison_figures", lambda out, p: panels.append(p))

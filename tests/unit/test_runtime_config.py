@@ -69,3 +69,32 @@ def test_toml_profile_and_missing_file(tmp_path: Path) -> None:
     assert config_from_args(DemoConfig, parser.parse_args(["--config", str(f)])).keys == ("k",)
     with pytest.raises(ConfigError, match="does not exist"):
         config_from_args(DemoConfig, parser.parse_args(["--config", str(tmp_path / "nope.toml")]))
+
+
+def test_a_commands_flags_skip_rename_require_and_switch() -> None:
+    from services.runtime.config import flag_values
+
+    parser = argparse.ArgumentParser()
+    add_config_arguments(parser, DemoConfig, skip=("name", "robot", "log_level"), flags={"rate_hz": "--rate"},
+                         required=("worlds",), switches=True, config_file=False)
+    options = {s for a in parser._actions for s in a.option_strings}
+    assert options == {"-h", "--help", "--rate", "--worlds", "--keys", "--verbose"}
+    assert flag_values(DemoConfig, parser.parse_args(["--worlds", "3", "--verbose"])) == {"worlds": "3", "verbose": True}
+    assert flag_values(DemoConfig, parser.parse_args(["--worlds", "3", "--rate", "2"])) == {"worlds": "3", "rate_hz": "2"}
+    with pytest.raises(SystemExit):
+        parser.parse_args([])  # --worlds is required
+    with pytest.raises(TypeError, match="no fields"):
+        add_config_arguments(argparse.ArgumentParser(), DemoConfig, skip=("rate",))
+
+
+def test_a_switch_needs_a_false_default() -> None:
+    @dataclasses.dataclass(frozen=True)
+    class OnConfig(ServiceConfig):
+        on: bool = True
+        """On by default."""
+
+    with pytest.raises(TypeError, match="switch"):
+        add_config_arguments(argparse.ArgumentParser(), OnConfig, switches=True)
+    parser = argparse.ArgumentParser()
+    add_config_arguments(parser, OnConfig)  # a service's flag takes true/false
+    assert config_from_args(OnConfig, parser.parse_args(["--on", "false"])).on is False
