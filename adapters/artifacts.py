@@ -17,12 +17,13 @@ import zenoh
 
 from adapters.bus import Bus
 from contracts import ArtifactAnnounced, ArtifactChunk, ContractError, keys
+from splc_errors import SplcError
 
 CHUNK_BYTES = 1024 * 1024
 DEFAULT_CACHE = Path("runs") / "cache" / "artifacts"
 
 
-class ArtifactError(RuntimeError):
+class ArtifactError(SplcError, RuntimeError):
     """An artifact could not be fetched or failed its hash check."""
 
 

@@ -1,16 +1,18 @@
 """On-disk offline datasets: a directory of .npy arrays plus meta.json.
 
-    DATASET/meta.json            format, size, fields (dtype, shape, meaning), sources, world config
+    DATASET/meta.json            format, size, fields (dtype, shape, meaning), sources, world profile, dt
     DATASET/<field>.npy          one array per field, N rows, loadable memory-mapped
+    DATASET/reward_<name>.npy    a relabelled reward column (``add_reward_column``)
 
-``load(path)`` memory-maps every array, so a 500k-transition dataset opens in
-milliseconds and only the rows touched are read.
+``load(path)`` opens a :class:`Dataset` and memory-maps every array, so a 500k-transition
+dataset opens in milliseconds and only the rows touched are read.
 """
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import json
-from collections.abc import Iterable
+from collections.abc import Iterable, Mapping
 from pathlib import Path
 from typing import Any
 
@@ -19,8 +21,57 @@ import numpy as np
 from adapters.recording import iter_contracts
 from contracts import ContractError, TransitionBatch
 from splc_domain.dataset import FIELDS, order_and_cut
+from splc_errors import SplcError
 
 FORMAT = "splc-dataset/1"
+DEFAULT_WORLD = "reference"
+"""The world profile of a dataset whose meta.json names none (``splc dataset build`` before it recorded one)."""
+
+
+class DatasetError(SplcError, ValueError):
+    """A directory is not a dataset, or lacks what is asked of it; the message names the directory."""
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class Dataset:
+    """An offline dataset as :func:`load` opens it: its arrays (memory-mapped), its meta.json and its directory."""
+
+    root: Path
+    arrays: dict[str, np.ndarray]
+    meta: Mapping[str, Any]
+
+    @property
+    def transitions(self) -> int:
+        return int(self.meta["transitions"])
+
+    @property
+    def id(self) -> str:
+        """Short content id (its arrays, not where it lives)."""
+        return str(self.meta["content_sha256"])[:16]
+
+    @property
+    def world(self) -> str:
+        """The world profile the transitions were recorded in."""
+        return str(self.meta.get("profile") or DEFAULT_WORLD)
+
+    @property
+    def dt(self) -> float:
+        """Seconds per step: meta.json's ``dt``, else (a dataset written before it held one) its world profile's."""
+        if "dt" in self.meta:
+            return float(self.meta["dt"])
+        from splc_domain.crowd import get_profile  # here: the crowd package compiles its kernels on import (~2 s)
+
+        return get_profile(self.world).dt
+
+    def reward_column(self, name: str) -> np.ndarray:
+        """The reward to learn from: ``env`` (the simulator's) or a relabelled column."""
+        if name == "env":
+            return np.asarray(self.arrays["rewards"], dtype=np.float32)
+        f = self.root / f"reward_{name}.npy"
+        if not f.exists():
+            have = ["env", *sorted(self.meta.get("reward_columns", {}))]
+            raise DatasetError(f"dataset {self.root} has no reward column {name!r} (has: {', '.join(have)})")
+        return np.load(f, mmap_mode="r")
 
 
 def rows_of(msg: TransitionBatch) -> dict[str, np.ndarray]:
@@ -42,17 +93,20 @@ def transitions_from_recordings(paths: Iterable[str | Path]) -> tuple[dict[str, 
         for name, value in rows_of(msg).items():
             parts[name].append(value)
     if messages == 0:
-        raise ValueError("no TransitionBatch messages in the recordings")
+        raise DatasetError("no TransitionBatch messages in the recordings")
     arrays = {k: np.concatenate(v).astype(FIELDS[k][0], copy=False) for k, v in parts.items()}
     return arrays, messages, len(errors)
 
 
 def save(path: str | Path, arrays: dict[str, np.ndarray], meta: dict[str, Any]) -> Path:
+    """Write a dataset; ``meta`` must give its ``dt``, so that every reader has the time step from the data."""
     out = Path(path)
+    if "dt" not in meta:
+        raise DatasetError(f"{out}: the meta of a new dataset needs its dt (seconds per step)")
     out.mkdir(parents=True, exist_ok=True)
     n = {v.shape[0] for v in arrays.values()}
     if len(n) != 1:
-        raise ValueError(f"fields have different lengths: {sorted(n)}")
+        raise DatasetError(f"fields have different lengths: {sorted(n)}")
     fields = {}
     content = hashlib.sha256()
     for name in sorted(arrays):
@@ -66,22 +120,17 @@ def save(path: str | Path, arrays: dict[str, np.ndarray], meta: dict[str, Any]) 
     return out
 
 
-def dataset_id(meta: dict[str, Any]) -> str:
-    """Short content id of a dataset (its arrays, not where it lives)."""
-    return str(meta["content_sha256"])[:16]
-
-
-def load(path: str | Path, mmap: bool = True) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+def load(path: str | Path, mmap: bool = True) -> Dataset:
     root = Path(path)
     meta_path = root / "meta.json"
     if not meta_path.exists():
-        raise FileNotFoundError(f"{root} is not a dataset (no meta.json)")
+        raise DatasetError(f"{root} is not a dataset (no meta.json)")
     meta = json.loads(meta_path.read_text())
     if meta.get("format") != FORMAT:
-        raise ValueError(f"{root}: format {meta.get('format')!r}, expected {FORMAT!r}")
+        raise DatasetError(f"{root}: format {meta.get('format')!r}, expected {FORMAT!r}")
     arrays = {name: np.load(root / f"{name}.npy", mmap_mode="r" if mmap else None, allow_pickle=False)
               for name in meta["fields"]}
-    return arrays, meta
+    return Dataset(root, arrays, meta)
 
 
 def build(recordings: Iterable[str | Path], out: str | Path, capacity: int | None, meta: dict[str, Any]) -> dict[str, Any]:
@@ -123,21 +172,10 @@ def add_reward_column(path: str | Path, name: str, rewards: np.ndarray, info: di
     n = int(meta["transitions"])
     r = np.ascontiguousarray(rewards, dtype=np.float32)
     if r.shape != (n,):
-        raise ValueError(f"reward column {name!r} has shape {r.shape}, the dataset has {n} transitions")
+        raise DatasetError(f"reward column {name!r} has shape {r.shape}, the dataset has {n} transitions")
     if not np.isfinite(r).all():
-        raise ValueError(f"reward column {name!r} holds NaN or Inf")
+        raise DatasetError(f"reward column {name!r} holds NaN or Inf")
     np.save(root / f"reward_{name}.npy", r, allow_pickle=False)
     meta.setdefault("reward_columns", {})[name] = info
     (root / "meta.json").write_text(json.dumps(meta, indent=2, sort_keys=True))
     return root
-
-
-def reward_column(arrays: dict[str, np.ndarray], meta: dict[str, Any], root: str | Path, name: str) -> np.ndarray:
-    """The reward to learn from: ``env`` (the simulator's) or a relabelled column."""
-    if name == "env":
-        return np.asarray(arrays["rewards"], dtype=np.float32)
-    f = Path(root) / f"reward_{name}.npy"
-    if not f.exists():
-        have = ["env", *sorted(meta.get("reward_columns", {}))]
-        raise ValueError(f"dataset {root} has no reward column {name!r} (has: {', '.join(have)})")
-    return np.load(f, mmap_mode="r")

@@ -27,6 +27,7 @@ Facts checked against eclipse-zenoh 1.10.2 (Python) and relied on below:
 from __future__ import annotations
 
 from contracts import keys
+from splc_errors import SplcError
 import datetime as _dt
 import ipaddress
 import json
@@ -310,7 +311,7 @@ def write_credentials(path: str | os.PathLike[str], users: Mapping[str, str]) ->
 # --------------------------------------------------------------------------------------
 
 
-class AclGrantError(ValueError):
+class AclGrantError(SplcError, ValueError):
     """A grant that cannot be expressed as a valid Zenoh ACL."""
 
 
@@ -574,7 +575,7 @@ def _require_tls(endpoints: Sequence[str]) -> None:
 _CONNECT_FAILURE: Final = "Unable to connect"
 
 
-class ZenohNotConnectedError(PermissionError):
+class ZenohNotConnectedError(SplcError, PermissionError):
     """The session reached no router or peer: bad credentials, certificate or endpoint."""
 
 

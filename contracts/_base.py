@@ -18,6 +18,7 @@ import msgpack
 import numpy as np
 
 from contracts._fields import Arr, F, Qos
+from splc_errors import SplcError
 
 T = TypeVar("T", bound="Contract")
 
@@ -26,7 +27,7 @@ MAX_PAYLOAD_BYTES = 256 * 1024 * 1024
 MAX_DEPTH = 32
 
 
-class ContractError(ValueError):
+class ContractError(SplcError, ValueError):
     """Raised for any message that does not match its contract; names the field."""
 
     def __init__(self, contract: str, field: str, reason: str) -> None:

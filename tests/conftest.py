@@ -13,7 +13,6 @@ from typing import Callable, Iterator
 import pytest
 
 from adapters.bus import Bus, BusConfig
-from adapters.bus.config import bus_config_to_env
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -27,7 +26,8 @@ def free_port() -> int:
 @pytest.fixture(scope="session", autouse=True)
 def private_hub() -> Iterator[str]:
     """Profiles the tests launch (``splc collect``, jobs, ``splc up``) meet on a hub of this session's own,
-    not on the default tcp/127.0.0.1:7447, where a user's pipeline may be running."""
+    not on the default tcp/127.0.0.1:7447, where a user's pipeline may be running: every ``splc`` and service
+    process the tests start inherits ``SPLC_HUB``, which their entry points read."""
     hub = f"tcp/127.0.0.1:{free_port()}"
     previous = os.environ.get("SPLC_HUB")
     os.environ["SPLC_HUB"] = hub
@@ -59,7 +59,9 @@ def open_bus(bus_config: BusConfig) -> Iterator[Callable[[], Bus]]:
 
 
 def service_env(cfg: BusConfig) -> dict[str, str]:
-    return {**os.environ, "SPLC_BUS": bus_config_to_env(cfg), "PYTHONUNBUFFERED": "1", "PYTHONPATH": str(REPO)}
+    """The environment of a child process on ``cfg``'s embedded mesh: its entry point takes the hub from SPLC_HUB."""
+    assert cfg == BusConfig(hub=cfg.hub), "only an embedded-mesh bus travels in SPLC_HUB; give other buses as flags"
+    return {**os.environ, "SPLC_HUB": cfg.hub, "PYTHONUNBUFFERED": "1", "PYTHONPATH": str(REPO)}
 
 
 def start_service(module: str, cfg: BusConfig, *args: str, **kw: object) -> subprocess.Popen[bytes]:

@@ -11,12 +11,15 @@ import argparse
 import dataclasses
 import json
 import os
+from collections.abc import Mapping
 from typing import Any
+
+from splc_errors import SplcError
 
 DEFAULT_HUB = "tcp/127.0.0.1:7447"
 
 
-class BusConfigError(ValueError):
+class BusConfigError(SplcError, ValueError):
     """A bus setting is invalid; the message names the setting."""
 
 
@@ -28,8 +31,8 @@ class BusConfig:
     """Endpoints to listen on; empty means the embedded default (claim the hub, else an ephemeral loopback port)."""
     connect: tuple[str, ...] = ()
     """Endpoints to connect to; empty means the hub endpoint in peer mode."""
-    hub: str = dataclasses.field(default_factory=lambda: os.environ.get("SPLC_HUB") or DEFAULT_HUB)
-    """Hub endpoint of the embedded loopback mesh (default: ``SPLC_HUB`` if set, else tcp/127.0.0.1:7447; two
+    hub: str = DEFAULT_HUB
+    """Hub endpoint of the embedded loopback mesh (the entry points take ``SPLC_HUB`` when set; two
     independent runs on one machine, e.g. a pipeline and the test suite, never meet when their hubs differ)."""
     multicast: bool = False
     """Multicast scouting; off by default so nothing leaves loopback."""
@@ -48,7 +51,7 @@ class BusConfig:
                 if "/" not in ep:
                     raise BusConfigError(f"bus.{name}: {ep!r} is not a Zenoh endpoint like tcp/127.0.0.1:7447")
         if "/" not in self.hub:
-            raise BusConfigError(f"bus.hub (or SPLC_HUB): {self.hub!r} is not a Zenoh endpoint like tcp/127.0.0.1:7447")
+            raise BusConfigError(f"bus.hub: {self.hub!r} is not a Zenoh endpoint like tcp/127.0.0.1:7447")
         for item in self.overrides:
             if ":" not in item:
                 raise BusConfigError(f"bus.overrides: {item!r} must be KEY:VALUE")
@@ -95,8 +98,8 @@ def add_bus_arguments(parser: argparse.ArgumentParser) -> None:
     g.add_argument("--hub", metavar="ENDPOINT", help=f"hub of the embedded loopback mesh (default {DEFAULT_HUB})")
 
 
-def bus_config_from_args(args: argparse.Namespace, base: BusConfig | None = None) -> BusConfig:
-    base = base or bus_config_from_env()
+def bus_config_from_args(args: argparse.Namespace, base: BusConfig) -> BusConfig:
+    """``base`` with the bus flags given on the command line."""
     changes: dict[str, Any] = {}
     if getattr(args, "mode", None):
         changes["mode"] = args.mode
@@ -113,28 +116,24 @@ def bus_config_from_args(args: argparse.Namespace, base: BusConfig | None = None
     return dataclasses.replace(base, **changes)
 
 
-def bus_config_from_mapping(data: dict[str, Any]) -> BusConfig:
-    """Build from a profile's ``[bus]`` table; unknown keys are an error naming the key."""
+def bus_config_from_mapping(data: Mapping[str, Any], base: BusConfig) -> BusConfig:
+    """``base`` with a ``[bus]`` table's settings (a profile's, a config file's); unknown keys are an error naming the key."""
     known = {f.name for f in dataclasses.fields(BusConfig)}
     for k in data:
         if k not in known:
             raise BusConfigError(f"bus.{k}: unknown setting (known: {', '.join(sorted(known))})")
     fixed = {k: tuple(v) if isinstance(v, list) else v for k, v in data.items()}
-    return BusConfig(**fixed)
+    return dataclasses.replace(base, **fixed)
 
 
-def bus_config_from_env() -> BusConfig:
-    """``SPLC_BUS`` (JSON of BusConfig fields) lets the launcher hand one bus to its children."""
-    text = os.environ.get("SPLC_BUS")
-    if not text:
+def bus_config_from_environ(environ: Mapping[str, str]) -> BusConfig:
+    """The bus an entry point starts from: the defaults, with ``SPLC_HUB`` moving the embedded hub. Only entry
+    points call this (with ``os.environ``); everything below them gets the resulting value."""
+    hub = environ.get("SPLC_HUB")
+    if not hub:
         return BusConfig()
     try:
-        data = json.loads(text)
-    except json.JSONDecodeError as exc:
-        raise BusConfigError(f"SPLC_BUS: not JSON ({exc})") from None
-    return bus_config_from_mapping(data)
-
-
-def bus_config_to_env(cfg: BusConfig) -> str:
-    return json.dumps(cfg.as_dict())
+        return BusConfig(hub=hub)
+    except BusConfigError as exc:
+        raise BusConfigError(f"SPLC_HUB: {exc}") from None
 

@@ -19,12 +19,13 @@ from adapters.bus.config import BusConfig
 from adapters.bus.ratelimit import RateLimitedLog
 from adapters.bus.stamps import GapCounter, Stamp, Stamper, parse_stamp
 from contracts import Contract, ContractError, Qos
+from splc_errors import SplcError
 
 log = logging.getLogger("splc.bus")
 C = TypeVar("C", bound=Contract)
 
 
-class BusError(RuntimeError):
+class BusError(SplcError, RuntimeError):
     """The bus could not be opened or used."""
 
 

@@ -3,7 +3,8 @@ from __future__ import annotations
 
 import numpy as np
 
-SECOND_STEPS = 4  # 1 s at dt = 0.25 s
+APPROACH_S = 1.0
+"""The window before an episode's end whose rewards the collision-vs-goal AUC compares, in seconds."""
 
 
 def _average_ranks(x: np.ndarray) -> np.ndarray:
@@ -44,15 +45,17 @@ def reward_auc(rewards: np.ndarray, positive_mask: np.ndarray, negative_mask: np
     return float((rank_sum - n_pos * (n_pos + 1) / 2.0) / (n_pos * n_neg))
 
 
-def auc_collision_vs_goal(rewards: np.ndarray, arrays: dict[str, np.ndarray]) -> dict[str, float]:
-    """AUC of the reward at ranking the last second before reaching the goal above the last second before a collision."""
+def auc_collision_vs_goal(rewards: np.ndarray, arrays: dict[str, np.ndarray], dt: float) -> dict[str, float]:
+    """AUC of the reward at ranking the last second before reaching the goal above the last second before a collision;
+    ``dt``: the dataset's seconds per step (the window is ``APPROACH_S / dt`` steps, 4 at the reference's 0.25 s)."""
+    window = max(1, round(APPROACH_S / dt))
     episode, outcome = np.asarray(arrays["episode"]), np.asarray(arrays["outcome"])
     ends = np.flatnonzero(outcome != 0)
     rows = np.arange(len(episode))
     nxt = np.searchsorted(ends, rows)  # the first episode end at or after each row (rows are in episode order)
     has_end = nxt < len(ends)
     end_row = ends[np.minimum(nxt, len(ends) - 1)] if len(ends) else rows
-    near = has_end & (episode[end_row] == episode) & (end_row - rows < SECOND_STEPS)
+    near = has_end & (episode[end_row] == episode) & (end_row - rows < window)
     end_outcome = np.where(near, outcome[end_row], 0)
     goal, collision = end_outcome == 1, end_outcome == 2
     return {"auc_collision_vs_goal": reward_auc(rewards, goal, collision),

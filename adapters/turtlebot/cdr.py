@@ -30,6 +30,7 @@ from rosbags.serde import SerdeError
 from rosbags.typesys import Stores, get_typestore
 
 from splc_domain.robot_port import OdometryReading, ScanReading, Twist2D
+from splc_errors import SplcError
 
 LASER_SCAN = "sensor_msgs/msg/LaserScan"
 ODOMETRY = "nav_msgs/msg/Odometry"
@@ -44,7 +45,7 @@ _STORES = {"jazzy": Stores.ROS2_JAZZY, "humble": Stores.ROS2_HUMBLE}
 CDR_HEADER = b"\x00\x01\x00\x00"
 
 
-class CdrError(ValueError):
+class CdrError(SplcError, ValueError):
     """Bytes that are not a valid CDR message of the expected type."""
 
 

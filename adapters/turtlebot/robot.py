@@ -39,6 +39,7 @@ from adapters.turtlebot.cdr import CMD_VEL_TYPES, LASER_SCAN, ODOMETRY, RosCodec
 from adapters.turtlebot.link import RosPublisher, RosSubscriber
 from adapters.turtlebot.ros_keys import RmwAttachment, RosMapping, RosMappingError, normalise_ros_name
 from splc_domain.robot_port import OdometryReading, PedestrianReading, RobotPort, ScanReading, Twist2D
+from splc_errors import SplcError
 
 CREATE3_MAX_LINEAR = 0.306
 """Create 3 top speed without safety_override (m/s); 0.46 with ``full``."""
@@ -46,7 +47,7 @@ TB4_MAX_ANGULAR = 1.9
 """A conservative yaw-rate ceiling (rad/s) for the TurtleBot 4."""
 
 
-class TurtleBotConfigError(ValueError):
+class TurtleBotConfigError(SplcError, ValueError):
     """An invalid TurtleBot setting; the message starts with the field's name."""
 
 

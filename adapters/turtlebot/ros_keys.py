@@ -34,6 +34,7 @@ import zenoh
 import zenoh.ext
 
 from adapters.turtlebot.cdr import DISTROS, MESSAGE_TYPES, typestore
+from splc_errors import SplcError
 
 MAPPINGS = ("bridge", "rmw_zenoh")
 HASH_NOT_SUPPORTED = "TypeHashNotSupported"
@@ -44,7 +45,7 @@ _NAME_TOKEN = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
 _MSGTYPE = re.compile(r"^([A-Za-z][A-Za-z0-9_]*)/(msg|srv|action)/([A-Za-z][A-Za-z0-9_]*)$")
 
 
-class RosMappingError(ValueError):
+class RosMappingError(SplcError, ValueError):
     """An invalid ROS mapping setting; the message starts with the field's name."""
 
 

@@ -17,7 +17,6 @@ from pathlib import Path
 import numpy as np
 
 from adapters.bus import Bus, BusConfig
-from adapters.bus.config import bus_config_to_env
 from contracts import Blob, Qos, ServiceStatus, keys
 from services.bench.keys import DONE, FLOOD, PING, PONG, RECORD
 
@@ -31,8 +30,7 @@ def _free_port() -> int:
 
 
 def _spawn(args: list[str], hub: str) -> subprocess.Popen[bytes]:
-    env = {**os.environ, "SPLC_BUS": bus_config_to_env(BusConfig(hub=hub))}
-    return subprocess.Popen([sys.executable, "-m", *args], env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    return subprocess.Popen([sys.executable, "-m", *args, "--hub", hub], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
 
 
 def rtt(bus: Bus, count: int, size: int) -> dict[str, float]:

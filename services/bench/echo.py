@@ -5,7 +5,7 @@ import sys
 import threading
 import time
 
-from adapters.bus import Bus, bus_config_from_args
+from adapters.bus import Bus, BusConfig, bus_config_from_args
 from adapters.bus.config import add_bus_arguments
 from contracts import Blob, Qos
 from services.bench.keys import DONE, FLOOD, PING, PONG
@@ -17,7 +17,7 @@ def main() -> int:
     p = argparse.ArgumentParser()
     add_bus_arguments(p)
     args = p.parse_args()
-    bus = Bus.open(bus_config_from_args(args))
+    bus = Bus.open(bus_config_from_args(args, BusConfig()))  # the bench hands the bus as flags (--hub)
     pong = bus.raw_publisher(PONG, Qos.LOSSLESS)
     done = bus.publisher(Blob, DONE)
     state = {"n": 0, "first": 0.0, "expect": -1}

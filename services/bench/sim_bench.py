@@ -18,6 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
+from adapters.bus import BusConfig
 from splc_domain.crowd import BehaviourPolicy, CrowdBatch, CrowdWorld, get_profile, orca_step, train_seed
 
 PEER_QUOTED = 5300.0
@@ -74,7 +75,8 @@ def orca_loop_baseline(steps: int) -> float:
     return steps / (time.perf_counter() - t0)
 
 
-def run(quick: bool = False, batch_size: int = 256, collect: int = 0) -> dict[str, float]:
+def run(bus_config: BusConfig, quick: bool = False, batch_size: int = 256, collect: int = 0) -> dict[str, float]:
+    """``bus_config``: the bus of the ``collect`` job (the CLI's)."""
     steps = 3000 if quick else 20000
     single("reference", 200, True)  # compile and warm the kernels
     batched("reference", 8, 20, True)
@@ -97,7 +99,7 @@ def run(quick: bool = False, batch_size: int = 256, collect: int = 0) -> dict[st
         from services.jobs.collect import collect as run_collect
 
         with tempfile.TemporaryDirectory() as tmp:
-            info = run_collect("reference", collect, Path(tmp), progress=False)
+            info = run_collect("reference", collect, Path(tmp), progress=False, bus_config=bus_config)
         out["collect_transitions"] = collect
         out["collect_wall_s"] = info["collect_wall_s"]
         out["collect_lost"] = info["collect_lost"]

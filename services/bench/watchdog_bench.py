@@ -42,7 +42,6 @@ taking ``base_stop_time_s``).
 from __future__ import annotations
 
 import math
-import os
 import socket
 import subprocess
 import sys
@@ -56,7 +55,6 @@ import msgpack
 import numpy as np
 
 from adapters.bus import Bus, BusConfig
-from adapters.bus.config import bus_config_to_env
 from contracts import Pedestrians, PolicyAction, Qos, ServiceStatus, VelocityCommand, keys
 
 ROBOT = "sim0"
@@ -218,10 +216,10 @@ def _free_port() -> int:
 class _Proc:
     """A service process whose output is drained (a full pipe would block it) and kept for diagnosis."""
 
-    def __init__(self, module: str, cfg: BusConfig, *args: str) -> None:
-        env = {**os.environ, "SPLC_BUS": bus_config_to_env(cfg), "PYTHONUNBUFFERED": "1", "PYTHONPATH": str(REPO)}
+    def __init__(self, module: str, hub: str, *args: str) -> None:
         self.module = module
-        self.p = subprocess.Popen([sys.executable, "-m", f"services.{module}", *args], env=env, cwd=REPO,
+        # The bus as flags (the service's entry point reads them); -u: its lines reach the drain as written.
+        self.p = subprocess.Popen([sys.executable, "-u", "-m", f"services.{module}", "--hub", hub, *args], cwd=REPO,
                                   stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
         self.lines: list[str] = []
         threading.Thread(target=self._drain, daemon=True).start()
@@ -284,7 +282,7 @@ class WatchdogBench:
         args = {"sim": ("--stepping", "realtime", "--kinematics", "unicycle", "--seed-plan", "test"),
                 "leg_tracker": (), "actuation": ("--perception", "tracker"),
                 "policy": ("--perception", "tracker")}[what]
-        self.procs[what] = _Proc(what, self.cfg, *args)
+        self.procs[what] = _Proc(what, self.cfg.hub, *args)
 
     def healthy(self, name: str, timeout_s: float) -> None:
         wait_until(lambda: keys.health(name) in self.bus.tokens(keys.HEALTH_ALL, 0.5), timeout_s, f"{name} health", 0.05)

@@ -38,7 +38,7 @@ def run_bench(args: argparse.Namespace) -> int:
     elif args.target == "train":
         from services.bench.train_bench import run as run_train
 
-        result = run_train(quick=args.quick)
+        result = run_train(args.bus_config, quick=args.quick)
     elif args.target == "tracker":
         from services.bench.tracker_bench import run as run_tracker
 
@@ -46,7 +46,7 @@ def run_bench(args: argparse.Namespace) -> int:
     elif args.target == "sim":
         from services.bench.sim_bench import run as run_sim
 
-        result = run_sim(quick=args.quick, batch_size=args.batch_size, collect=args.collect)
+        result = run_sim(args.bus_config, quick=args.quick, batch_size=args.batch_size, collect=args.collect)
     if args.json:
         print_json(result)
     else:

@@ -30,7 +30,8 @@ def run_collect(args: argparse.Namespace) -> int:
     out = args.out or default_run_dir("collect", args.profile)
     knobs = {k: v for k, v in (("noise_std", args.noise), ("safety_space", args.safety_space)) if v is not None}
     try:
-        info = collect(args.profile, args.transitions, out, args.worlds, behaviour=knobs, progress=not args.no_progress)
+        info = collect(args.profile, args.transitions, out, args.worlds, behaviour=knobs, progress=not args.no_progress,
+                       bus_config=args.bus_config)
     except CollectError as exc:
         print(f"splc collect: {exc} (logs in {out / 'run' / 'logs'})")
         return 1

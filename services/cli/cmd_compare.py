@@ -37,7 +37,6 @@ def run_compare(args: argparse.Namespace) -> int:
     from services.cli.common import default_run_dir
     from services.jobs.compare import CompareSpec, compare
     from services.jobs.runner import JobError
-    from services.jobs.run_dir import RunConfigError
     from services.jobs.sizes import SIZES
 
     overrides = {k: v for k, v in {"transitions": args.transitions, "queries": args.queries, "reward_steps": args.reward_steps,
@@ -51,13 +50,10 @@ def run_compare(args: argparse.Namespace) -> int:
         return 2
     out = args.out or default_run_dir("compare", args.size)
     try:
-        results = compare(spec, out, args.resume, say=lambda s: print(f"compare | {s}", flush=True))
-    except JobError as exc:
+        results = compare(spec, out, args.resume, say=lambda s: print(f"compare | {s}", flush=True), bus_config=args.bus_config)
+    except JobError as exc:  # a step failed: its logs are in the run directory (any other error is the CLI's to report)
         print(f"splc compare: {exc} (run directory {out})")
         return 1
-    except RunConfigError as exc:
-        print(f"splc compare: {exc}")
-        return 2
     if args.json:
         print_json(results)
     else:

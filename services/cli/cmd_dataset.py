@@ -14,7 +14,8 @@ def add_dataset_arguments(p: argparse.ArgumentParser) -> None:
     b.add_argument("recordings", type=Path, nargs="+", help="MCAP files or directories")
     b.add_argument("-o", "--out", type=Path, required=True, help="dataset directory to write")
     b.add_argument("--transitions", type=int, help="keep the first N transitions in episode order (default: all)")
-    b.add_argument("--dt", type=float, default=0.25, help="time step of the recorded world, s")
+    b.add_argument("--world", choices=("reference", "paper"), default="reference",
+                   help="world profile the recordings were made in (its dt is the dataset's time step)")
     add_json_flag(b)
     s = sub.add_parser("stats", help="Table I figures of a dataset (or of a collection directory)")
     s.add_argument("dataset", type=Path, help="dataset directory, or a collect --out directory holding dataset/")
@@ -29,10 +30,10 @@ def dataset_stats(path: Path) -> dict[str, object]:
     from adapters.dataset_store import load
     from splc_domain.dataset import table_one
 
-    arrays, meta = load(resolve_dataset(path))
-    t1 = table_one(arrays["outcome"], arrays["episode"], arrays["step"], float(meta.get("dt", 0.25)))
-    return {**t1.as_dict(), "capacity": t1.transitions, "profile": meta.get("profile", ""),
-            "lost_messages": meta.get("lost_messages", 0)}
+    data = load(resolve_dataset(path))
+    t1 = table_one(data.arrays["outcome"], data.arrays["episode"], data.arrays["step"], data.dt)
+    return {**t1.as_dict(), "capacity": t1.transitions, "profile": data.meta.get("profile", ""),
+            "lost_messages": data.meta.get("lost_messages", 0)}
 
 
 def run_dataset(args: argparse.Namespace) -> int:
@@ -46,8 +47,10 @@ def run_dataset(args: argparse.Namespace) -> int:
                   f"time {stats['nav_time_s']:.2f} s")
         return 0
     from adapters.dataset_store import build
+    from splc_domain.crowd import get_profile
 
-    info = build(args.recordings, args.out, args.transitions, {"dt": args.dt, "sources": [str(p) for p in args.recordings]})
+    meta = {"profile": args.world, "dt": get_profile(args.world).dt, "sources": [str(p) for p in args.recordings]}
+    info = build(args.recordings, args.out, args.transitions, meta)
     if args.json:
         print_json(info)
     else:

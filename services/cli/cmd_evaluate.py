@@ -33,7 +33,7 @@ def run_evaluate(args: argparse.Namespace) -> int:
     out = args.out or default_run_dir("eval", args.label or Path(args.policy).stem)
     try:
         result = evaluate(args.policy, out, args.episodes, args.profile, args.worlds, args.label, device=args.device,
-                          perception=args.perception)
+                          perception=args.perception, bus_config=args.bus_config)
     except JobError as exc:
         print(f"splc evaluate: {exc} (logs in {out / 'run' / 'logs'})")
         return 1

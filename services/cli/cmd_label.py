@@ -36,7 +36,7 @@ def run_label(args: argparse.Namespace) -> int:
     if args.human_labels:
         opts["human_labels"] = str(args.human_labels.resolve())
     try:
-        info = label(dataset, args.method, args.queries, out, **opts)
+        info = label(dataset, args.method, args.queries, out, bus_config=args.bus_config, **opts)
     except JobError as exc:
         print(f"splc label: {exc} (logs in {out / 'run' / 'logs'})")
         return 1

@@ -23,19 +23,15 @@ def add_pipeline_arguments(p: argparse.ArgumentParser) -> None:
 def run_pipeline(args: argparse.Namespace) -> int:
     from services.cli.common import default_run_dir
     from services.jobs.runner import JobError
-    from services.jobs.run_dir import RunConfigError
     from services.jobs.pipeline import pipeline
 
     out = args.out or default_run_dir("pipeline", args.profile)
     try:
         results = pipeline(args.profile, out, args.world, args.algo, args.method, args.seed, args.resume,
-                           say=lambda s: print(f"pipeline | {s}", flush=True), device=args.device)
-    except JobError as exc:
+                           say=lambda s: print(f"pipeline | {s}", flush=True), device=args.device, bus_config=args.bus_config)
+    except JobError as exc:  # a step failed: its logs are in the run directory (any other error is the CLI's to report)
         print(f"splc pipeline: {exc} (run directory {out})")
         return 1
-    except RunConfigError as exc:
-        print(f"splc pipeline: {exc}")
-        return 2
     if args.json:
         print_json(results)
     else:

@@ -22,7 +22,7 @@ def run_replay(args: argparse.Namespace) -> int:
     if args.speed < 0:
         print("splc replay: --speed must be >= 0")
         return 2
-    with Bus.open(bus_config_from_args(args)) as bus:
+    with Bus.open(bus_config_from_args(args, args.bus_config)) as bus:
         n = replay(bus, args.files, args.speed, args.keys, args.wait_subscribers)
     print(f"replayed {n} messages")
     return 0

@@ -57,13 +57,13 @@ def run_reward(args: argparse.Namespace) -> int:
             msg = train_reward(args.labels, out, args.method, dataset, steps=args.steps, ensemble=args.ensemble,
                                batch_size=args.batch_size, seed=args.seed, device=args.device, threads=args.threads,
                                validation_fraction=args.validation_fraction, permute_peds=args.permute_peds,
-                               action_frame=args.action_frame, patience=args.patience)
+                               action_frame=args.action_frame, patience=args.patience, bus_config=args.bus_config)
         else:
             if args.column != "hr" and args.model is None:
                 print("splc reward relabel: --model is needed unless --column hr")
                 return 2
             msg = relabel(resolve_dataset(args.dataset), args.out, args.column, args.model, window=args.window,
-                          normalise=args.normalise)
+                          normalise=args.normalise, bus_config=args.bus_config)
     except JobError as exc:
         print(f"splc reward {args.action}: {exc}")
         return 1

@@ -40,7 +40,7 @@ def run_status(args: argparse.Namespace) -> int:
 
     from adapters.bus import Bus, bus_config_from_args
 
-    with Bus.open(bus_config_from_args(args)) as bus:
+    with Bus.open(bus_config_from_args(args, args.bus_config)) as bus:
         time.sleep(0.3)  # let the mesh form before asking
         rows = collect_status(bus, args.timeout)
     if args.json:

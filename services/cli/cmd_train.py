@@ -45,7 +45,7 @@ def run_train(args: argparse.Namespace) -> int:
                            args.world, encoder=args.encoder, seed=args.seed, device=args.device,
                            action_frame=args.action_frame, reward_scale=args.reward_scale,
                            eval_episodes=args.eval_episodes, keep_best=args.keep_best, threads=args.threads,
-                           resume_every=args.resume_every)
+                           resume_every=args.resume_every, bus_config=args.bus_config)
     except JobError as exc:
         print(f"splc train: {exc}")
         return 1

@@ -15,13 +15,9 @@ def add_up_arguments(p: argparse.ArgumentParser) -> None:
 
 def run_up(args: argparse.Namespace) -> int:
     from services.launcher.launcher import Launcher
-    from services.launcher.profile import ProfileError, load_profile
+    from services.launcher.profile import load_profile
 
-    try:
-        profile = load_profile(args.profile)
-    except ProfileError as exc:
-        print(f"splc up: {exc}")
-        return 2
+    profile = load_profile(args.profile, args.bus_config)  # a ProfileError is the CLI's to report
     run_dir = args.run_dir or default_run_dir("up", profile.name)
     launcher = Launcher(profile, run_dir, parse_sets(args.set))
     launcher.say(f"profile {profile.name}: {profile.description or profile.path}; run dir {run_dir}")

@@ -7,9 +7,14 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import signal
 import sys
 from typing import Sequence
+
+from splc_errors import SplcError
+
+EXIT_ERROR = 2
 
 # subcommand -> (module with add_arguments(parser) and run(args) -> int, one-line help)
 COMMANDS: dict[str, tuple[str, str]] = {
@@ -50,7 +55,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     # the services they started: those run in their own sessions and would otherwise outlive us.
     signal.signal(signal.SIGTERM, _interrupt)
     try:
+        from adapters.bus.config import bus_config_from_environ  # not at the top: zenoh only for a command that runs
+
+        # The process's one look at its environment: commands get the bus as a value, nothing below reads SPLC_HUB.
+        args.bus_config = bus_config_from_environ(os.environ)
         return int(runner(args) or 0)
+    except SplcError as exc:  # a bad setting, file or field: one line that names it, not a traceback
+        print(f"splc {args._name}: {exc}", file=sys.stderr)
+        return EXIT_ERROR
     except KeyboardInterrupt:  # Ctrl-C: the services were stopped on the way out (launcher/job finally blocks)
         print(f"splc {args._name}: interrupted", file=sys.stderr)
         return 130

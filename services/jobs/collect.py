@@ -11,7 +11,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-from adapters.bus import Bus
+from adapters.bus import Bus, BusConfig
 from contracts import EpisodeEvent, RunFinished, TransitionBatch, keys
 from services.jobs.runner import JobError, recorder_report, run_job, service_status
 
@@ -28,7 +28,8 @@ BEHAVIOUR_PRESETS: dict[str, dict[str, float]] = {
 
 
 def collect(world_profile: str, transitions: int, out: Path, worlds: int = 64, robot: str = "sim0",
-            behaviour: dict[str, Any] | None = None, progress: bool = True, deploy_profile: str = "collect") -> dict[str, Any]:
+            behaviour: dict[str, Any] | None = None, progress: bool = True, deploy_profile: str = "collect", *,
+            bus_config: BusConfig) -> dict[str, Any]:
     knobs = {**BEHAVIOUR_PRESETS.get(world_profile, {}), **(behaviour or {})}
     overrides = {
         "sim": {"profile": world_profile, "transitions": transitions, "worlds": worlds, "require_recorder": True, "robot": robot},
@@ -50,18 +51,21 @@ def collect(world_profile: str, transitions: int, out: Path, worlds: int = 64, r
 
     t0 = time.perf_counter()
     try:
-        done = run_job(deploy_profile, overrides, out, RunFinished, keys.stream(robot, RunFinished.STREAM), expected, tick)
+        done = run_job(deploy_profile, overrides, out, RunFinished, keys.stream(robot, RunFinished.STREAM), expected, tick,
+                       bus_config=bus_config)
     finally:
         if bar is not None:
             bar.close()
     wall = time.perf_counter() - t0
     report = recorder_report(out / "recordings")
     from adapters.dataset_store import build
+    from splc_domain.crowd import get_profile
 
-    meta = {"profile": world_profile, "dt": 0.25, "collect_wall_s": wall, "lost_messages": report["lost"],
+    # The data's time step is the world profile's: no world option of the simulator changes dt.
+    meta = {"profile": world_profile, "dt": get_profile(world_profile).dt, "collect_wall_s": wall, "lost_messages": report["lost"],
             "episodes_run": done.episodes, "sources": report["files"], "behaviour": knobs}
     info = build([out / "recordings"], out / "dataset", transitions, meta)
-    return {**info, "collect_wall_s": wall, "collect_lost": report["lost"], "dataset": str(out / "dataset")}
+    return {**info, "collect_wall_s": wall, "collect_lost": report["lost"], "out": str(out), "dataset": str(out / "dataset")}
 
 
 def _bar(total: int) -> Any:

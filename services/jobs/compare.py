@@ -21,7 +21,7 @@ from concurrent.futures import ThreadPoolExecutor, as_completed
 from pathlib import Path
 from typing import Any, Callable
 
-
+from adapters.bus import BusConfig
 from services.jobs.pipeline import shared_data, train_and_evaluate
 from services.jobs.run_dir import Run, manifest, run_config
 from services.jobs.sizes import SIZES, PipelineSizes
@@ -52,13 +52,14 @@ class CompareSpec:
             raise ValueError(f"workers: at least 1, got {self.workers}")
 
 
-def compare(spec: CompareSpec, out: Path, resume: bool = False, say: Callable[[str], None] = print) -> dict[str, Any]:
+def compare(spec: CompareSpec, out: Path, resume: bool = False, say: Callable[[str], None] = print, *,
+            bus_config: BusConfig) -> dict[str, Any]:
     from services.jobs.evaluate import evaluate
 
     sizes = spec.sizes
     run = Run(out, resume, say, run_config(sizes, spec.world, 0))
     t0 = time.perf_counter()
-    shared = shared_data(run, sizes, spec.world, list(spec.methods), seed=0)
+    shared = shared_data(run, sizes, spec.world, list(spec.methods), seed=0, bus_config=bus_config)
     data_dir = Path(shared["data"])
     rewards: dict[str, dict[str, float]] = {}
     for m in spec.methods:
@@ -72,7 +73,7 @@ def compare(spec: CompareSpec, out: Path, resume: bool = False, say: Callable[[s
     failed: list[dict[str, str]] = []
     with ThreadPoolExecutor(max_workers=spec.workers) as pool:
         futures = {pool.submit(train_and_evaluate, run, sizes, spec.world, m, a, s, data_dir,
-                               instance=f"c{i}" if spec.workers > 1 else "", threads=threads): (m, a, s)
+                               instance=f"c{i}" if spec.workers > 1 else "", threads=threads, bus_config=bus_config): (m, a, s)
                    for i, (m, a, s) in enumerate(plan)}
         for fut in as_completed(futures):
             m, a, s = futures[fut]
@@ -85,8 +86,9 @@ def compare(spec: CompareSpec, out: Path, resume: bool = False, say: Callable[[s
             cells.append(cell)
             e = cell["eval"]
             say(f"{cell['label']} seed {s}: success {e['success']:.1%}, collision {e['collision']:.1%}, timeout {e['timeout']:.1%}")
-    behaviour = run.step("evaluate-behaviour", lambda: {"out": str(out / "eval" / "behaviour"), **plain(evaluate(
-        "behaviour", out / "eval" / "behaviour", sizes.eval_episodes, spec.world, label="behaviour (dataset policy)"))})
+    behaviour = run.step("evaluate-behaviour", lambda: plain(evaluate(
+        "behaviour", out / "eval" / "behaviour", sizes.eval_episodes, spec.world, label="behaviour (dataset policy)",
+        bus_config=bus_config)))
     order = {(m, a): i for i, (m, a) in enumerate((m, a) for a in spec.algos for m in spec.methods)}
     cells.sort(key=lambda c: (order[(c["method"], c["algo"])], c["seed"]))
     rows = aggregate(cells)

@@ -5,15 +5,16 @@ import json
 from pathlib import Path
 from typing import Any
 
-from adapters.bus import Bus
+from adapters.bus import Bus, BusConfig
 from contracts import EvaluationFinished, keys
 from services.jobs.runner import run_job
 
 
 def evaluate(policy: str, out: Path, episodes: int = 500, world_profile: str = "reference", worlds: int = 500,
              label: str = "", robot: str = "eval0", seed_plan: str = "test", seed_start: int = 0, device: str = "cpu", instance: str = "",
-             perception: str = "truth") -> dict[str, Any]:
-    """``instance`` runs it under its own service names and robot namespace (concurrent evaluations).
+             perception: str = "truth", *, bus_config: BusConfig) -> dict[str, Any]:
+    """The evaluation's results, with ``out`` the directory holding them. ``instance`` runs it under its own
+    service names and robot namespace (concurrent evaluations).
 
     ``perception="tracker"``: the policy sees leg-tracker tracks from the simulator's LiDAR scans instead of the
     true pedestrians (the evaluator asks the simulator for scans in its RunRequest)."""
@@ -28,5 +29,6 @@ def evaluate(policy: str, out: Path, episodes: int = 500, world_profile: str = "
     def expected(_m: EvaluationFinished, _b: Bus) -> dict[str, int]:
         return {}
 
-    run_job("evaluate", overrides, out, EvaluationFinished, keys.stream(robot, EvaluationFinished.STREAM), expected, instance=instance)
-    return json.loads((out / "results.json").read_text())
+    run_job("evaluate", overrides, out, EvaluationFinished, keys.stream(robot, EvaluationFinished.STREAM), expected, instance=instance,
+            bus_config=bus_config)
+    return {**json.loads((out / "results.json").read_text()), "out": str(out)}

@@ -5,12 +5,13 @@ import time
 from pathlib import Path
 from typing import Any
 
-from adapters.bus import Bus
+from adapters.bus import Bus, BusConfig
 from contracts import LabelSetFinished, PreferenceQuery, keys
 from services.jobs.runner import recorder_report, run_job
 
 
-def label(dataset: Path, method: str, queries: int, out: Path, robot: str = "sim0", **options: Any) -> dict[str, Any]:
+def label(dataset: Path, method: str, queries: int, out: Path, robot: str = "sim0", *, bus_config: BusConfig,
+          **options: Any) -> dict[str, Any]:
     overrides = {
         "labeller": {"dataset": str(dataset.resolve()), "method": method, "queries": queries, "robot": robot, **options},
         "recorder": {"out_dir": str(out / "recordings"), "keys": [keys.streams_under(robot, "preferences")]},
@@ -20,7 +21,8 @@ def label(dataset: Path, method: str, queries: int, out: Path, robot: str = "sim
         return {keys.stream(robot, PreferenceQuery.STREAM): msg.queries, keys.stream(robot, LabelSetFinished.STREAM): 1}
 
     t0 = time.perf_counter()
-    done = run_job("label", overrides, out, LabelSetFinished, keys.stream(robot, LabelSetFinished.STREAM), expected)
+    done = run_job("label", overrides, out, LabelSetFinished, keys.stream(robot, LabelSetFinished.STREAM), expected,
+                   bus_config=bus_config)
     from adapters import preference_store
 
     arrays, meta = preference_store.queries_from_recordings([out / "recordings"])

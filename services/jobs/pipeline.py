@@ -9,52 +9,59 @@ import time
 from pathlib import Path
 from typing import Any, Callable
 
+from adapters.bus import BusConfig
+from contracts import JobFinished
 from services.jobs.run_dir import Run, manifest, run_config
 from services.jobs.sizes import LEARNED_REWARD_SCALE, METHOD_LABELS, REWARD_NORMALISATION, SIZES, PipelineSizes
 from services.report import PAPER_TABLE_III, paper_row, plain, results_markdown
 
 
 def shared_data(run: Run, sizes: PipelineSizes, world: str, methods: list[str], seed: int,
-                device: str = "cpu") -> dict[str, Any]:
+                device: str = "cpu", *, bus_config: BusConfig) -> dict[str, Any]:
     """Dataset, label sets, reward models and every reward column, shared by all trainings; the reward
-    models train on ``device``."""
+    models train on ``device``. Each step reads the paths the steps before it returned."""
     from services.jobs.collect import collect
     from services.jobs.label import label
     from services.jobs.learning import relabel, train_reward
 
     root = run.root
-    col = run.step("collect", lambda: {"out": str(root / "collect"), **plain(collect(world, sizes.transitions, root / "collect", progress=False))})
-    dataset = Path(col["out"]) / "dataset"
+    col = run.step("collect", lambda: plain(collect(world, sizes.transitions, root / "collect", progress=False, bus_config=bus_config)))
+    dataset = Path(col["dataset"])
     data_dir = root / "data"
+    labels = {}
     for label_set in sorted({METHOD_LABELS[m][0] for m in methods if m in METHOD_LABELS}):
-        run.step(f"label-{label_set}", lambda ls=label_set: {"out": str(root / "labels" / ls), **plain(
-            label(dataset, ls, sizes.queries, root / "labels" / ls, seed=seed))})
+        labels[label_set] = run.step(f"label-{label_set}", lambda ls=label_set: plain(
+            label(dataset, ls, sizes.queries, root / "labels" / ls, seed=seed, bus_config=bus_config)))
     columns = {}
     for m in methods:
         if m == "hr":
-            r = run.step("relabel-hr", lambda: _job_result(relabel(dataset, data_dir, "hr")))
+            r = run.step("relabel-hr", lambda: _job_result(relabel(dataset, data_dir, "hr", bus_config=bus_config), "dataset"))
             columns[m] = r
             continue
         label_set, reward_method = METHOD_LABELS[m]
         rw = run.step(f"reward-{m}", lambda lbl=label_set, rm=reward_method: _job_result(train_reward(
-            root / "labels" / lbl, root / "reward" / rm, rm, dataset, steps=sizes.reward_steps, ensemble=sizes.reward_ensemble,
+            Path(labels[lbl]["out"]), root / "reward" / rm, rm, dataset, steps=sizes.reward_steps, ensemble=sizes.reward_ensemble,
             batch_size=sizes.reward_batch, validation_fraction=sizes.reward_validation,
-            action_frame=sizes.reward_action_frame, patience=sizes.reward_patience, seed=seed, device=device)))
+            action_frame=sizes.reward_action_frame, patience=sizes.reward_patience, seed=seed, device=device,
+            bus_config=bus_config), "model"))
         # A Bradley-Terry model on equal-length segments cannot see a constant added to every step's reward,
         # yet the offline RL return depends on it through episode ends (a positive offset rewards surviving
         # to the time limit). z-scoring fixes the offset at zero; measured in the first quick runs
         # (docs/experiments.md, "Earlier: the reward's offset").
-        columns[m] = run.step(f"relabel-{m}", lambda rm=reward_method, model=rw["outputs"]["model"]: _job_result(
-            relabel(dataset, data_dir, rm, Path(model), normalise=REWARD_NORMALISATION)))
-    return {"dataset": str(dataset), "data": str(data_dir), "columns": columns, "collect": col}
+        columns[m] = run.step(f"relabel-{m}", lambda rm=reward_method, model=rw["out"]: _job_result(
+            relabel(dataset, data_dir, rm, Path(model), normalise=REWARD_NORMALISATION, bus_config=bus_config), "dataset"))
+    # Every relabelling adds its column to the one dataset directory: the last one returned holds them all.
+    data = columns[methods[-1]]["out"]
+    return {"dataset": str(dataset), "data": data, "columns": columns, "collect": col}
 
 
-def _job_result(msg: Any) -> dict[str, Any]:
-    return {"outputs": dict(msg.outputs), "metrics": dict(msg.metrics), "out": next(iter(msg.outputs.values()), "")}
+def _job_result(msg: JobFinished, out: str) -> dict[str, Any]:
+    """A job step's record; ``out`` names the output the step stands for (said on --resume, read by the next steps)."""
+    return {"outputs": dict(msg.outputs), "metrics": dict(msg.metrics), "out": msg.outputs[out]}
 
 
 def train_and_evaluate(run: Run, sizes: PipelineSizes, world: str, method: str, algo: str, seed: int, data_dir: Path,
-                       instance: str = "", threads: int = 0, device: str = "cpu") -> dict[str, Any]:
+                       instance: str = "", threads: int = 0, device: str = "cpu", *, bus_config: BusConfig) -> dict[str, Any]:
     """``instance`` and ``threads``: see :func:`services.jobs.learning.train_policy` (concurrent cells);
     ``device``: the trainer's torch device."""
     from services.jobs.evaluate import evaluate
@@ -65,24 +72,25 @@ def train_and_evaluate(run: Run, sizes: PipelineSizes, world: str, method: str, 
         data_dir, run.root / "policy" / tag, algo, method, sizes.rl_steps, sizes.eval_every, world, seed=seed,
         encoder=sizes.encoder, instance=instance, threads=threads, eval_episodes=sizes.periodic_episodes, device=device,
         keep_best=sizes.keep_best and sizes.eval_every > 0,
-        reward_scale=1.0 if method in ("hr", "env") else LEARNED_REWARD_SCALE)))
+        reward_scale=1.0 if method in ("hr", "env") else LEARNED_REWARD_SCALE, bus_config=bus_config), "policy"))
     label = f"{method.upper()}-{algo.upper()}"
-    ev = run.step(f"evaluate-{tag}", lambda: {"out": str(run.root / "eval" / tag), **plain(evaluate(
-        tr["outputs"]["policy"], run.root / "eval" / tag, sizes.eval_episodes, world, label=label, instance=instance))})
-    return {"method": method, "algo": algo, "seed": seed, "label": label, "policy": tr["outputs"]["policy"], "eval": ev}
+    ev = run.step(f"evaluate-{tag}", lambda: plain(evaluate(
+        tr["out"], run.root / "eval" / tag, sizes.eval_episodes, world, label=label, instance=instance, bus_config=bus_config)))
+    return {"method": method, "algo": algo, "seed": seed, "label": label, "policy": tr["out"], "eval": ev}
 
 
 def pipeline(profile: str, out: Path, world: str = "reference", algo: str = "iql", method: str = "splc", seed: int = 0,
-             resume: bool = False, say: Callable[[str], None] = print, device: str = "cpu") -> dict[str, Any]:
+             resume: bool = False, say: Callable[[str], None] = print, device: str = "cpu", *,
+             bus_config: BusConfig) -> dict[str, Any]:
     from services.jobs.evaluate import evaluate
 
     sizes = SIZES[profile]
     run = Run(out, resume, say, run_config(sizes, world, seed))
     t0 = time.perf_counter()
-    shared = shared_data(run, sizes, world, [method], seed, device=device)
-    trained = train_and_evaluate(run, sizes, world, method, algo, seed, Path(shared["data"]), device=device)
-    behaviour = run.step("evaluate-behaviour", lambda: {"out": str(out / "eval" / "behaviour"), **plain(evaluate(
-        "behaviour", out / "eval" / "behaviour", sizes.eval_episodes, world, label="behaviour (dataset policy)"))})
+    shared = shared_data(run, sizes, world, [method], seed, device=device, bus_config=bus_config)
+    trained = train_and_evaluate(run, sizes, world, method, algo, seed, Path(shared["data"]), device=device, bus_config=bus_config)
+    behaviour = run.step("evaluate-behaviour", lambda: plain(evaluate(
+        "behaviour", out / "eval" / "behaviour", sizes.eval_episodes, world, label="behaviour (dataset policy)", bus_config=bus_config)))
     # This run's policy first, then any other policies evaluated in this directory (an earlier
     # ``--method hr --resume``, a compare's cells), then the behaviour policy: one table for the directory.
     others = [v for k, v in run.steps.items() if k.startswith("evaluate-") and k not in (f"evaluate-{trained['method']}-{algo}-s{seed}",

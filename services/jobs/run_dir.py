@@ -13,6 +13,7 @@ from typing import Any, Callable
 from adapters.artifacts import sha256_file
 from services.jobs.sizes import PipelineSizes
 from services.report import plain
+from splc_errors import SplcError
 
 def git_revision() -> str:
     try:
@@ -33,7 +34,7 @@ def package_versions() -> dict[str, str]:
     return out
 
 
-class RunConfigError(ValueError):
+class RunConfigError(SplcError, ValueError):
     """``--resume`` into a run directory made with other sizes, world or data seed."""
 
 

@@ -11,15 +11,16 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any, TextIO, TypeVar
 
-from adapters.bus import Bus
+from adapters.bus import Bus, BusConfig
 from contracts import Contract, ContractError, ServiceStatus, keys
 from services.launcher.launcher import Launcher
 from services.launcher.profile import Profile, load_profile
+from splc_errors import SplcError
 
 F = TypeVar("F", bound=Contract)
 
 
-class JobError(RuntimeError):
+class JobError(SplcError, RuntimeError):
     pass
 
 
@@ -44,8 +45,10 @@ def instanced(profile: Profile, overrides: dict[str, dict[str, Any]], instance: 
 def run_job(profile: str, overrides: dict[str, dict[str, Any]], out: Path, finished: type[F], finished_key: str,
             expected: Callable[[F, Bus], dict[str, int]], tick: Callable[[Bus], None] | None = None,
             log: TextIO | None = None, timeout_s: float = 24 * 3600, instance: str = "",
-            accept: Callable[[F], bool] | None = None) -> F:
+            accept: Callable[[F], bool] | None = None, *, bus_config: BusConfig) -> F:
     """Returns the finish message once the recorder holds ``expected(msg, bus)`` messages per key.
+
+    ``bus_config``: the entry point's bus (SPLC_HUB's hub, say), under the profile's own ``[bus]`` table.
 
     ``instance`` renames the profile's services (see :func:`instanced`); the caller gives the run its
     own robot namespace too, so that its streams do not mix with a concurrent run's. ``accept``
@@ -53,7 +56,7 @@ def run_job(profile: str, overrides: dict[str, dict[str, Any]], out: Path, finis
     """
     out.mkdir(parents=True, exist_ok=True)
     logfile = log or open(out / f"{profile}.log", "a")
-    spec, overrides = instanced(load_profile(profile), overrides, instance)
+    spec, overrides = instanced(load_profile(profile, bus_config), overrides, instance)
     launcher = Launcher(spec, out / "run", overrides, out=logfile)
     done: queue.SimpleQueue[F] = queue.SimpleQueue()
     try:

@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from adapters.dataset_store import dataset_id, load
+from adapters.dataset_store import load
 from contracts import LabelSetFinished, PreferenceQuery, keys
 from services.runtime import ConfigError, Service, ServiceConfig, opt
 from splc_domain.preferences import SegmentPairs, Segment, TeacherParams, load_human_labels
@@ -78,8 +78,8 @@ class LabellerService(Service[LabellerConfig]):
 
     def setup(self) -> None:
         cfg = self.config
-        self.arrays, self.meta = load(cfg.dataset)
-        self.dataset = dataset_id(self.meta)
+        data = load(cfg.dataset)
+        self.arrays, self.dt, self.dataset = data.arrays, data.dt, data.id
         self.label_set = f"{cfg.method}-{self.dataset}-q{cfg.queries}-L{cfg.length}-{cfg.sampling}-{cfg.rules}-s{cfg.seed}"
         self.pub = self.bus.publisher(PreferenceQuery, keys.stream(cfg.robot, PreferenceQuery.STREAM))
         self.done_pub = self.bus.publisher(LabelSetFinished, keys.stream(cfg.robot, LabelSetFinished.STREAM))
@@ -90,7 +90,8 @@ class LabellerService(Service[LabellerConfig]):
         if cfg.method == "human":
             return human_queries(self.arrays, cfg.human_labels, cfg.length)
         teacher = TeacherParams(beta=cfg.teacher_beta, gamma=cfg.teacher_gamma, eps_mistake=cfg.teacher_mistake)
-        return label(self.arrays, LabelRequest(cfg.method, cfg.queries, cfg.sampling, cfg.length, cfg.rules, cfg.seed, teacher))
+        return label(self.arrays, LabelRequest(cfg.method, cfg.queries, cfg.sampling, cfg.length, cfg.rules, cfg.seed, teacher),
+                     self.dt)
 
     def run(self) -> None:
         cfg = self.config

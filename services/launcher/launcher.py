@@ -4,12 +4,17 @@ The launcher opens its own bus session first (so in the embedded default it is
 the loopback hub), starts the services, waits until each declares its health
 token, streams their logs with a name prefix, applies the restart policy when
 one dies, and stops everything cleanly on Ctrl-C or SIGTERM.
+
+Each service gets its bus once, in the ``bus`` table of its config file (``run/config/<name>.json``), not
+in the environment as well: the file is the one place a service reads its settings from, it is kept in
+the run directory (the exact bus of every process can be read, and a service rerun by hand with
+``--config``), it is checked with the same errors naming the setting as every other field, and unlike an
+environment variable it does not leak into whatever the service itself starts.
 """
 from __future__ import annotations
 
 import dataclasses
 import json
-import os
 import signal
 import subprocess
 import sys
@@ -19,7 +24,6 @@ from pathlib import Path
 from typing import Any, TextIO
 
 from adapters.bus import Bus, BusError
-from adapters.bus.config import bus_config_to_env
 from contracts import keys
 from services.launcher.profile import Profile, ServiceSpec
 
@@ -39,10 +43,9 @@ class Child:
 
 class Launcher:
     def __init__(self, profile: Profile, run_dir: Path, overrides: dict[str, dict[str, Any]] | None = None,
-                 out: TextIO = sys.stdout, extra_env: dict[str, str] | None = None) -> None:
+                 out: TextIO = sys.stdout) -> None:
         self.profile, self.run_dir, self.out = profile, run_dir, out
         self.overrides = overrides or {}
-        self.extra_env = extra_env or {}
         self.children: dict[str, Child] = {}
         self._pumps: dict[str, tuple[threading.Thread, Path]] = {}
         self.stop_requested = threading.Event()
@@ -88,9 +91,9 @@ class Launcher:
 
     def _spawn(self, spec: ServiceSpec) -> subprocess.Popen[bytes]:
         cfg = self._config_file(spec)
-        env = {**os.environ, **self.extra_env, "SPLC_BUS": bus_config_to_env(self.profile.bus_for(spec)), "PYTHONUNBUFFERED": "1"}
-        cmd = [sys.executable, "-m", f"services.{spec.module}", "--config", str(cfg), *spec.args]
-        proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, env=env,
+        # -u: unbuffered output, so that each log line reaches the pump (and a crash's last words the log) at once
+        cmd = [sys.executable, "-u", "-m", f"services.{spec.module}", "--config", str(cfg), *spec.args]
+        proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
                                 start_new_session=True)  # our own signals only; Ctrl-C reaches us
         logdir = self.run_dir / "logs"
         logdir.mkdir(parents=True, exist_ok=True)

@@ -19,15 +19,15 @@ name are replaced, new ones appended.
 from __future__ import annotations
 
 import dataclasses
-import os
 import tomllib
 from pathlib import Path
 from typing import Any
 
 from adapters.bus.config import BusConfig, BusConfigError, bus_config_from_mapping
+from splc_errors import SplcError
 
 
-class ProfileError(ValueError):
+class ProfileError(SplcError, ValueError):
     """A profile is invalid; the message names the file and the field."""
 
 
@@ -77,19 +77,17 @@ class Profile:
             raise ProfileError(f"{self.path}: {where}: {exc}") from None
 
 
-def deploy_dir() -> Path:
-    """``SPLC_DEPLOY_DIR`` or the repository's ``deploy/`` folder."""
-    env = os.environ.get("SPLC_DEPLOY_DIR")
-    return Path(env) if env else Path(__file__).resolve().parents[2] / "deploy"
+DEPLOY_DIR = Path(__file__).resolve().parents[2] / "deploy"
+"""The repository's deploy folder: profiles by name are ``DEPLOY_DIR/profiles/<name>.toml`` (others by path)."""
 
 
 def profile_path(name_or_path: str) -> Path:
     p = Path(name_or_path)
     if p.suffix == ".toml" and p.exists():
         return p
-    candidate = deploy_dir() / "profiles" / f"{name_or_path}.toml"
+    candidate = DEPLOY_DIR / "profiles" / f"{name_or_path}.toml"
     if not candidate.exists():
-        known = sorted(x.stem for x in (deploy_dir() / "profiles").glob("*.toml"))
+        known = sorted(x.stem for x in (DEPLOY_DIR / "profiles").glob("*.toml"))
         raise ProfileError(f"profile {name_or_path!r} not found (known: {', '.join(known)})")
     return candidate
 
@@ -117,7 +115,8 @@ def _raw(path: Path, seen: tuple[Path, ...] = ()) -> dict[str, Any]:
     return merged
 
 
-def load_profile(name_or_path: str) -> Profile:
+def load_profile(name_or_path: str, bus_config: BusConfig = BusConfig()) -> Profile:
+    """The profile; its ``[bus]`` table applies over ``bus_config`` (the entry point's: SPLC_HUB's hub, say)."""
     path = profile_path(name_or_path)
     data = _raw(path)
     allowed = {"description", "bus", "launcher", "launcher_bus", "service", "security"}
@@ -125,7 +124,7 @@ def load_profile(name_or_path: str) -> Profile:
         if k not in allowed:
             raise ProfileError(f"{path}: unknown top-level key {k!r}")
     try:
-        bus = bus_config_from_mapping(data.get("bus", {}))
+        bus = bus_config_from_mapping(data.get("bus", {}), bus_config)
     except (BusConfigError, TypeError) as exc:
         raise ProfileError(f"{path}: {exc}") from None
     try:

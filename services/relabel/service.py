@@ -58,12 +58,13 @@ class RelabelService(JobService):
 
         cfg: RelabelConfig = self.config  # type: ignore[assignment]
         out = dataset_store.linked_copy(cfg.dataset, cfg.out_dir)
-        arrays, meta = dataset_store.load(out)
+        data = dataset_store.load(out)
+        arrays = data.arrays
         t0 = time.perf_counter()
         if cfg.column == "hr":
             from splc_domain.preferences.labelling import hr_rewards
 
-            rewards = hr_rewards(arrays)
+            rewards = hr_rewards(arrays, data.dt)
             info = {"source": "handcrafted (Mun et al.)"}
         else:
             from adapters.learning.relabel import relabel
@@ -84,7 +85,7 @@ class RelabelService(JobService):
         from adapters.learning.metrics import auc_collision_vs_goal
 
         try:  # the same reward-sense check as the reward learner's, here for every column (HR included)
-            sense = auc_collision_vs_goal(rewards, arrays)
+            sense = auc_collision_vs_goal(rewards, arrays, data.dt)
         except ValueError as exc:  # a tiny dataset without both kinds of episode end
             self.log.warning("no collision-vs-goal AUC: %s", exc)
             sense = {}

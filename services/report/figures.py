@@ -13,7 +13,7 @@ from __future__ import annotations
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Union
+from typing import TYPE_CHECKING, Any, Union
 
 import numpy as np
 from matplotlib.animation import FuncAnimation, PillowWriter
@@ -22,6 +22,9 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 from matplotlib.patches import Circle
+
+if TYPE_CHECKING:
+    from adapters.dataset_store import Dataset
 
 FEATURES_PER_PED = 13
 # indices inside one pedestrian's 13 features
@@ -104,8 +107,8 @@ def _available(episodes: np.ndarray) -> str:
     return f"available: {lo}..{hi} ({ids.size} episode{plural}{gaps})"
 
 
-def episode_track(arrays: Mapping[str, np.ndarray], episode: int, dt: float = 0.25) -> EpisodeTrack:
-    """The states of ``episode`` from dataset arrays (as :func:`adapters.dataset_store.load` returns them)."""
+def episode_track(arrays: Mapping[str, np.ndarray], episode: int, dt: float) -> EpisodeTrack:
+    """The states of ``episode`` from a dataset's arrays (:attr:`adapters.dataset_store.Dataset.arrays`), ``dt`` s apart."""
     ep = np.asarray(arrays["episode"])
     rows = np.flatnonzero(ep == episode)
     if rows.size == 0:
@@ -138,29 +141,32 @@ def load_track(dataset_dir: str | Path, episode: int) -> EpisodeTrack:
     """:func:`episode_track` of a dataset directory (or a collection directory holding ``dataset/``)."""
     from adapters.dataset_store import load
 
-    root = _dataset_dir(dataset_dir)
-    arrays, meta = load(root)
+    return dataset_track(load(_dataset_dir(dataset_dir)), episode)
+
+
+def dataset_track(data: Dataset, episode: int) -> EpisodeTrack:
+    """:func:`episode_track` of an open dataset, at its own time step."""
     try:
-        return episode_track(arrays, episode, float(meta.get("dt", 0.25)))
+        return episode_track(data.arrays, episode, data.dt)
     except ValueError as exc:
-        raise ValueError(f"{root}: {exc}") from None
+        raise ValueError(f"{data.root}: {exc}") from None
 
 
-# A panel source: a dataset (or collection) directory, the (arrays, meta) pair load() returns,
-# bare arrays (dt 0.25), or an EpisodeTrack already built (its episode wins).
-Source = Union[str, Path, tuple, Mapping, EpisodeTrack]
+# A panel source: a dataset (or collection) directory, a Dataset load() opened, or an EpisodeTrack already
+# built (its episode wins). Not bare arrays: they do not say how far apart their steps are.
+Source = Union[str, Path, "Dataset", EpisodeTrack]
 
 
 def _track_of(source: Source, episode: int) -> EpisodeTrack:
+    from adapters.dataset_store import Dataset
+
     if isinstance(source, EpisodeTrack):
         return source
     if isinstance(source, (str, Path)):
         return load_track(source, episode)
-    if isinstance(source, tuple) and len(source) == 2 and isinstance(source[1], Mapping):
-        return episode_track(source[0], episode, float(source[1].get("dt", 0.25)))
-    if isinstance(source, Mapping):
-        return episode_track(source, episode)
-    raise TypeError(f"cannot draw from a {type(source).__name__}: give a dataset directory, arrays or an EpisodeTrack")
+    if isinstance(source, Dataset):
+        return dataset_track(source, episode)
+    raise TypeError(f"cannot draw from a {type(source).__name__}: give a dataset directory, a Dataset or an EpisodeTrack")
 
 
 # --------------------------------------------------------------------------- drawing
@@ -340,8 +346,8 @@ def render_comparison(panels: Sequence[tuple[str, Source, int]], out_path: str |
                       dpi: int = 130) -> Path:
     """Several trajectories side by side with shared axes, e.g. methods on the same test case.
 
-    panels: (label, source, episode) with source a dataset/collection directory, the
-    ``(arrays, meta)`` pair of ``load``, bare arrays, or an :class:`EpisodeTrack`.
+    panels: (label, source, episode) with source a dataset/collection directory, a
+    :class:`~adapters.dataset_store.Dataset`, or an :class:`EpisodeTrack`.
     """
     if not panels:
         raise ValueError("render_comparison needs at least one panel")

@@ -111,11 +111,11 @@ class RewardLearnerService(JobService):
         length = arrays["obs0"].shape[1]
         queries = {k: arrays[k] for k in ("obs0", "obs1", "act0", "act1", "y")}
         queries["timesteps"] = np.tile(np.arange(length), (len(arrays["y"]), 1))
-        data = dataset_store.load(cfg.dataset)[0] if cfg.dataset else None
+        data = dataset_store.load(cfg.dataset) if cfg.dataset else None
         if tcfg.action_frame != "world":
             assert data is not None  # validate() asks for the dataset
             for i in (0, 1):
-                queries[f"act{i}"] = segment_actions(data, arrays[f"start{i}"], arrays[f"act{i}"], tcfg.action_frame)
+                queries[f"act{i}"] = segment_actions(data.arrays, arrays[f"start{i}"], arrays[f"act{i}"], tcfg.action_frame)
         bar = _bar(cfg.steps, f"reward {cfg.method}")
 
         def progress(step: int, loss: float, acc: float) -> None:
@@ -141,9 +141,9 @@ class RewardLearnerService(JobService):
             bar.close()
         report = {**report, "method": cfg.method, "labels": meta.get("label_set", ""), "dataset_id": meta.get("dataset", "")}
         if data is not None:
-            rewards = relabel(model, data["observations"], actions_in_frame(data, tcfg.action_frame), data["episode"],
-                              data["step"], window="sliding", length=length, device=cfg.device)
-            report.update(auc_collision_vs_goal(rewards, data))
+            rewards = relabel(model, data.arrays["observations"], actions_in_frame(data.arrays, tcfg.action_frame),
+                              data.arrays["episode"], data.arrays["step"], window="sliding", length=length, device=cfg.device)
+            report.update(auc_collision_vs_goal(rewards, data.arrays, data.dt))
         out = Path(cfg.out_dir)
         model_path = save_reward_model(out / "reward_model.pt", model, tcfg, report)
         (out / "report.json").write_text(json.dumps(_plain(report), indent=2, sort_keys=True))

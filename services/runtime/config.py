@@ -19,10 +19,12 @@ from functools import cache
 from pathlib import Path
 from typing import Any, TypeVar, get_args, get_origin, get_type_hints
 
+from splc_errors import SplcError
+
 C = TypeVar("C", bound="ServiceConfig")
 
 
-class ConfigError(ValueError):
+class ConfigError(SplcError, ValueError):
     """A configuration value is invalid; the message starts with the field's name."""
 
 

@@ -21,7 +21,7 @@ import zenoh
 from adapters.bus import Bus, BusConfig, BusConfigError, BusError, add_bus_arguments, bus_config_from_args
 from contracts import ServiceStatus, keys
 from services.runtime.config import ConfigError, ServiceConfig, add_config_arguments, config_from_args, load_file
-from adapters.bus.config import bus_config_from_mapping, bus_config_from_env
+from adapters.bus.config import bus_config_from_environ, bus_config_from_mapping
 
 Cfg = TypeVar("Cfg", bound=ServiceConfig)
 EXIT_CONFIG = 2
@@ -125,12 +125,15 @@ def setup_logging(level: str, name: str) -> None:
 
 
 def service_main(service_cls: type[Service], argv: Sequence[str] | None = None) -> int:  # type: ignore[type-arg]
-    """Entry point of ``python -m services.<name>``: parse, validate, run, exit code."""
+    """Entry point of ``python -m services.<name>``: parse, validate, run, exit code.
+
+    The bus: the defaults with ``SPLC_HUB`` (read here, the process's one look at its environment), then the
+    config file's ``bus`` table (how the launcher hands each service its bus), then the bus flags."""
     args = build_parser(service_cls).parse_args(argv)
     try:
         config = config_from_args(service_cls.Config, args)
         file_bus = load_file(args.config).get("bus", {}) if args.config else {}
-        base = bus_config_from_mapping(file_bus) if file_bus else bus_config_from_env()
+        base = bus_config_from_mapping(file_bus, bus_config_from_environ(os.environ))
         bus_config: BusConfig = bus_config_from_args(args, base)
     except (ConfigError, BusConfigError) as exc:
         print(f"{service_cls.kind}: invalid configuration: {exc}", file=sys.stderr)

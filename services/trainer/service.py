@@ -170,8 +170,8 @@ class TrainerService(JobService):
             import torch
 
             torch.set_num_threads(cfg.threads)
-        arrays, meta = dataset_store.load(cfg.dataset)
-        rewards = np.asarray(dataset_store.reward_column(arrays, meta, cfg.dataset, cfg.reward), dtype=np.float32)
+        data = dataset_store.load(cfg.dataset)
+        rewards = np.asarray(data.reward_column(cfg.reward), dtype=np.float32)
         rl = make_config(cfg.algo, encoder=cfg.encoder, batch_size=cfg.batch_size, seed=cfg.seed, device=cfg.device,
                          kinematics=cfg.kinematics, max_steps=cfg.steps, action_frame=cfg.action_frame,
                          reward_scale=cfg.reward_scale)
@@ -194,7 +194,7 @@ class TrainerService(JobService):
             # Everything that decides the numbers besides the data: the algorithm's config and the evaluations.
             run_config = {"algo": cfg.algo, **dataclasses.asdict(rl), "eval_every": cfg.eval_every,
                           "eval_episodes": cfg.eval_episodes, "keep_best": cfg.keep_best, "eval_profile": cfg.eval_profile}
-            resume = ResumeFile(out / "resume.pt", cfg.resume_every, run_config, data_fingerprint(arrays, rewards), on_load)
+            resume = ResumeFile(out / "resume.pt", cfg.resume_every, run_config, data_fingerprint(data.arrays, rewards), on_load)
 
         def progress(step: int, record: dict[str, Any]) -> None:
             if "eval" in record:
@@ -211,12 +211,12 @@ class TrainerService(JobService):
             return evaluator(policy, -(-step // cfg.eval_every) - 1, cfg.eval_episodes)  # evaluations run at multiples of eval_every and the last step
 
         t0 = time.perf_counter()
-        agent, history = train(cfg.algo, arrays, rewards, rl, cfg.steps, progress=progress,
+        agent, history = train(cfg.algo, data.arrays, rewards, rl, cfg.steps, progress=progress,
                                evaluate=periodic if evaluator else None, eval_every=cfg.eval_every, best=best,
                                should_stop=self.stopping.is_set, resume=resume)
         bar.close()
         wall = time.perf_counter() - t0
-        extra = {"reward": cfg.reward, "dataset": meta.get("content_sha256", ""), "steps": cfg.steps, "seed": cfg.seed}
+        extra = {"reward": cfg.reward, "dataset": data.meta.get("content_sha256", ""), "steps": cfg.steps, "seed": cfg.seed}
         selected: dict[str, float] = {}
         if best is not None:
             save_checkpoint(out / "policy_last.pt", agent, extra)

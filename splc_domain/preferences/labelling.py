@@ -2,7 +2,8 @@
 (SPLC) or the simulated human-style annotator (HPR), on the same pairs.
 
 The dataset is the dict of per-transition arrays of ``adapters.dataset_store``
-(episode, step, outcome, danger, dmin, goal_dist, robot_pos, robot_goal, ...).
+(episode, step, outcome, danger, dmin, goal_dist, robot_pos, robot_goal, ...), with
+its time step ``dt`` (from its meta.json: the HR reward's discomfort term is per second).
 Pairs depend only on (sampling, seed, length), so SPLC and HPR label the very
 same segments and can be compared pair by pair.
 """
@@ -77,15 +78,16 @@ def sample_pairs(arrays: Mapping[str, np.ndarray], request: LabelRequest) -> Seg
     return pairs
 
 
-def hr_rewards(arrays: Mapping[str, np.ndarray], steps: StepArrays | None = None, params: HRParams = HRParams()) -> np.ndarray:
-    """The handcrafted reward of Mun et al. for every transition (the HR baseline column)."""
+def hr_rewards(arrays: Mapping[str, np.ndarray], dt: float, steps: StepArrays | None = None) -> np.ndarray:
+    """The handcrafted reward of Mun et al. for every transition (the HR baseline column), ``dt`` s per step."""
     steps = steps or step_arrays(arrays)
     outcome = np.asarray(arrays["outcome"])
     return handcrafted_rewards(steps.goal_dist_before, steps.goal_dist_after, arrays["dmin"], outcome == OUTCOME_COLLISION,
-                               outcome == OUTCOME_SUCCESS, outcome == OUTCOME_TIMEOUT, params=params, episode=arrays["episode"])
+                               outcome == OUTCOME_SUCCESS, outcome == OUTCOME_TIMEOUT, params=HRParams(dt=dt),
+                               episode=arrays["episode"])
 
 
-def label(arrays: Mapping[str, np.ndarray], request: LabelRequest) -> LabelledQueries:
+def label(arrays: Mapping[str, np.ndarray], request: LabelRequest, dt: float) -> LabelledQueries:
     steps = step_arrays(arrays)
     pairs = sample_pairs(arrays, request)
     f0, f1 = pair_features(steps, pairs)
@@ -101,7 +103,7 @@ def label(arrays: Mapping[str, np.ndarray], request: LabelRequest) -> LabelledQu
                  "alpha_min": st.alpha_min, "alpha_max": st.alpha_max}
         names = tuple(Branch(int(b)).name.lower() for b in labels.branch)
         return LabelledQueries(pairs, labels.y, names, labels.alpha, features, stats)
-    hr = hr_rewards(arrays, steps)
+    hr = hr_rewards(arrays, dt, steps)
     r0, r1 = gather(hr, pairs.starts(0), pairs.length), gather(hr, pairs.starts(1), pairs.length)
     t = simulated_labels(r0, r1, np.random.default_rng(request.seed + 1), request.teacher)
     names = tuple("equal" if e else "teacher" for e in t.equal)

@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 from adapters.dataset_store import load
+from splc_domain.crowd import get_profile
 from tests.conftest import REPO
 
 pytestmark = pytest.mark.e2e
@@ -24,7 +25,7 @@ def splc(*args: str, cwd: Path) -> str:
 
 
 def digest(dataset: Path) -> str:
-    arrays, _meta = load(dataset)
+    arrays = load(dataset).arrays
     h = hashlib.sha256()
     for name in sorted(arrays):
         h.update(name.encode())
@@ -61,9 +62,12 @@ def test_dataset_build_and_stats_commands(two_collections: tuple[Path, Path, dic
     assert digest(tmp_path / "d") == digest(a / "dataset")
     again = json.loads(splc("dataset", "stats", str(tmp_path / "d"), "--json", cwd=tmp_path))
     assert again["success"] == stats["success"] and again["transitions"] == 3000
-    arrays, meta = load(tmp_path / "d")
+    built = load(tmp_path / "d")
+    arrays = built.arrays
     assert arrays["observations"].shape == (3000, 78) and arrays["observations"].dtype == np.float32
-    assert meta["fields"]["actions"]["shape"] == [3000, 2]
+    assert built.meta["fields"]["actions"]["shape"] == [3000, 2]
+    # the time step comes from the world the recordings were made in, in both the collected and the built meta
+    assert built.meta["dt"] == load(a / "dataset").meta["dt"] == get_profile("reference").dt
     # terminals mark every episode end, timeouts only the time limit (the reference's convention)
     assert np.array_equal(arrays["terminals"], arrays["outcome"] != 0)
     assert np.array_equal(arrays["timeouts"], arrays["outcome"] == 3)

@@ -1,6 +1,7 @@
 """Every service answers ``--help``; a bad value fails at start naming the field."""
 from __future__ import annotations
 
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -36,6 +37,24 @@ def test_splc_help_lists_the_commands() -> None:
     assert out.returncode == 0
     for cmd in ("up", "status", "recover", "replay", "bench"):
         assert cmd in out.stdout
+
+
+@pytest.mark.parametrize("args, env, message", [
+    (("dataset", "stats", "/no/such/dataset"), {}, "splc dataset: /no/such/dataset is not a dataset (no meta.json)"),
+    (("up", "no-such-profile"), {}, "splc up: profile 'no-such-profile' not found (known: "),
+    (("up", "{bad_bus}"), {}, "splc up: {bad_bus}: bus.bogus: unknown setting"),
+    (("status",), {"SPLC_HUB": "not-an-endpoint"}, "splc status: SPLC_HUB: bus.hub: 'not-an-endpoint' is not a Zenoh endpoint"),
+])
+def test_an_error_of_ours_is_one_line_on_stderr_and_exit_code_2(args: tuple[str, ...], env: dict[str, str], message: str,
+                                                                  tmp_path: Path) -> None:
+    """Any SplcError escaping a command (a bad dataset path, profile, config field, environment): no traceback."""
+    bad_bus = tmp_path / "bad.toml"
+    bad_bus.write_text('[bus]\nbogus = 1\n[[service]]\nmodule = "recorder"\n')
+    args = tuple(a.format(bad_bus=bad_bus) for a in args)
+    out = subprocess.run([sys.executable, "-m", "services.cli.main", *args], capture_output=True, text=True, cwd=REPO,
+                         timeout=120, env={**os.environ, **env})
+    assert out.returncode == 2, out.stdout + out.stderr
+    assert out.stderr.startswith(message.format(bad_bus=bad_bus)) and len(out.stderr.splitlines()) == 1, out.stderr
 
 
 def test_bench_bus_quick_prints_the_figures(tmp_path: Path) -> None:

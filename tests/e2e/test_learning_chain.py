@@ -48,11 +48,11 @@ def test_reward_report_has_the_acceptance_figures(chain: dict[str, Path]) -> Non
 
 
 def test_relabelled_dataset_has_both_columns(chain: dict[str, Path]) -> None:
-    arrays, meta = dataset_store.load(chain["data"])
+    data = dataset_store.load(chain["data"])
     for col in ("splc", "hr"):
-        r = dataset_store.reward_column(arrays, meta, chain["data"], col)
+        r = data.reward_column(col)
         assert r.shape == (4000,) and np.isfinite(r).all()
-    assert set(meta["reward_columns"]) == {"splc", "hr"}
+    assert set(data.meta["reward_columns"]) == {"splc", "hr"}
 
 
 @pytest.mark.parametrize("algo, reward, steps", [("iql", "splc", 200), ("td3bc", "hr", 200), ("cql", "splc", 40)])
@@ -161,14 +161,14 @@ def test_the_reward_model_is_relabelled_in_the_action_frame_it_was_trained_in(ch
     tmp = chain["tmp"]
     chain_report = json.loads((chain["reward"] / "report.json").read_text())
     assert chain_report["config"]["action_frame"] == "world"
-    assert dataset_store.load(chain["data"])[1]["reward_columns"]["splc"]["action_frame"] == "world"
+    assert dataset_store.load(chain["data"]).meta["reward_columns"]["splc"]["action_frame"] == "world"
     r = splc("reward", "train", "--labels", str(tmp / "l"), "--dataset", str(tmp / "c"), "--steps", "20",
              "--action-frame", "goal", "--threads", "1", "--out", str(tmp / "r-goal"), cwd=tmp)
     assert json.loads((tmp / "r-goal" / "report.json").read_text())["config"]["action_frame"] == "goal"
     splc("reward", "relabel", "--dataset", str(tmp / "c" / "dataset"), "--model", str(r["outputs"]["model"]),  # type: ignore[index]
          "--column", "splc", "--out", str(tmp / "d-goal"), cwd=tmp)
-    arrays, meta = dataset_store.load(tmp / "d-goal")
-    assert meta["reward_columns"]["splc"]["action_frame"] == "goal"
-    world = dataset_store.reward_column(*dataset_store.load(chain["data"]), chain["data"], "splc")
-    goal = dataset_store.reward_column(arrays, meta, tmp / "d-goal", "splc")
+    relabelled = dataset_store.load(tmp / "d-goal")
+    assert relabelled.meta["reward_columns"]["splc"]["action_frame"] == "goal"
+    world = dataset_store.load(chain["data"]).reward_column("splc")
+    goal = relabelled.reward_column("splc")
     assert goal.shape == world.shape and not np.allclose(goal, world)  # same seed and steps, another input frame

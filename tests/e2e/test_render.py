@@ -79,9 +79,10 @@ def test_reconstructed_pedestrians_move_like_pedestrians(collection: Path) -> No
     from adapters.dataset_store import load
     from services.report.figures import episode_track
 
-    arrays, meta = load(collection / "dataset")
+    data = load(collection / "dataset")
+    arrays = data.arrays
     for ep in np.unique(arrays["episode"]):
-        track = episode_track(arrays, int(ep), float(meta["dt"]))
+        track = episode_track(arrays, int(ep), data.dt)
         speed = np.linalg.norm(np.diff(track.peds, axis=0), axis=-1) / track.dt
         assert speed.max() < 1.0 + 1e-3, f"episode {ep}"
         np.testing.assert_allclose(track.robot[1:-1], arrays["robot_pos"][arrays["episode"] == ep][1:])
@@ -92,7 +93,7 @@ def test_comparison_of_panels(collection: Path, tmp_path: Path) -> None:
     from services.report.figures import load_track, render_comparison
 
     loaded = load(collection / "dataset")
-    out = render_comparison([("from a directory", collection, 0), ("from arrays", loaded, 1),
+    out = render_comparison([("from a directory", collection, 0), ("from a Dataset", loaded, 1),
                              ("from a track", load_track(collection, 2), 2)], tmp_path / "cmp.png", title="three")
     with Image.open(out) as im:
         w, h = im.size

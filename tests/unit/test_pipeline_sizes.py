@@ -7,6 +7,7 @@ from typing import Any
 
 import pytest
 
+from adapters.bus import BusConfig
 from services.jobs import pipeline
 from services.jobs.pipeline import shared_data
 from services.jobs.run_dir import Run
@@ -32,17 +33,20 @@ def test_each_reward_step_gets_the_profile_settings(tmp_path: Path, monkeypatch:
 
     calls: dict[str, list[dict[str, Any]]] = {"reward": [], "relabel": []}
 
-    def finished(out: Path) -> SimpleNamespace:
-        return SimpleNamespace(outputs={"model": str(out / "reward_model.pt")}, metrics={})
+    def finished(**outputs: Path) -> SimpleNamespace:
+        return SimpleNamespace(outputs={k: str(v) for k, v in outputs.items()}, metrics={})
 
-    monkeypatch.setattr(services.jobs.collect, "collect", lambda world, n, out, progress: {"transitions": n})
-    monkeypatch.setattr(services.jobs.label, "label", lambda dataset, ls, n, out, seed: {"queries": n})
+    monkeypatch.setattr(services.jobs.collect, "collect",
+                        lambda world, n, out, progress, bus_config: {"transitions": n, "dataset": str(out / "dataset")})
+    monkeypatch.setattr(services.jobs.label, "label", lambda dataset, ls, n, out, seed, bus_config: {"queries": n, "out": str(out)})
     monkeypatch.setattr(services.jobs.learning, "train_reward",
-                        lambda labels, out, method, dataset, **kw: calls["reward"].append({"method": method, **kw}) or finished(out))
+                        lambda labels, out, method, dataset, bus_config, **kw: calls["reward"].append({"method": method, **kw})
+                        or finished(model=out / "reward_model.pt"))
     monkeypatch.setattr(services.jobs.learning, "relabel",
-                        lambda dataset, out, column, model=None, **kw: calls["relabel"].append({"column": column, **kw}) or finished(out))
+                        lambda dataset, out, column, model=None, *, bus_config, **kw: calls["relabel"].append({"column": column, **kw})
+                        or finished(dataset=out))
     run = Run(tmp_path, resume=False, say=lambda _: None)
-    shared_data(run, SIZES["paper"], "reference", ["splc", "hr"], seed=3)
+    shared_data(run, SIZES["paper"], "reference", ["splc", "hr"], seed=3, bus_config=BusConfig())
     (reward,) = calls["reward"]
     assert reward == {"method": "splc", "steps": 10_000, "ensemble": 1, "batch_size": 256, "validation_fraction": 0.1,
                       "action_frame": "world", "patience": 20, "seed": 3, "device": "cpu"}
@@ -101,9 +105,41 @@ def test_results_show_every_policy_evaluated_in_the_directory(tmp_path: Path, mo
     monkeypatch.setattr(pipeline, "train_and_evaluate", train_and_evaluate)
     monkeypatch.setattr(services.report.figures, "comparison_figures", lambda out, p: panels.append(p))
     monkeypatch.setattr(services.jobs.evaluate, "evaluate", lambda *a, **kw: evaluation("behaviour (dataset policy)", 0.76))
-    results = pipeline.pipeline("paper", tmp_path, method="hr", resume=True, say=lambda _: None)
+    results = pipeline.pipeline("paper", tmp_path, method="hr", resume=True, say=lambda _: None, bus_config=BusConfig())
     assert [r["method"] for r in results["methods"]] == ["HR-IQL", "SPLC-IQL", "behaviour (dataset policy)"]
     assert set(results["paper"]) == {"HR-IQL", "SPLC-IQL"}
     md = (tmp_path / "results.md").read_text()
     assert "SPLC-IQL (paper)" in md and "HR-IQL (paper)" in md and "94.6" in md
     assert [label for label, _ in panels[0]] == ["HR-IQL", "SPLC-IQL", "behaviour (dataset policy)"]
+
+
+def test_each_step_reads_the_paths_the_steps_before_it_returned(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Not paths rebuilt from the run directory, nor the first of a job's outputs: the named output of each step."""
+    import services.jobs.collect
+    import services.jobs.label
+    import services.jobs.learning
+
+    seen: dict[str, Any] = {}
+    elsewhere = tmp_path / "elsewhere"
+    bus = BusConfig(hub="tcp/127.0.0.1:7999")
+
+    def job(**outputs: Path) -> SimpleNamespace:
+        return SimpleNamespace(outputs={"report": str(elsewhere / "first.json"), **{k: str(v) for k, v in outputs.items()}}, metrics={})
+
+    def train_reward(labels: Path, out: Path, method: str, dataset: Path, bus_config: BusConfig, **kw: Any) -> SimpleNamespace:
+        seen.update(labels=labels, reward_dataset=dataset, bus=bus_config)
+        return job(model=elsewhere / "model.pt")
+
+    def relabel(dataset: Path, out: Path, column: str, model: Path | None = None, *, bus_config: BusConfig, **kw: Any) -> SimpleNamespace:
+        seen.setdefault("models", []).append(model)
+        return job(dataset=elsewhere / "relabelled")
+
+    monkeypatch.setattr(services.jobs.collect, "collect", lambda *a, **kw: {"dataset": str(elsewhere / "dataset")})
+    monkeypatch.setattr(services.jobs.label, "label", lambda *a, **kw: {"out": str(elsewhere / "labels")})
+    monkeypatch.setattr(services.jobs.learning, "train_reward", train_reward)
+    monkeypatch.setattr(services.jobs.learning, "relabel", relabel)
+    shared = shared_data(Run(tmp_path, resume=False, say=lambda _: None), SIZES["quick"], "reference", ["splc"], seed=0,
+                         bus_config=bus)
+    assert seen == {"labels": elsewhere / "labels", "reward_dataset": elsewhere / "dataset", "bus": bus,
+                    "models": [elsewhere / "model.pt"]}
+    assert shared["dataset"] == str(elsewhere / "dataset") and shared["data"] == str(elsewhere / "relabelled")

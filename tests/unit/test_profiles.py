@@ -5,13 +5,15 @@ from pathlib import Path
 
 import pytest
 
-from services.launcher.profile import ProfileError, deploy_dir, load_profile
+from adapters.bus import BusConfig, BusConfigError
+from adapters.bus.config import bus_config_from_environ
+from services.launcher.profile import DEPLOY_DIR, ProfileError, load_profile
 
 pytestmark = pytest.mark.unit
 
 
 def test_every_shipped_profile_loads() -> None:
-    names = [p.stem for p in (deploy_dir() / "profiles").glob("*.toml")]
+    names = [p.stem for p in (DEPLOY_DIR / "profiles").glob("*.toml")]
     assert "local" in names
     for name in names:
         profile = load_profile(name)
@@ -53,9 +55,18 @@ def test_instanced_profile_renames_every_service_and_its_overrides() -> None:
     assert instanced(base, {"trainer": {}}, "") == (base, {"trainer": {}})
 
 
-def test_splc_hub_moves_the_embedded_hub(monkeypatch: pytest.MonkeyPatch) -> None:
-    monkeypatch.setenv("SPLC_HUB", "tcp/127.0.0.1:7999")
-    assert load_profile("train").bus.hub == "tcp/127.0.0.1:7999"
-    monkeypatch.setenv("SPLC_HUB", "not-an-endpoint")
-    with pytest.raises(ProfileError, match="SPLC_HUB"):
-        load_profile("train")
+def test_splc_hub_moves_the_embedded_hub_as_a_value(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The entry point reads SPLC_HUB once; the profile gets the bus it made, and nothing below reads the environment."""
+    bus = bus_config_from_environ({"SPLC_HUB": "tcp/127.0.0.1:7999"})
+    assert bus == BusConfig(hub="tcp/127.0.0.1:7999") and bus_config_from_environ({}) == BusConfig()
+    assert load_profile("train", bus).bus.hub == "tcp/127.0.0.1:7999"
+    monkeypatch.setenv("SPLC_HUB", "tcp/127.0.0.1:7998")  # not looked at below the entry points
+    assert load_profile("train").bus.hub == BusConfig().hub and BusConfig().hub == "tcp/127.0.0.1:7447"
+    with pytest.raises(BusConfigError, match="SPLC_HUB"):
+        bus_config_from_environ({"SPLC_HUB": "not-an-endpoint"})
+
+
+def test_a_profiles_own_bus_table_wins_over_the_entry_points_bus(tmp_path: Path) -> None:
+    p = tmp_path / "own.toml"
+    p.write_text('[bus]\nhub = "tcp/127.0.0.1:7997"\n[[service]]\nmodule = "recorder"\n')
+    assert load_profile(str(p), BusConfig(hub="tcp/127.0.0.1:7999")).bus.hub == "tcp/127.0.0.1:7997"

@@ -85,12 +85,13 @@ def test_reconstruction_in_every_direction(profile: str) -> None:
 
 def test_episode_track_has_every_state_and_names_the_available_episodes() -> None:
     r = rollout("reference", 5)
-    track = episode_track(r, 7, dt=0.25)
+    dt = get_profile("reference").dt
+    track = episode_track(r, 7, dt)
     n = r["outcome"].size
     assert track.steps == n and track.robot.shape == (n + 1, 2) and track.peds.shape == (n + 1, 6, 2)
     np.testing.assert_allclose(track.peds, np.concatenate([r["truth"], r["next_truth"][-1:]]), atol=1e-5)
     np.testing.assert_allclose(track.robot[-1], r["next_robot_pos"][-1])
-    assert track.times[-1] == pytest.approx(n * 0.25)
+    assert track.times[-1] == pytest.approx(n * dt)
     assert track.robot_radius == pytest.approx(0.3) and track.ped_radius == pytest.approx(0.3)
     with pytest.raises(ValueError, match=r"episode 3 is not in the dataset; available: 7\.\.7 \(1 episode\)"):
-        episode_track(r, 3)
+        episode_track(r, 3, dt)

@@ -81,7 +81,7 @@ def train(algo: str, arrays: Mapping[str, np.ndarray], rewards: np.ndarray, cfg:
           resume: ResumeFile | None = None) -> tuple[OfflineAgent, History]:
     """Train ``algo`` ("iql" | "cql" | "td3bc") offline on ``arrays`` with per-transition ``rewards``.
 
-    arrays: the dataset (``adapters.dataset_store.load``): observations, next_observations, actions,
+    arrays: the dataset's arrays (``adapters.dataset_store.Dataset.arrays``): observations, next_observations, actions,
             terminals and timeouts are read.
     rewards: (N,) the reward column to learn from (env reward, HR relabel, learned reward, ...).
     cfg: the algorithm's config; None gives the defaults. ``steps`` (default cfg.max_steps)

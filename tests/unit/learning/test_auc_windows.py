@@ -14,8 +14,18 @@ def test_last_second_windows() -> None:
     out = np.zeros(14, dtype=np.int8)
     out[5], out[10] = 1, 2
     r = np.array([0, 0, 1, 2, 3, 4, 0, -1, -2, -3, -4, 5, 5, 5], dtype=float)
-    m = auc_collision_vs_goal(r, {"episode": ep, "outcome": out})
+    m = auc_collision_vs_goal(r, {"episode": ep, "outcome": out}, dt=0.25)
     assert m["mean_reward_goal_approach"] == 2.5 and m["mean_reward_before_collision"] == -2.5
     assert m["auc_collision_vs_goal"] == 1.0
-    m2 = auc_collision_vs_goal(-r, {"episode": ep, "outcome": out})
+    m2 = auc_collision_vs_goal(-r, {"episode": ep, "outcome": out}, dt=0.25)
     assert m2["auc_collision_vs_goal"] == 0.0
+
+
+def test_the_window_is_one_second_at_the_datasets_dt() -> None:
+    """At dt 0.5 s the last second is 2 steps: the rows 3 and 4 steps before the end drop out of the comparison."""
+    ep = np.array([0] * 5 + [1] * 5)
+    out = np.zeros(10, dtype=np.int8)
+    out[4], out[9] = 1, 2
+    r = np.array([-9, -9, 1, 1, 1, 9, 9, -1, -1, -1], dtype=float)
+    m = auc_collision_vs_goal(r, {"episode": ep, "outcome": out}, dt=0.5)
+    assert m["mean_reward_goal_approach"] == 1.0 and m["mean_reward_before_collision"] == -1.0

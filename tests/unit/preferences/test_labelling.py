@@ -7,6 +7,7 @@ import pytest
 from splc_domain.preferences.labelling import LabelRequest, agreement, hr_rewards, label, sample_pairs
 
 pytestmark = pytest.mark.unit
+DT = 0.25  # the synthetic dataset's seconds per step (the reference world's)
 
 
 def synthetic_dataset(episodes: int = 60, length: int = 30, seed: int = 0) -> dict[str, np.ndarray]:
@@ -34,8 +35,8 @@ def synthetic_dataset(episodes: int = 60, length: int = 30, seed: int = 0) -> di
 
 def test_splc_and_hpr_label_the_same_pairs() -> None:
     arrays = synthetic_dataset()
-    a = label(arrays, LabelRequest("splc", 10))
-    b = label(arrays, LabelRequest("hpr", 10))
+    a = label(arrays, LabelRequest("splc", 10), DT)
+    b = label(arrays, LabelRequest("hpr", 10), DT)
     assert np.array_equal(a.pairs.starts(0), b.pairs.starts(0)) and np.array_equal(a.pairs.starts(1), b.pairs.starts(1))
     assert np.allclose(a.y.sum(axis=1), 1) and np.allclose(b.y.sum(axis=1), 1)
     assert a.stats["queries"] == 10 and sum(v for k, v in a.stats.items() if k.startswith("branch/")) == 10
@@ -53,7 +54,7 @@ def test_too_few_episodes_is_a_clear_error() -> None:
 
 def test_faster_progress_is_preferred_without_collisions() -> None:
     arrays = synthetic_dataset()
-    q = label(arrays, LabelRequest("splc", 12))
+    q = label(arrays, LabelRequest("splc", 12), DT)
     decided = [i for i, b in enumerate(q.branch) if b == "progress"]
     assert decided
     for i in decided:
@@ -63,7 +64,7 @@ def test_faster_progress_is_preferred_without_collisions() -> None:
 
 def test_hr_rewards_follow_mun_et_al() -> None:
     arrays = synthetic_dataset(episodes=3)
-    r = hr_rewards(arrays)
+    r = hr_rewards(arrays, DT)
     ends = np.flatnonzero(arrays["outcome"] != 0)
     assert r[ends[0]] == -5.0  # episode 0 collides
     running = (arrays["outcome"] == 0) & ~arrays["danger"]

@@ -1,0 +1,58 @@
+"""The dataset store: ``load`` opens a Dataset (arrays, meta, root) that knows its time step and reward columns."""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from adapters import dataset_store
+from adapters.dataset_store import DatasetError
+from splc_domain.crowd import get_profile
+from splc_errors import SplcError
+
+pytestmark = pytest.mark.unit
+
+
+def tiny(path: Path, **meta: object) -> Path:
+    n = 6
+    arrays = {"observations": np.zeros((n, 78), np.float32), "rewards": np.arange(n, dtype=np.float32),
+              "episode": np.repeat([0, 1], 3).astype(np.int64), "step": np.tile(np.arange(3), 2).astype(np.int32)}
+    return dataset_store.save(path, arrays, dict(meta))
+
+
+def test_load_opens_a_dataset_with_its_size_id_world_and_dt(tmp_path: Path) -> None:
+    data = dataset_store.load(tiny(tmp_path / "d", profile="paper", dt=0.5))
+    assert data.root == tmp_path / "d" and data.transitions == 6 and data.world == "paper" and data.dt == 0.5
+    assert data.id == data.meta["content_sha256"][:16] and len(data.id) == 16
+    assert data.arrays["episode"].tolist() == [0, 0, 0, 1, 1, 1]
+
+
+def test_a_dataset_without_dt_in_its_meta_takes_its_world_profiles(tmp_path: Path) -> None:
+    root = tiny(tmp_path / "old", profile="paper", dt=0.5)
+    meta = json.loads((root / "meta.json").read_text())
+    del meta["dt"], meta["profile"]  # written before meta.json held either
+    (root / "meta.json").write_text(json.dumps(meta))
+    data = dataset_store.load(root)
+    assert data.world == dataset_store.DEFAULT_WORLD and data.dt == get_profile(dataset_store.DEFAULT_WORLD).dt
+
+
+def test_a_new_dataset_must_say_its_dt(tmp_path: Path) -> None:
+    with pytest.raises(DatasetError, match="needs its dt"):
+        tiny(tmp_path / "d", profile="reference")
+
+
+def test_reward_columns_by_name(tmp_path: Path) -> None:
+    root = tiny(tmp_path / "d", dt=0.25)
+    dataset_store.add_reward_column(root, "hr", np.full(6, 2.0), {"source": "test"})
+    data = dataset_store.load(root)
+    assert data.reward_column("env").tolist() == list(range(6)) and data.reward_column("hr").tolist() == [2.0] * 6
+    with pytest.raises(DatasetError, match=r"no reward column 'splc' \(has: env, hr\)"):
+        data.reward_column("splc")
+
+
+def test_a_directory_that_is_not_a_dataset_is_a_dataset_error(tmp_path: Path) -> None:
+    with pytest.raises(DatasetError, match="is not a dataset") as caught:
+        dataset_store.load(tmp_path)
+    assert isinstance(caught.value, SplcError) and isinstance(caught.value, ValueError)
