@@ -41,9 +41,9 @@ def run_reward(args: argparse.Namespace) -> int:
         return 2
     try:
         if isinstance(cfg, RewardLearnerConfig):
-            msg = train_reward(cfg, args.out or default_run_dir("reward", cfg.method))
+            msg = train_reward(cfg, args.out or default_run_dir("reward", cfg.method), args.bus_config)
         else:
-            msg = relabel(cfg, args.out)
+            msg = relabel(cfg, args.out, args.bus_config)
     except JobError as exc:
         print(f"splc reward {args.action}: {exc}")
         return 1

@@ -37,7 +37,7 @@ def run_train(args: argparse.Namespace) -> int:
         return 2
     out = args.out or default_run_dir("train", f"{cfg.reward}-{cfg.algo}")
     try:
-        msg = train_policy(cfg, out)
+        msg = train_policy(cfg, out, args.bus_config)
     except JobError as exc:
         print(f"splc train: {exc}")
         return 1

@@ -9,7 +9,7 @@ from __future__ import annotations
 import dataclasses
 from pathlib import Path
 
-from adapters.bus import Bus
+from adapters.bus import Bus, BusConfig
 from contracts import JobFinished, keys
 from services.jobs.runner import JobError, run_job
 from services.relabel.service import RelabelConfig
@@ -30,7 +30,7 @@ def _absolute(path: str) -> str:
 
 
 def _job(profile: str, service: str, config: JobConfig, out: Path, extra: dict[str, dict[str, object]] | None = None,
-         robot: str = "sim0", instance: str = "") -> JobFinished:
+         robot: str = "sim0", instance: str = "", *, bus_config: BusConfig) -> JobFinished:
     job = dataclasses.replace(config, out_dir=str(out), robot=robot)
     # Every setting goes to the service, so that it runs exactly this config, but for the two that are not
     # the job's: the launcher names each process, and the deploy profile keeps its log level.
@@ -42,27 +42,28 @@ def _job(profile: str, service: str, config: JobConfig, out: Path, extra: dict[s
 
     name = f"{service}-{instance}" if instance else service
     msg = run_job(profile, overrides, out, JobFinished, keys.stream(robot, JobFinished.STREAM), expected, instance=instance,
-                  accept=lambda m: m.job == name)
+                  accept=lambda m: m.job == name, bus_config=bus_config)
     if not msg.ok:
         raise JobError(f"{service}: {msg.message}")
     return msg
 
 
-def train_reward(config: RewardLearnerConfig, out: Path) -> JobFinished:
+def train_reward(config: RewardLearnerConfig, out: Path, bus_config: BusConfig) -> JobFinished:
     return _job("reward", "reward", dataclasses.replace(config, labels=_absolute(config.labels),
-                                                         dataset=_absolute(config.dataset)), out)
+                                                         dataset=_absolute(config.dataset)), out, bus_config=bus_config)
 
 
-def relabel(config: RelabelConfig, out: Path) -> JobFinished:
+def relabel(config: RelabelConfig, out: Path, bus_config: BusConfig) -> JobFinished:
     return _job("relabel", "relabel", dataclasses.replace(config, dataset=_absolute(config.dataset),
-                                                           reward_model=_absolute(config.reward_model)), out)
+                                                           reward_model=_absolute(config.reward_model)), out,
+                bus_config=bus_config)
 
 
-def train_policy(config: TrainerConfig, out: Path, instance: str = "") -> JobFinished:
+def train_policy(config: TrainerConfig, out: Path, bus_config: BusConfig, instance: str = "") -> JobFinished:
     """A simulator of the config's ``eval_profile`` world serves the periodic evaluations. ``instance``
     (e.g. ``c3``) gives the run its own service names and robot namespaces, so that several trainings
     share one machine's bus at once."""
     eval_robot = f"train{instance}" if instance else "train0"
     job = dataclasses.replace(config, dataset=_absolute(config.dataset), eval_robot=eval_robot)
     return _job("train", "trainer", job, out, {"train-sim": {"profile": config.eval_profile, "robot": eval_robot}},
-                robot=f"job{instance}" if instance else "sim0", instance=instance)
+                robot=f"job{instance}" if instance else "sim0", instance=instance, bus_config=bus_config)

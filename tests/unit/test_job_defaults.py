@@ -15,6 +15,8 @@ from typing import Any
 
 import pytest
 
+from adapters.bus import BusConfig
+
 from services.cli.cmd_reward import RELABEL_FLAGS, REWARD_FLAGS
 from services.cli.cmd_train import TRAIN_FLAGS
 from services.cli.config_flags import ConfigFlags
@@ -89,6 +91,7 @@ def test_required_flags_alone_give_the_service_its_config_defaults(command: Comm
     out = tmp_path / "out"
     argv = [*command.words, *(a for k, p in required.items() for a in (command.flags.flag(k), str(p))), "--out", str(out)]
     args = build_parser().parse_args(argv)
+    args.bus_config = BusConfig()  # what splc's main adds from the environment
     assert getattr(importlib.import_module(args._module), f"run_{args._name}")(args) == 0
     expected = config_to_dict(command.flags.config(**{k: str(p.resolve()) for k, p in required.items()}, out_dir=str(out)))
     given = sent[0][command.service]

@@ -8,6 +8,7 @@ from typing import Any
 
 import pytest
 
+from adapters.bus import BusConfig
 from services.jobs import pipeline
 from services.jobs.pipeline import shared_data
 from services.jobs.run_dir import Run
@@ -36,23 +37,23 @@ def test_each_reward_step_gets_the_sizes_settings(tmp_path: Path, monkeypatch: p
     calls: dict[str, list[Any]] = {"reward": [], "relabel": []}
 
     # The fakes leave the files each step's config is checked against: a dataset, labels, a model.
-    def collected(world: str, n: int, out: Path, progress: bool) -> dict[str, int]:
+    def collected(world: str, n: int, out: Path, progress: bool, bus_config: BusConfig) -> dict[str, Any]:
         (out / "dataset").mkdir(parents=True)
         (out / "dataset" / "meta.json").write_text("{}")
-        return {"transitions": n}
+        return {"transitions": n, "dataset": str(out / "dataset")}
 
-    def labelled(dataset: Path, ls: str, n: int, out: Path, seed: int) -> dict[str, int]:
+    def labelled(dataset: Path, ls: str, n: int, out: Path, seed: int, bus_config: BusConfig) -> dict[str, Any]:
         out.mkdir(parents=True)
         (out / "preferences.npz").write_bytes(b"")
-        return {"queries": n}
+        return {"queries": n, "out": str(out)}
 
-    def trained(cfg: RewardLearnerConfig, out: Path) -> SimpleNamespace:
+    def trained(cfg: RewardLearnerConfig, out: Path, bus_config: BusConfig) -> SimpleNamespace:
         calls["reward"].append(cfg)
         out.mkdir(parents=True)
         (out / "reward_model.pt").write_bytes(b"")
         return SimpleNamespace(outputs={"model": str(out / "reward_model.pt")}, metrics={})
 
-    def relabelled(cfg: RelabelConfig, out: Path) -> SimpleNamespace:
+    def relabelled(cfg: RelabelConfig, out: Path, bus_config: BusConfig) -> SimpleNamespace:
         calls["relabel"].append(cfg)
         return SimpleNamespace(outputs={"dataset": str(out)}, metrics={})
 
@@ -61,7 +62,7 @@ def test_each_reward_step_gets_the_sizes_settings(tmp_path: Path, monkeypatch: p
     monkeypatch.setattr(services.jobs.learning, "train_reward", trained)
     monkeypatch.setattr(services.jobs.learning, "relabel", relabelled)
     run = Run(tmp_path, resume=False, say=lambda _: None)
-    shared_data(run, SIZES["paper"], "reference", ["splc", "hr"], seed=3)
+    shared_data(run, SIZES["paper"], "reference", ["splc", "hr"], seed=3, bus_config=BusConfig())
     (reward,) = calls["reward"]
     asked = {"method": "splc", "steps": 10_000, "ensemble": 1, "batch_size": 256, "validation_fraction": 0.1,
              "action_frame": "world", "patience": 20, "seed": 3, "device": "cpu",
@@ -142,9 +143,48 @@ def test_results_show_every_policy_evaluated_in_the_directory(tmp_path: Path, mo
     monkeypatch.setattr(pipeline, "train_and_evaluate", train_and_evaluate)
     monkeypatch.setattr(services.report.figures, "comparison_figures", lambda out, p: panels.append(p))
     monkeypatch.setattr(services.jobs.evaluate, "evaluate", lambda *a, **kw: evaluation("behaviour (dataset policy)", 0.76))
-    results = pipeline.pipeline("paper", tmp_path, method="hr", resume=True, say=lambda _: None)
+    results = pipeline.pipeline("paper", tmp_path, method="hr", resume=True, say=lambda _: None, bus_config=BusConfig())
     assert [r["method"] for r in results["methods"]] == ["HR-IQL", "SPLC-IQL", "behaviour (dataset policy)"]
     assert set(results["paper"]) == {"HR-IQL", "SPLC-IQL"}
     md = (tmp_path / "results.md").read_text()
     assert "SPLC-IQL (paper)" in md and "HR-IQL (paper)" in md and "94.6" in md
     assert [label for label, _ in panels[0]] == ["HR-IQL", "SPLC-IQL", "behaviour (dataset policy)"]
+
+
+def test_each_step_reads_the_paths_the_steps_before_it_returned(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Not paths rebuilt from the run directory, nor the first of a job's outputs: the named output of each step."""
+    import services.jobs.collect
+    import services.jobs.label
+    import services.jobs.learning
+
+    seen: dict[str, Any] = {}
+    elsewhere = tmp_path / "elsewhere"
+    bus = BusConfig(hub="tcp/127.0.0.1:7999")
+
+    # The steps' outputs lie elsewhere than the run directory, with the files each next config is checked against.
+    (elsewhere / "dataset").mkdir(parents=True)
+    (elsewhere / "dataset" / "meta.json").write_text("{}")
+    (elsewhere / "labels").mkdir()
+    (elsewhere / "labels" / "preferences.npz").write_bytes(b"")
+    (elsewhere / "model.pt").write_bytes(b"")
+
+    def job(**outputs: Path) -> SimpleNamespace:
+        return SimpleNamespace(outputs={"report": str(elsewhere / "first.json"), **{k: str(v) for k, v in outputs.items()}}, metrics={})
+
+    def train_reward(cfg: Any, out: Path, bus_config: BusConfig) -> SimpleNamespace:
+        seen.update(labels=Path(cfg.labels), reward_dataset=Path(cfg.dataset), bus=bus_config)
+        return job(model=elsewhere / "model.pt")
+
+    def relabel(cfg: Any, out: Path, bus_config: BusConfig) -> SimpleNamespace:
+        seen.setdefault("models", []).append(Path(cfg.reward_model))
+        return job(dataset=elsewhere / "relabelled")
+
+    monkeypatch.setattr(services.jobs.collect, "collect", lambda *a, **kw: {"dataset": str(elsewhere / "dataset")})
+    monkeypatch.setattr(services.jobs.label, "label", lambda *a, **kw: {"out": str(elsewhere / "labels")})
+    monkeypatch.setattr(services.jobs.learning, "train_reward", train_reward)
+    monkeypatch.setattr(services.jobs.learning, "relabel", relabel)
+    shared = shared_data(Run(tmp_path, resume=False, say=lambda _: None), SIZES["quick"], "reference", ["splc"], seed=0,
+                         bus_config=bus)
+    assert seen == {"labels": elsewhere / "labels", "reward_dataset": elsewhere / "dataset", "bus": bus,
+                    "models": [elsewhere / "model.pt"]}
+    assert shared["dataset"] == str(elsewhere / "dataset") and shared["data"] == str(elsewhere / "relabelled")
