@@ -18,14 +18,8 @@ piece), and r_t = the model's per-step contribution at position t: w_t r_hat_t f
 the window, these rewards scale like 1/T for a T-step episode, while training saw 15-step
 segments: the reference keeps that mismatch, and so does this mode.
 
-Ensembles: the member predictions are averaged. Optional normalisation (``normalise``):
-
-    "none"        the raw predictions (the reference)
-    "minmax"      (r - min) / (max - min) over the dataset, to [0, 1]
-    "zscore"      (r - mean) / std over the dataset
-    "traj_range"  r * scale / (R_max - R_min), R = per-episode sums of r (Preference
-                  Transformer / CORL, which use scale 1000; their env-specific shifts, +0.5
-                  or -1, are not applied)
+Ensembles: the member predictions are averaged. Optional normalisation (``normalise``): one of
+``splc_domain.learning.normalise.NORMALISATIONS`` (none, the reference's; minmax; zscore; traj_range).
 
 Speed: a one-layer post-norm PT takes an exact shortcut for sliding windows. Embeddings
 and the encoder's key/value projections are linear in (LayerNorm(W s) + pe(j)), so each
