@@ -7,9 +7,9 @@ import time
 from adapters.bus import Received
 from contracts import ActionBatch, WorldsState, keys
 from services.runtime import Service, opt
+from services.sim.client import policy_input
 from services.sim.world_options import WorldOptions, config_id
-from splc_domain.crowd import BehaviourPolicy
-from splc_domain.crowd.behaviour import EpisodeNoise, behaviour_from_state
+from splc_domain.crowd import OrcaPolicy
 
 
 @dataclasses.dataclass(frozen=True)
@@ -30,8 +30,8 @@ class BehaviourService(Service[BehaviourConfig]):
         cfg = self.config
         world = cfg.crowd_config()
         self.expected_id = config_id(world)
-        self.policy = BehaviourPolicy(world, cfg.noise_std, cfg.safety_space)
-        self.noise = EpisodeNoise(cfg.noise_std)
+        self.policy = OrcaPolicy(world, cfg.noise_std, cfg.safety_space,
+                                 f"behaviour-orca(noise={cfg.noise_std},safety={cfg.safety_space})")
         self.answered = 0
         self.mismatched = 0
         self.pub = self.bus.publisher(ActionBatch, keys.stream(cfg.robot, ActionBatch.STREAM))
@@ -44,10 +44,8 @@ class BehaviourService(Service[BehaviourConfig]):
             self.bus.ratelog.warning("config", "world config %s differs from mine (%s): check both use the same profile",
                                      s.config_id, self.expected_id)
             return
-        actions = behaviour_from_state(self.policy, self.noise, s.robot_pos, s.robot_vel, s.robot_theta, s.robot_goal,
-                                       s.ped_pos, s.ped_vel, s.episode, s.seed, s.reset_draws, s.step)
-        self.pub.publish(ActionBatch(tick=s.tick, stamp_ns=time.time_ns(), slots=s.slots, actions=actions,
-                                     source=f"behaviour-orca(noise={self.config.noise_std},safety={self.config.safety_space})"))
+        self.pub.publish(ActionBatch(tick=s.tick, stamp_ns=time.time_ns(), slots=s.slots, actions=self.policy.act(policy_input(s)),
+                                     source=self.policy.name))
         self.answered += 1
 
     def detail(self) -> dict[str, float]:

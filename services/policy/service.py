@@ -53,15 +53,8 @@ import numpy as np
 from adapters.bus import Received
 from contracts import NavGoal, Odometry, Pedestrians, PolicyAction, keys
 from services.runtime import ConfigError, Service, ServiceConfig, opt
-from services.policy.policies import (
-    CheckpointPolicy,
-    GoalPolicy,
-    LiveState,
-    Policy,
-    load_checkpoint_policy,
-    parse_spec,
-)
-from splc_domain.control import HOLONOMIC, KINEMATICS, rotate_xy, training_frame_rotation
+from services.policy.policies import live_input, load_checkpoint_policy, parse_spec
+from splc_domain.control import HOLONOMIC, KINEMATICS, GoalPolicy, Policy, rotate_xy, training_frame_rotation
 
 PERCEPTION_STREAMS = {"truth": "peds/truth", "tracker": "peds/tracked"}
 
@@ -145,13 +138,12 @@ class PolicyService(Service[PolicyConfig]):
         kind, value = parse_spec(cfg.policy)
         if kind == "goal":
             return GoalPolicy(cfg.kinematics, cfg.goal_speed)
-        kw = dict(robot_radius=cfg.robot_radius, ped_radius=cfg.ped_radius, v_pref=cfg.v_pref, pad_distance=cfg.pad_distance_m)
         if kind == "artifact":
             from adapters.artifacts import ArtifactCache, fetch
 
             path = fetch(self.bus, value, ArtifactCache(Path(cfg.artifact_cache)), timeout_s=cfg.artifact_timeout_s)
-            return load_checkpoint_policy(path, f"artifact:{value[:12]}", cfg.device, cfg.torch_threads, **kw)
-        return load_checkpoint_policy(Path(value), Path(value).name, cfg.device, cfg.torch_threads, **kw)
+            return load_checkpoint_policy(path, f"artifact:{value[:12]}", cfg.device, cfg.torch_threads)
+        return load_checkpoint_policy(Path(value), Path(value).name, cfg.device, cfg.torch_threads)
 
     # -- inputs -----------------------------------------------------------------------
     def _on_odom(self, r: Received[Odometry]) -> None:
@@ -223,10 +215,12 @@ class PolicyService(Service[PolicyConfig]):
             c, s = math.cos(o.yaw), math.sin(o.yaw)
             vel_world = np.array([c * o.vx - s * o.vy, s * o.vx + c * o.vy])
             rot = self.rotation
-            state = LiveState(rotate_xy(robot_xy, rot), rotate_xy(vel_world, rot), o.yaw + rot, rotate_xy(goal_xy, rot),
-                              rotate_xy(p.position.reshape(-1, 2), rot), rotate_xy(p.velocity.reshape(-1, 2), rot))
             t0 = time.perf_counter()
-            action = np.asarray(self.policy.act(state), dtype=np.float64).reshape(2)
+            x = live_input(self.policy, rotate_xy(robot_xy, rot), rotate_xy(vel_world, rot), o.yaw + rot, rotate_xy(goal_xy, rot),
+                           rotate_xy(p.position.reshape(-1, 2), rot), rotate_xy(p.velocity.reshape(-1, 2), rot),
+                           robot_radius=cfg.robot_radius, ped_radius=cfg.ped_radius, v_pref=cfg.v_pref,
+                           pad_distance=cfg.pad_distance_m)
+            action = np.asarray(self.policy.act(x), dtype=np.float64).reshape(2)
             self.infer_ms.append((time.perf_counter() - t0) * 1e3)
             if len(self.infer_ms) > 2000:
                 del self.infer_ms[:1000]
@@ -248,6 +242,6 @@ class PolicyService(Service[PolicyConfig]):
                "frame_rotation_rad": float(getattr(self, "rotation", 0.0)),
                "perception_ticks": float(getattr(self, "perception_ticks", 0)),
                "infer_ms_p50": float(np.percentile(lat, 50)), "infer_ms_p99": float(np.percentile(lat, 99)),
-               "checkpoint": float(isinstance(getattr(self, "policy", None), CheckpointPolicy))}
+               "checkpoint": float(getattr(getattr(self, "policy", None), "obs_dim", 0) > 0)}  # only checkpoints read observations
         out.update({f"skipped/{k}": float(v) for k, v in getattr(self, "skipped", {}).items()})
         return out

@@ -20,21 +20,18 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import queue
-import threading
 import time
-import uuid
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
 
-from adapters.bus import Received
-from contracts import ActionBatch, RunFinished, RunRequest, TransitionBatch, WorldsState, keys
 from services.runtime.job_service import JobConfig, JobService
 from services.runtime import ConfigError, opt
-from splc_domain.control.action_frame import ACTION_FRAMES, goal_bearing
-from splc_domain.evaluation import EpisodeTrace, summarize
+from services.sim.client import EpisodePlan, SimClient
+from splc_domain.control import Policy
+from splc_domain.control.action_frame import ACTION_FRAMES
+from splc_domain.crowd import CrowdConfig, get_profile
 
 EVAL_SEED_START = 22000
 
@@ -88,66 +85,26 @@ class TrainerConfig(JobConfig):
 
 
 class PeriodicEvaluator:
-    """Runs episodes through a simulator serving requests, answering with ``policy``."""
+    """Evaluation episodes through a simulator serving requests on ``robot`` (:class:`SimClient`), in ``world``."""
 
-    def __init__(self, service: "TrainerService", robot: str, same_seeds: bool = False) -> None:
-        self.bus, self.log = service.bus, service.log
-        self.robot = robot
-        self.policy: Callable[[np.ndarray, np.ndarray], np.ndarray] | None = None
-        self.traces: dict[int, EpisodeTrace] = {}
-        self.done: queue.SimpleQueue[RunFinished] = queue.SimpleQueue()
-        self.run_id = ""
-        self.lock = threading.Lock()
-        self.req = self.bus.publisher(RunRequest, keys.stream(robot, RunRequest.STREAM))
-        self.act_pub = self.bus.publisher(ActionBatch, keys.stream(robot, ActionBatch.STREAM))
-        self.bus.subscribe(WorldsState, keys.stream(robot, WorldsState.STREAM), self._on_state)
-        self.bus.subscribe(TransitionBatch, keys.stream(robot, TransitionBatch.STREAM), self._on_trans)
-        self.bus.subscribe(RunFinished, keys.stream(robot, RunFinished.STREAM), lambda r: self.done.put(r.msg))
+    def __init__(self, service: "TrainerService", robot: str, world: CrowdConfig, same_seeds: bool = False) -> None:
+        self.log = service.log
+        self.sim = SimClient(service.bus, robot, world, run_prefix="train-eval")
         self.same_seeds = same_seeds
 
-    def _on_state(self, r: Received[WorldsState]) -> None:
-        with self.lock:
-            policy = self.policy
-        if policy is None:
-            return
-        s = r.msg
-        self.act_pub.publish(ActionBatch(tick=s.tick, stamp_ns=time.time_ns(), slots=s.slots,
-                                         actions=np.asarray(policy(np.asarray(s.obs), goal_bearing(s.robot_pos, s.robot_goal)),
-                                                            dtype=np.float64), source="trainer"))
-
-    def _on_trans(self, r: Received[TransitionBatch]) -> None:
-        t = r.msg
-        for i, ep in enumerate(t.episode.tolist()):
-            self.traces.setdefault(ep, EpisodeTrace(seed=ep)).add_step(
-                t.robot_pos[i], t.next_robot_pos[i], float(t.dmin[i]), bool(t.danger[i]), float(t.reward[i]), int(t.outcome[i]))
-
-    def __call__(self, policy: Callable[[np.ndarray, np.ndarray], np.ndarray], index: int, episodes: int, timeout_s: float = 300) -> dict[str, Any]:
+    def __call__(self, policy: Policy, index: int, episodes: int, timeout_s: float = 300) -> dict[str, Any]:
         """Evaluation number ``index`` (0, 1, ...): its seeds follow from the index, so a resumed run replays the
         seeds an uninterrupted one would (the same ones every time with ``same_seeds``)."""
-        if not self.req.wait_for_subscribers(5.0):
+        if not self.sim.wait_for_simulator(5.0):
             return {"skipped": 1.0}
-        self.traces = {}
-        self.run_id = f"train-eval-{uuid.uuid4().hex[:6]}"
-        with self.lock:
-            self.policy = policy
         seed_start = EVAL_SEED_START + (0 if self.same_seeds else index * episodes)
-        self.req.publish(RunRequest(stamp_ns=time.time_ns(), run_id=self.run_id, seed_plan="custom",
-                                    seed_start=seed_start, episodes=episodes, worlds=episodes))
-        deadline = time.monotonic() + timeout_s
-        try:
-            while time.monotonic() < deadline:
-                try:
-                    if self.done.get(timeout=0.5).run_id == self.run_id:
-                        break
-                except queue.Empty:
-                    continue
-            time.sleep(0.1)
-        finally:
-            with self.lock:
-                self.policy = None
-        if not self.traces:
+        result = self.sim.run(policy, EpisodePlan("custom", episodes, seed_start), worlds=episodes, timeout_s=timeout_s)
+        if not result.traces:
             return {"skipped": 1.0}
-        m = summarize(list(self.traces.values()), 0.25)
+        if not result.complete:
+            self.log.warning("evaluation %d: %d of %d episodes traced within %.0f s; scoring those",
+                             index, len(result.traces), episodes, timeout_s)
+        m = result.summary()
         return {k: m[k] for k in ("success", "collision", "timeout", "nav_time_s", "return")}
 
 
@@ -175,7 +132,9 @@ class TrainerService(JobService):
         rl = make_config(cfg.algo, encoder=cfg.encoder, batch_size=cfg.batch_size, seed=cfg.seed, device=cfg.device,
                          kinematics=cfg.kinematics, max_steps=cfg.steps, action_frame=cfg.action_frame,
                          reward_scale=cfg.reward_scale)
-        evaluator = PeriodicEvaluator(self, cfg.eval_robot, same_seeds=cfg.keep_best) if cfg.eval_every else None
+        # The train-sim runs the eval_profile's world; the client checks that, and takes its dt from it.
+        evaluator = PeriodicEvaluator(self, cfg.eval_robot, get_profile(cfg.eval_profile), same_seeds=cfg.keep_best) \
+            if cfg.eval_every else None
         best = BestPolicy() if cfg.keep_best else None
         from tqdm import tqdm
 
@@ -206,7 +165,7 @@ class TrainerService(JobService):
             bar.refresh()
             self.message = f"step {step}/{cfg.steps} ({record.get('steps_per_s', 0):.0f} steps/s)"
 
-        def periodic(policy: Callable[[np.ndarray, np.ndarray], np.ndarray], step: int) -> dict[str, Any]:
+        def periodic(policy: Policy, step: int) -> dict[str, Any]:
             assert evaluator is not None
             return evaluator(policy, -(-step // cfg.eval_every) - 1, cfg.eval_episodes)  # evaluations run at multiples of eval_every and the last step
 

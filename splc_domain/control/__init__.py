@@ -9,6 +9,8 @@ policy action -> base twist, and the safety governor in front of the base.
   observation's goal frame or the world frame (see :mod:`.action_frame`).
 * :class:`SafetyGovernor`: watchdog, NaN/Inf rejection, speed and
   acceleration limits, stop radius, latched stop; see :mod:`.governor`.
+* :class:`Policy`: the policy port (:class:`PolicyInput` in, one action per
+  robot out); :class:`GoalPolicy`, the built-in goal heuristic, implements it.
 """
 from splc_domain.control.action_frame import ACTION_FRAMES, goal_bearing, goal_to_world, world_to_goal
 from splc_domain.control.governor import (
@@ -29,6 +31,7 @@ from splc_domain.control.governor import (
     Twist,
     braking,
 )
+from splc_domain.control.goal_policy import GoalPolicy
 from splc_domain.control.observation import (
     FEATURES,
     TRAINING_GOAL_BEARING,
@@ -37,6 +40,7 @@ from splc_domain.control.observation import (
     select_pedestrians,
     training_frame_rotation,
 )
+from splc_domain.control.policy import EpisodeKeys, Policy, PolicyInput
 from splc_domain.control.safety import nearest_clearance
 from splc_domain.control.twist import (
     BASES,
@@ -58,7 +62,7 @@ __all__ = [
     "BASES", "DIFF_DRIVE", "FEATURES", "HOLONOMIC", "HOLONOMIC_MAX", "KINEMATICS", "NON_FINITE", "NOT_CHECKED",
     "ODOMETRY_TIMEOUT", "OK", "PERCEPTION_TIMEOUT", "POLICY_TIMEOUT", "REASONS", "STOP_COMMAND", "STOP_RADIUS",
     "STOP_REASONS", "TRAINING_GOAL_BEARING", "UNICYCLE", "UNICYCLE_OMEGA_MAX", "UNICYCLE_V_MAX", "ZERO",
-    "GovernorConfig", "SafetyGovernor", "StopEvent", "Twist", "action_to_twist", "braking", "clip_to_policy_box",
+    "EpisodeKeys", "GoalPolicy", "GovernorConfig", "Policy", "PolicyInput", "SafetyGovernor", "StopEvent", "Twist", "action_to_twist", "braking", "clip_to_policy_box",
     "goal_action", "nearest_clearance", "observation_for_policy", "rotate_xy", "select_pedestrians",
     "training_frame_rotation", "wrap_angle",
 ]

@@ -17,6 +17,7 @@ from .config import (
     get_profile,
 )
 from .orca import RVO_EPSILON, OrcaParams, orca_lines, orca_step
+from .orca_policy import OrcaPolicy
 from .seeds import (
     TEST_SEED_OFFSET,
     TEST_SEEDS,
@@ -36,7 +37,7 @@ __all__ = [
     "GOAL_MODES", "HOLONOMIC_MAX", "KINEMATICS", "PROFILES", "RVO_EPSILON",
     "TEST_SEED_OFFSET", "TEST_SEEDS", "TEST_SIZE", "TRAIN_EVAL_SEED_OFFSET", "TRAIN_SEED_OFFSET",
     "UNICYCLE_OMEGA_MAX", "UNICYCLE_V_MAX", "VAL_SEED_OFFSET", "VAL_SEEDS", "VAL_SIZE",
-    "BehaviourPolicy", "CrowdBatch", "CrowdConfig", "CrowdWorld", "OrcaParams",
+    "BehaviourPolicy", "CrowdBatch", "CrowdConfig", "CrowdWorld", "OrcaParams", "OrcaPolicy",
     "Outcome", "StepResult", "WorldStep", "get_profile", "orca_lines", "orca_step",
     "split_seeds", "train_eval_seed", "train_seed",
 ]

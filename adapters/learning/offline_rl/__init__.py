@@ -16,7 +16,7 @@ Holonomic actions are learned in the observation's goal frame by default
 Modules: ``config`` (settings, action bounds), ``buffer`` (replay buffer), ``agent`` (the agent
 base class, action space, normaliser), ``encoders`` (ST attention / DeepSets / MLP), ``networks``
 (actor, critic and value heads), ``iql``, ``cql``, ``td3bc``, ``registry`` (the algorithms by name),
-``checkpoint``, ``train`` (the loop), ``resume`` (resume points).
+``checkpoint``, ``policy`` (an agent behind the policy port), ``train`` (the loop), ``resume`` (resume points).
 ``train`` the function is not re-exported here: the package attribute of
 that name is the submodule once it has been imported.
 """
@@ -32,6 +32,7 @@ _LAZY = {
     "save_checkpoint": "checkpoint", "load_checkpoint": "checkpoint",
     "STEncoder": "encoders", "DeepSetsEncoder": "encoders", "MLPEncoder": "encoders", "make_encoder": "encoders",
     "make_agent": "registry", "make_config": "registry", "make_buffer": "registry",
+    "AgentPolicy": "policy", "load_policy": "policy",
 }
 
 __all__ = sorted(_LAZY)

@@ -12,9 +12,20 @@ from __future__ import annotations
 import numpy as np
 
 from adapters.learning.offline_rl.config import Kinematics, action_bounds
+from splc_domain.control import PolicyInput
 
 TRAINING_BEARING = float(np.pi / 2)
 """Goal bearing of every synthetic row (robot at (0, -4), goal at (0, 4)); pass it to ``act``."""
+
+
+
+def synthetic_input(obs: np.ndarray) -> PolicyInput:
+    """Observations ``obs`` (B, obs_dim) for the policy port, each row at the synthetic start and goal
+    (so its bearing is ``TRAINING_BEARING``); nobody else in the world."""
+    b = len(obs)
+    return PolicyInput(obs=obs, robot_pos=np.tile([0.0, -4.0], (b, 1)), robot_vel=np.zeros((b, 2)), robot_theta=np.zeros(b),
+                       robot_goal=np.tile([0.0, 4.0], (b, 1)), ped_pos=np.zeros((b, 0, 2)), ped_vel=np.zeros((b, 0, 2)))
+
 
 # Network sizes small enough that hundreds of updates take seconds (smoke tests).
 TINY = dict(enc_width=16, enc_heads=2, enc_ffn=32, hidden=32, batch_size=64)

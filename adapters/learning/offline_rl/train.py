@@ -20,12 +20,12 @@ import torch
 
 from adapters.learning.offline_rl.agent import OfflineAgent, set_seed
 from adapters.learning.offline_rl.config import CONFIGS, OfflineRLConfig
+from adapters.learning.offline_rl.policy import AgentPolicy
 from adapters.learning.offline_rl.registry import make_agent, make_buffer, make_config
 from adapters.learning.offline_rl.resume import ResumeFile, ResumePoint
 from adapters.learning.stop import TrainingStopped
+from splc_domain.control import Policy
 
-Policy = Callable[[np.ndarray, np.ndarray], np.ndarray]
-"""policy(obs (B, obs_dim), bearing (B,)) -> world-frame actions (B, 2): ``OfflineAgent.act`` with the goal's bearing."""
 History = dict[str, list[dict[str, Any]]]
 
 
@@ -87,8 +87,9 @@ def train(algo: str, arrays: Mapping[str, np.ndarray], rewards: np.ndarray, cfg:
     cfg: the algorithm's config; None gives the defaults. ``steps`` (default cfg.max_steps)
          replaces cfg.max_steps so the cosine schedules span the run actually made.
     progress(step, record): called with each history record (train averages and evaluations).
-    evaluate(policy, step): ``policy(obs, bearing) -> action`` is the deterministic actor in the robot's
-            bounds (world frame; ``bearing`` the goal's bearing per row, see ``Policy``); its returned dict is stored in the history under "eval".
+    evaluate(policy, step): ``policy`` is the deterministic actor behind the policy port
+            (:class:`~adapters.learning.offline_rl.policy.AgentPolicy`: world-frame actions in the robot's
+            bounds); its returned dict is stored in the history under "eval".
     best: offered every evaluation; afterwards it holds the state of the best one (the returned agent
           is always the last state).
     should_stop: asked before every step; yes raises ``TrainingStopped`` (a service shutting down).
@@ -117,10 +118,7 @@ def train(algo: str, arrays: Mapping[str, np.ndarray], rewards: np.ndarray, cfg:
     def run_eval(step: int) -> None:
         if evaluate is None:
             return
-        def policy(obs: np.ndarray, bearing: np.ndarray) -> np.ndarray:
-            return agent.act(obs, deterministic=True, bearing=bearing)
-
-        record = {"step": step, **evaluate(policy, step)}
+        record = {"step": step, **evaluate(AgentPolicy(agent, f"{algo} step {step}"), step)}
         history["eval"].append(record)
         if best is not None:
             best.offer(step, record, agent)

@@ -17,10 +17,11 @@ import pytest
 from adapters.bus import Counters, Received
 from adapters.bus.ratelimit import RateLimitedLog
 from contracts import NavGoal, Odometry, Pedestrians, PolicyAction, keys
-from services.policy.policies import CheckpointPolicy, GoalPolicy, LiveState, load_checkpoint_policy, parse_spec
+from adapters.learning.offline_rl.policy import AgentPolicy
+from services.policy.policies import live_input, load_checkpoint_policy, parse_spec
 from services.policy.service import PolicyConfig, PolicyService
 from services.runtime import ConfigError, build_config
-from splc_domain.control import observation_for_policy
+from splc_domain.control import GoalPolicy, PolicyInput, observation_for_policy
 
 pytestmark = pytest.mark.unit
 
@@ -118,14 +119,14 @@ def test_goal_heuristic_publishes_toward_the_goal_and_zero_at_the_goal() -> None
 class Upward:
     """A stand-in trained policy: always 'toward the goal' as in its training worlds (+y)."""
 
-    name, kinematics = "upward", "holonomic"
+    name, kinematics, obs_dim = "upward", "holonomic", 0
 
     def __init__(self) -> None:
-        self.states: list[LiveState] = []
+        self.states: list[PolicyInput] = []
 
-    def act(self, state: LiveState) -> np.ndarray:
-        self.states.append(state)
-        return np.array([0.0, 1.0])
+    def act(self, x: PolicyInput) -> np.ndarray:
+        self.states.append(x)
+        return np.array([[0.0, 1.0]])
 
 
 def test_goal_anchored_frame_makes_a_turtlebot_odom_look_like_the_training_world() -> None:
@@ -135,24 +136,24 @@ def test_goal_anchored_frame_makes_a_turtlebot_odom_look_like_the_training_world
     msg = svc.tick()
     assert svc.rotation == pytest.approx(math.pi / 2)
     s = up.states[-1]
-    np.testing.assert_allclose(s.goal_xy - s.robot_xy, [0.0, 8.0], atol=1e-12)  # the policy sees its goal straight up
-    assert s.robot_yaw == pytest.approx(math.pi / 2)
-    np.testing.assert_allclose(s.peds_xy, [[-1.0, 4.0]], atol=1e-12)
+    np.testing.assert_allclose(s.robot_goal - s.robot_pos, [[0.0, 8.0]], atol=1e-12)  # the policy sees its goal straight up
+    assert s.robot_theta[0] == pytest.approx(math.pi / 2)
+    np.testing.assert_allclose(s.ped_pos, [[[-1.0, 4.0]]], atol=1e-12)
     assert msg is not None
     np.testing.assert_allclose(msg.action, [1.0, 0.0], atol=1e-12)  # and its action points at the goal in odom
     svc2, bus2 = service()  # the default odom frame leaves everything alone
     svc2.policy = up2 = Upward()
     feed_all(bus2, odom(x=0.0, y=0.0, yaw=0.0), goal(8.0, 0.0), peds(np.array([[4.0, 1.0]])))
     np.testing.assert_allclose(svc2.tick().action, [0.0, 1.0])  # type: ignore[union-attr]
-    assert svc2.rotation == 0.0 and up2.states[-1].robot_yaw == 0.0
+    assert svc2.rotation == 0.0 and up2.states[-1].robot_theta[0] == 0.0
 
 
 def test_non_finite_actions_are_not_published() -> None:
     svc, bus = service()
 
     class Broken(Upward):
-        def act(self, state: LiveState) -> np.ndarray:
-            return np.array([math.nan, 0.0])
+        def act(self, x: PolicyInput) -> np.ndarray:
+            return np.array([[math.nan, 0.0]])
 
     svc.policy = Broken()
     feed_all(bus, odom(), goal(), peds(np.zeros((0, 2))))
@@ -173,15 +174,14 @@ def test_checkpoint_policy_acts_on_the_simulators_observation(checkpoint: Path) 
     from adapters.learning.offline_rl.checkpoint import load_checkpoint
 
     pol = load_checkpoint_policy(checkpoint, "tiny.pt")
-    assert isinstance(pol, CheckpointPolicy) and pol.kinematics == "unicycle" and pol.num_peds == 6
-    state = LiveState(np.array([0.0, -4.0]), np.array([0.0, 0.3]), math.pi / 2, np.array([0.0, 4.0]),
-                      np.array([[1.0, 0.0], [2.0, 1.0]]), np.zeros((2, 2)))
-    a = pol.act(state)
-    obs = observation_for_policy(state.robot_xy, state.robot_vel_xy, state.robot_yaw, state.goal_xy, state.peds_xy,
-                                 state.peds_vel, "unicycle")
-    want = load_checkpoint(checkpoint, "cpu").act(obs[None], deterministic=True, bearing=math.pi / 2)[0]
+    assert isinstance(pol, AgentPolicy) and pol.kinematics == "unicycle" and pol.num_peds == 6
+    robot, vel, goal_xy = np.array([0.0, -4.0]), np.array([0.0, 0.3]), np.array([0.0, 4.0])
+    peds_xy, peds_vel = np.array([[1.0, 0.0], [2.0, 1.0]]), np.zeros((2, 2))
+    a = pol.act(live_input(pol, robot, vel, math.pi / 2, goal_xy, peds_xy, peds_vel))
+    obs = observation_for_policy(robot, vel, math.pi / 2, goal_xy, peds_xy, peds_vel, "unicycle")
+    want = load_checkpoint(checkpoint, "cpu").act(obs[None], deterministic=True, bearing=math.pi / 2)
     np.testing.assert_allclose(a, want, rtol=1e-6)
-    assert a.shape == (2,) and 0.0 <= a[0] <= 1.0 and -1.0 <= a[1] <= 1.0
+    assert a.shape == (1, 2) and 0.0 <= a[0, 0] <= 1.0 and -1.0 <= a[0, 1] <= 1.0
 
 
 def test_policy_service_runs_a_checkpoint(checkpoint: Path) -> None:

@@ -12,7 +12,7 @@ from adapters.learning.offline_rl.checkpoint import load_checkpoint, save_checkp
 from adapters.learning.offline_rl.config import action_bounds
 from adapters.learning.offline_rl.cql import cql_logsumexp
 from adapters.learning.offline_rl.iql import advantage_weights, expectile_loss
-from adapters.learning.offline_rl.synthetic import TINY, TRAINING_BEARING, bandit_dataset, random_dataset
+from adapters.learning.offline_rl.synthetic import TINY, TRAINING_BEARING, bandit_dataset, random_dataset, synthetic_input
 from adapters.learning.offline_rl.td3bc import td3bc_lambda
 from adapters.learning.offline_rl.registry import make_agent, make_buffer, make_config
 from adapters.learning.offline_rl.train import BestPolicy, train
@@ -199,7 +199,7 @@ def test_train_calls_progress_and_evaluate_with_a_policy() -> None:
 
     def evaluate(policy, step: int) -> dict:
         evals.append(step)
-        a = policy(arrays["observations"][:3], np.full(3, TRAINING_BEARING))
+        a = policy.act(synthetic_input(arrays["observations"][:3]))
         assert a.shape == (3, 2)
         return {"success": 0.5}
 
@@ -231,7 +231,7 @@ def test_best_policy_keeps_the_state_of_the_best_evaluation() -> None:
     acted: dict[int, np.ndarray] = {}
 
     def evaluate(policy, step: int) -> dict:
-        acted[step] = policy(probe, bearing)
+        acted[step] = policy.act(synthetic_input(probe))
         return next(scores)
 
     cfg = tiny("iql", actor_lr=3e-2)  # large steps, so the states of nearby evaluations act differently

@@ -10,7 +10,7 @@ import torch
 
 from adapters.learning.offline_rl import resume as rl_resume
 from adapters.learning.offline_rl.resume import ResumeFile, data_fingerprint
-from adapters.learning.offline_rl.synthetic import TINY, random_dataset
+from adapters.learning.offline_rl.synthetic import TINY, random_dataset, synthetic_input
 from adapters.learning.offline_rl.registry import make_config
 from adapters.learning.offline_rl.train import BestPolicy, train
 from adapters.learning.stop import TrainingStopped
@@ -35,7 +35,7 @@ def params(agent: Any) -> torch.Tensor:
 def scripted_eval(policy: Any, step: int) -> dict[str, float]:
     """A stand-in for the simulator: a score that depends on the policy's weights, so the best step varies."""
     obs = np.linspace(-1, 1, 78 * 4, dtype=np.float32).reshape(4, 78)
-    a = policy(obs, np.full(4, np.pi / 2))
+    a = policy.act(synthetic_input(obs))
     return {"success": float(np.round(np.abs(a).mean(), 2)), "collision": 0.0}
 
 
