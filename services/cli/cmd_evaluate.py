@@ -39,7 +39,7 @@ def run_evaluate(args: argparse.Namespace) -> int:
         print(f"splc evaluate: {exc} (logs in {out / 'run' / 'logs'})")
         return 1
     if args.json:
-        print_json(result)
+        print_json({k: v for k, v in result.items() if k != "out"})  # results.json as written: --out names the directory
     else:
         print(results_markdown([result]), end="")
     return 0
