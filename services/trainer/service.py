@@ -31,9 +31,9 @@ from services.runtime import ConfigError, opt
 from services.sim.client import EpisodePlan, SimClient
 from splc_domain.control import Policy
 from splc_domain.control.action_frame import ACTION_FRAMES
-from splc_domain.crowd import CrowdConfig, get_profile
+from splc_domain.crowd import TRAIN_EVAL_SEED_OFFSET, CrowdConfig, get_profile
 
-EVAL_SEED_START = 22000
+EVAL_SEED_START = TRAIN_EVAL_SEED_OFFSET  # the validation seeds (splc_domain.crowd.seeds), never the test cases
 
 
 @dataclasses.dataclass(frozen=True)
