@@ -33,6 +33,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from contracts import ActionBatch, RunFinished, RunRequest, TransitionBatch, WorldsState, keys
+from contracts.errors import SplcError
 from services.sim.world_options import config_id
 from splc_domain.control import EpisodeKeys, Policy, PolicyInput
 from splc_domain.crowd import CrowdConfig
@@ -46,7 +47,7 @@ Observe = Callable[[WorldsState], np.ndarray]
 """(B, obs_dim) observations of a state's rows, in place of the simulator's (perception in the loop)."""
 
 
-class WorldMismatch(RuntimeError):
+class WorldMismatch(SplcError, RuntimeError):
     """The simulator runs another world than the one the client was configured with."""
 
 
