@@ -22,6 +22,7 @@ reach if every FLOP ran at matmul speed (an upper bound).
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import os
 import time
@@ -41,11 +42,17 @@ TARGET_TRANSITIONS_PER_S = 500_000 / 120
 
 def _train_rate(ensemble: int, steps: int, queries: PreferenceQueries, batch: int = 256) -> dict[str, Any]:
     cfg = RewardTrainConfig(ensemble=ensemble, steps=steps, batch_size=batch, log_every=steps, eval_batch=2048)
+    return train_rate(cfg, queries)
+
+
+def train_rate(cfg: RewardTrainConfig, queries: PreferenceQueries) -> dict[str, Any]:
+    """Steps/s of ``train_reward(cfg, queries)`` over its ``cfg.steps`` steps (its own loop timing)."""
+    cfg = dataclasses.replace(cfg, log_every=cfg.steps, patience=None, validation_fraction=0.0)
     t0, cpu0 = time.perf_counter(), time.process_time()
     _, report = train_reward(cfg, queries)
     rate = report["steps_per_s"]
-    return {"ensemble": ensemble, "batch": batch, "steps_measured": steps, "seconds": report["train_seconds"],
-            "steps_per_s": rate, "minutes_for_10k_steps": 10_000 / rate / 60,
+    return {"model": cfg.model, "ensemble": cfg.ensemble, "batch": cfg.batch_size, "steps_measured": cfg.steps,
+            "seconds": report["train_seconds"], "steps_per_s": rate, "minutes_for_10k_steps": 10_000 / rate / 60,
             "meets_target": rate >= TARGET_STEPS_PER_S,
             # over the whole call (build, loop, final evaluation)
             "cpu_share": (time.process_time() - cpu0) / (time.perf_counter() - t0)}

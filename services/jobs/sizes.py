@@ -3,13 +3,17 @@ from __future__ import annotations
 
 import dataclasses
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from services.jobs.learning import trainer_world
 from services.relabel.service import RelabelConfig
 from services.reward_learner.service import RewardLearnerConfig
 from services.runtime import build_config
 from services.trainer.service import TrainerConfig
+
+if TYPE_CHECKING:
+    from adapters.learning.offline_rl.config import OfflineRLConfig
+    from adapters.learning.reward_training import RewardTrainConfig
 
 
 @dataclasses.dataclass(frozen=True)
@@ -41,21 +45,35 @@ class PipelineSizes:
 
     def reward_config(self, labels: Path, method: str, dataset: Path, seed: int, device: str = "cpu") -> RewardLearnerConfig:
         """The reward learner's job on ``labels`` (indexing ``dataset``) at these sizes."""
-        return build_config(RewardLearnerConfig, {
-            "labels": str(labels), "method": method, "dataset": str(dataset), "steps": self.reward_steps,
-            "ensemble": self.reward_ensemble, "batch_size": self.reward_batch, "validation_fraction": self.reward_validation,
-            "patience": self.reward_patience, "action_frame": self.reward_action_frame, "seed": seed, "device": device})
+        return build_config(RewardLearnerConfig, self._reward_values(str(labels), method, str(dataset), seed, device))
+
+    def reward_train_config(self, method: str, seed: int = 0, device: str = "cpu") -> RewardTrainConfig:
+        """The reward model's training config at these sizes (no labels needed: for the benches)."""
+        return RewardLearnerConfig(**self._reward_values("", method, "", seed, device)).train_config()
+
+    def _reward_values(self, labels: str, method: str, dataset: str, seed: int, device: str) -> dict[str, Any]:
+        return {"labels": labels, "method": method, "dataset": dataset, "steps": self.reward_steps,
+                "ensemble": self.reward_ensemble, "batch_size": self.reward_batch,
+                "validation_fraction": self.reward_validation, "patience": self.reward_patience,
+                "action_frame": self.reward_action_frame, "seed": seed, "device": device}
 
     def trainer_config(self, dataset: Path, reward: str, algo: str, seed: int, world: str, threads: int = 0,
                        device: str = "cpu") -> TrainerConfig:
         """The trainer's job on ``dataset``'s ``reward`` column at these sizes; the best periodic evaluation's
         policy is kept when there are periodic evaluations to choose from."""
-        return build_config(TrainerConfig, {
-            "dataset": str(dataset), "reward": reward, "algo": algo, "seed": seed, **trainer_world(world),
-            "steps": self.rl_steps, "encoder": self.encoder, "eval_every": self.eval_every,
-            "eval_episodes": self.periodic_episodes, "keep_best": self.keep_best and self.eval_every > 0,
-            "reward_scale": 1.0 if reward in ("hr", "env") else LEARNED_REWARD_SCALE, "threads": threads, "device": device})
+        return build_config(TrainerConfig, self._trainer_values(str(dataset), reward, algo, seed, world, threads, device))
 
+    def rl_config(self, reward: str, algo: str, seed: int = 0, world: str = "reference", device: str = "cpu") -> OfflineRLConfig:
+        """The algorithm's config of one Table III cell at these sizes (no dataset needed: for the benches)."""
+        return TrainerConfig(**self._trainer_values("", reward, algo, seed, world, 0, device)).rl_config()
+
+    def _trainer_values(self, dataset: str, reward: str, algo: str, seed: int, world: str, threads: int,
+                        device: str) -> dict[str, Any]:
+        return {"dataset": dataset, "reward": reward, "algo": algo, "seed": seed, **trainer_world(world),
+                "steps": self.rl_steps, "encoder": self.encoder, "eval_every": self.eval_every,
+                "eval_episodes": self.periodic_episodes, "keep_best": self.keep_best and self.eval_every > 0,
+                "reward_scale": 1.0 if reward in ("hr", "env") else LEARNED_REWARD_SCALE, "threads": threads,
+                "device": device}
 
 SIZES = {
     # Both sizes train one reward-model member, the reward learner's default (its ``ensemble`` says why).

@@ -22,7 +22,7 @@ import dataclasses
 import json
 import time
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -32,6 +32,9 @@ from services.sim.client import EpisodePlan, SimClient
 from splc_domain.control import Policy
 from splc_domain.control.action_frame import ACTION_FRAMES
 from splc_domain.crowd import TRAIN_EVAL_SEED_OFFSET, CrowdConfig, get_profile
+
+if TYPE_CHECKING:  # torch is imported by the job, not by the config
+    from adapters.learning.offline_rl.config import OfflineRLConfig
 
 EVAL_SEED_START = TRAIN_EVAL_SEED_OFFSET  # the validation seeds (splc_domain.crowd.seeds), never the test cases
 
@@ -83,6 +86,14 @@ class TrainerConfig(JobConfig):
         if self.keep_best and not self.eval_every:
             raise ConfigError("keep_best: needs periodic evaluations (eval_every > 0) to choose from")
 
+    def rl_config(self) -> "OfflineRLConfig":
+        """The algorithm's config of this job (the one place a trainer setting becomes a library setting)."""
+        from adapters.learning.offline_rl.registry import make_config
+
+        return make_config(self.algo, encoder=self.encoder, batch_size=self.batch_size, seed=self.seed, device=self.device,
+                           kinematics=self.kinematics, max_steps=self.steps, action_frame=self.action_frame,
+                           reward_scale=self.reward_scale)
+
 
 class PeriodicEvaluator:
     """Evaluation episodes through a simulator serving requests on ``robot`` (:class:`SimClient`), in ``world``."""
@@ -119,7 +130,6 @@ class TrainerService(JobService):
         from adapters import dataset_store
         from adapters.learning.offline_rl.checkpoint import save_checkpoint
         from adapters.learning.offline_rl.resume import ResumeFile, data_fingerprint
-        from adapters.learning.offline_rl.registry import make_config
         from adapters.learning.offline_rl.train import BestPolicy, train
 
         cfg: TrainerConfig = self.config  # type: ignore[assignment]
@@ -129,9 +139,7 @@ class TrainerService(JobService):
             torch.set_num_threads(cfg.threads)
         data = dataset_store.load(cfg.dataset)
         rewards = np.asarray(data.reward_column(cfg.reward), dtype=np.float32)
-        rl = make_config(cfg.algo, encoder=cfg.encoder, batch_size=cfg.batch_size, seed=cfg.seed, device=cfg.device,
-                         kinematics=cfg.kinematics, max_steps=cfg.steps, action_frame=cfg.action_frame,
-                         reward_scale=cfg.reward_scale)
+        rl = cfg.rl_config()
         # The train-sim runs the eval_profile's world; the client checks that, and takes its dt from it.
         evaluator = PeriodicEvaluator(self, cfg.eval_robot, get_profile(cfg.eval_profile), same_seeds=cfg.keep_best) \
             if cfg.eval_every else None

@@ -84,6 +84,8 @@ class IQLConfig(OfflineRLConfig):
     hidden_layers: int = 2
     log_std_min: float = -20.0
     log_std_max: float = 2.0
+    one_backward: bool = True              # one backward pass over the three losses' sum (same gradients as
+    #                                        CORL's three passes, ~1.2x the steps/s on 2 cores); False: three
 
 
 @dataclass

@@ -128,8 +128,11 @@ class DeepSetsEncoder(nn.Module):
         self.out_dim = width + ROBOT_FEATURES
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
-        x = obs.reshape(obs.shape[0], self.num_peds, self.feat)
-        return torch.cat([self.rows(x).mean(dim=1), x[:, 0, :ROBOT_FEATURES]], dim=-1)
+        b = obs.shape[0]
+        # The rows as one 2-D matrix: on a (B, P, F) input nn.Linear returns a view, and the in-place
+        # ReLU on it makes autograd copy every gradient back (CopySlices); same numbers, ~5% of a step.
+        rows = self.rows(obs.reshape(b * self.num_peds, self.feat)).view(b, self.num_peds, -1)
+        return torch.cat([rows.mean(dim=1), obs[:, :ROBOT_FEATURES]], dim=-1)
 
 
 class MLPEncoder(nn.Module):

@@ -12,6 +12,8 @@ One update, in the reference's order:
   4. actor: advantage-weighted log-likelihood of the dataset action, with
      A = min Q_target(s, a) - V(s) from step 2 (V before its update), and
      the cosine learning-rate schedule stepped.
+All three losses come from the parameters before this update, so one backward
+pass over their sum serves the three optimizers (``IQLConfig.one_backward``).
 """
 from __future__ import annotations
 
@@ -83,19 +85,31 @@ class IQL(OfflineAgent):
         v = self.vf(obs)
         adv = target_q - v
         v_loss = expectile_loss(adv, cfg.expectile)
-        optimizer_step(self.v_opt, v_loss)
 
         # -- Q: TD regression on V(s') ------------------------------------
         targets = rew + (1.0 - done) * cfg.gamma * next_v
         q1, q2 = self.qf.both(obs, act)
         q_loss = (F.mse_loss(q1, targets) + F.mse_loss(q2, targets)) / 2
-        optimizer_step(self.q_opt, q_loss)
-        soft_update(self.q_target, self.qf, cfg.tau)
 
         # -- actor: advantage-weighted regression -------------------------
         weights = advantage_weights(adv, cfg.beta, cfg.exp_adv_max)
         actor_loss = -(weights * self.actor.log_prob(obs, act)).mean()
-        optimizer_step(self.actor_opt, actor_loss)
+
+        if cfg.one_backward:
+            # Each loss reaches only its own network's parameters (the targets and the advantage
+            # weights are detached) and all three were computed before any step, so one backward
+            # pass over their sum gives every network the gradient CORL's three passes give it.
+            for opt in (self.v_opt, self.q_opt, self.actor_opt):
+                opt.zero_grad(set_to_none=True)
+            (v_loss + q_loss + actor_loss).backward()
+            self.v_opt.step()
+            self.q_opt.step()
+            self.actor_opt.step()
+        else:
+            optimizer_step(self.v_opt, v_loss)
+            optimizer_step(self.q_opt, q_loss)
+            optimizer_step(self.actor_opt, actor_loss)
+        soft_update(self.q_target, self.qf, cfg.tau)
         self.actor_sched.step()
 
         return tensor_stats({"value_loss": v_loss, "q_loss": q_loss, "actor_loss": actor_loss,
