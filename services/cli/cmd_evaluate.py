@@ -16,9 +16,12 @@ def add_evaluate_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--label", default="", help="method name in the results")
     p.add_argument("--out", type=Path, help="results directory (default runs/eval/<label>__<time>)")
     p.add_argument("--device", default="cpu", help="torch device of a learned policy")
-    p.add_argument("--perception", choices=("truth", "tracker"), default="truth",
-                   help="what the policy sees: truth (the simulator's pedestrians) or tracker (leg-tracker tracks from simulated "
-                        "LiDAR scans, as on the robot; needs a checkpoint policy)")
+    from services.evaluator.service import PERCEPTIONS
+
+    p.add_argument("--perception", choices=PERCEPTIONS, default="truth",
+                   help="what the policy sees: truth (the simulator's pedestrians), tracker (leg-tracker tracks from simulated "
+                        "LiDAR scans, as on the robot; needs a checkpoint policy), or that path's controls: true-tracks "
+                        "(every true pedestrian as a track) and visible-tracks (the true pedestrians the scan sees)")
     add_json_flag(p)
 
 
@@ -28,8 +31,8 @@ def run_evaluate(args: argparse.Namespace) -> int:
     from services.report import results_markdown
     from services.jobs.runner import JobError
 
-    if args.perception == "tracker" and args.policy in ("behaviour", "orca"):
-        print(f"splc evaluate: --perception tracker needs a checkpoint policy ({args.policy} reads the full state)")
+    if args.perception != "truth" and args.policy in ("behaviour", "orca"):
+        print(f"splc evaluate: --perception {args.perception} needs a checkpoint policy ({args.policy} reads the full state)")
         return 2
     out = args.out or default_run_dir("eval", args.label or Path(args.policy).stem)
     try:

@@ -9,10 +9,17 @@ stamp, and its confirmed tracks (position, velocity, the world's nominal
 pedestrian radius) go through :func:`splc_domain.control.observation_for_policy`,
 the function the policy service uses on the TurtleBot, with the same rule for a
 count other than the policy's: the nearest ``num_peds`` tracks are kept, missing
-pedestrians become stationary dummies ``pad_distance`` behind the robot. The
+pedestrians become absent rows (radius 0, ``pad_distance`` behind the robot), which the
+policies' set encoders leave out. The
 robot's own state (position, velocity, heading, goal) is odometry, exact here as
 in the realtime simulator. Collisions and success stay the simulator's, judged
 on the true state.
+
+Two controls take the tracker out and keep everything else (issue 19's control): ``true-tracks``
+hands the same observation builder every true pedestrian as a perfect track, so any loss against
+``truth`` is a bug in that path; ``visible-tracks`` hands it only the true pedestrians the scan sees
+(:func:`visible_pedestrians`), so the loss against ``true-tracks`` is what occlusion and range cost,
+and the rest, down to ``tracker``, is tracking.
 
 Tracking quality is scored per scan against the true pedestrians with the
 scorer of ``splc bench tracker`` (:mod:`services.bench.tracker_bench`: CLEAR MOT
@@ -41,11 +48,35 @@ def observation_from_pedestrians(world: CrowdConfig, s: WorldsState, row: int, p
                                   ped_radius=world.ped_radius, pad_distance=pad_distance)
 
 
-class TrackedPerception:
-    """One leg tracker per world slot; observations from its tracks; tracking figures over the run."""
+TRACK_SOURCES = ("tracker", "true-tracks", "visible-tracks")
+"""Where the tracks come from: the leg tracker on the scan, every true pedestrian, or the true ones the scan sees."""
+VISIBLE_WITHIN_M = 0.2
+"""A pedestrian is seen when a beam ends within its radius plus this of its centre (its legs swing out to
+about a stride's half-amplitude beside the body circle)."""
 
-    def __init__(self, world: CrowdConfig, num_peds: int, tracker: TrackerConfig | None = None, pad_distance: float = 10.0) -> None:
-        self.world, self.num_peds, self.pad_distance = world, num_peds, pad_distance
+
+def visible_pedestrians(scan: np.ndarray, angle_min: float, angle_increment: float, range_max: float,
+                        robot_xy: np.ndarray, robot_theta: float, peds_xy: np.ndarray, ped_radius: float,
+                        min_beams: int = 1) -> np.ndarray:
+    """(N,) bool: which pedestrians at least ``min_beams`` beams of ``scan`` (robot frame, ranges in m) end on."""
+    ranges = np.asarray(scan, dtype=np.float64)
+    hit = np.isfinite(ranges) & (ranges < range_max)
+    if not hit.any() or len(peds_xy) == 0:
+        return np.zeros(len(peds_xy), dtype=bool)
+    angles = robot_theta + angle_min + angle_increment * np.flatnonzero(hit)
+    ends = np.asarray(robot_xy, dtype=np.float64) + ranges[hit, None] * np.stack([np.cos(angles), np.sin(angles)], axis=1)
+    dist = np.linalg.norm(ends[None, :, :] - np.asarray(peds_xy, dtype=np.float64)[:, None, :], axis=2)
+    return (dist <= ped_radius + VISIBLE_WITHIN_M).sum(axis=1) >= min_beams
+
+
+class TrackedPerception:
+    """Observations from tracks, one leg tracker per world slot (or a control's true tracks); tracking figures."""
+
+    def __init__(self, world: CrowdConfig, num_peds: int, tracker: TrackerConfig | None = None, pad_distance: float = 10.0,
+                 source: str = "tracker") -> None:
+        if source not in TRACK_SOURCES:
+            raise ValueError(f"source must be one of {TRACK_SOURCES}, got {source!r}")
+        self.world, self.num_peds, self.pad_distance, self.source = world, num_peds, pad_distance, source
         self.tracker_config = tracker or TrackerConfig()
         self.trackers: dict[int, LegTracker] = {}
         self.episode_of: dict[int, int] = {}
@@ -79,14 +110,28 @@ class TrackedPerception:
             tr = self._tracker(slot, int(s.episode[i]), int(s.step[i]))
             pose = (float(s.robot_pos[i, 0]), float(s.robot_pos[i, 1]), float(s.robot_theta[i]))
             t0 = time.perf_counter()
-            tracks = tr.update(s.scans[i], s.scan_angle_min, s.scan_angle_increment, s.scan_range_min, s.scan_range_max,
-                               robot_pose=pose, stamp_s=float(s.time_s[i]))
+            if self.source == "tracker":
+                tracks = tr.update(s.scans[i], s.scan_angle_min, s.scan_angle_increment, s.scan_range_min,
+                                   s.scan_range_max, robot_pose=pose, stamp_s=float(s.time_s[i]))
+            else:
+                tracks = self._true_tracks(s, i)
             self.scan_ms.append((time.perf_counter() - t0) * 1e3)
             xy = np.array([t.position for t in tracks], dtype=np.float64).reshape(-1, 2)
             vel = np.array([t.velocity for t in tracks], dtype=np.float64).reshape(-1, 2)
             obs[i] = observation_from_pedestrians(self.world, s, i, xy, vel, self.num_peds, self.pad_distance)
             self._score(s, i, slot, tracks, obs[i])
         return obs
+
+    def _true_tracks(self, s: WorldsState, i: int) -> list[Track]:
+        """The true pedestrians of row ``i`` as perfect tracks (id = index): all, or those the scan sees."""
+        xy, vel = np.asarray(s.ped_pos[i], dtype=np.float64), np.asarray(s.ped_vel[i], dtype=np.float64)
+        keep = np.ones(len(xy), dtype=bool)
+        if self.source == "visible-tracks":
+            keep = visible_pedestrians(s.scans[i], s.scan_angle_min, s.scan_angle_increment, s.scan_range_max,
+                                       s.robot_pos[i], float(s.robot_theta[i]), xy, self.world.ped_radius)
+        stamp = float(s.time_s[i])
+        return [Track(id=int(j), position=xy[j].copy(), velocity=vel[j].copy(), covariance=np.zeros((4, 4)),
+                      last_seen_s=stamp) for j in np.flatnonzero(keep)]
 
     def _score(self, s: WorldsState, i: int, slot: int, tracks: list[Track], obs: np.ndarray) -> None:
         score_scan(self.tally, tracks, np.asarray(s.ped_pos[i]), np.asarray(s.ped_vel[i]), np.asarray(s.robot_pos[i]), self.last_id[slot])

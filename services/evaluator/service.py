@@ -9,6 +9,8 @@ results.json and results.md and publishes EvaluationFinished.
 of the true pedestrians; ``tracker`` asks the simulator for LiDAR scans and
 builds the observation from leg-tracker tracks, as on the robot
 (:mod:`services.evaluator.perception`); results then carry ``tracking_*`` figures.
+``true-tracks`` and ``visible-tracks`` are that path's controls: every true
+pedestrian, or those the scan sees, in place of the tracker's tracks.
 """
 from __future__ import annotations
 
@@ -30,6 +32,8 @@ from splc_domain.control import FEATURES
 
 if TYPE_CHECKING:
     from services.evaluator.perception import TrackedPerception
+
+PERCEPTIONS = ("truth", "tracker", "true-tracks", "visible-tracks")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -56,13 +60,16 @@ class EvaluatorConfig(WorldOptions):
     """Exit after writing the results."""
     save_episodes: int = opt(3, ge=0)
     """Keep the transitions of the first K test episodes in out_dir/trajectories (a dataset, for figures)."""
-    perception: str = opt("truth", choices=("truth", "tracker"))
-    """What the policy sees: truth (the simulator's pedestrians) or tracker (leg-tracker tracks from simulated LiDAR, as on the robot)."""
+    perception: str = opt("truth", choices=PERCEPTIONS)
+    """What the policy sees: truth (the simulator's pedestrians), tracker (leg-tracker tracks from simulated LiDAR, as on
+    the robot), or the tracker path's controls: true-tracks (every true pedestrian as a track) and visible-tracks (the true
+    pedestrians the scan sees)."""
 
     def validate(self) -> None:
         super().validate()
-        if self.perception == "tracker" and self.policy in ("behaviour", "orca"):
-            raise ConfigError("perception: tracker needs a learned policy (a checkpoint); behaviour and orca read the full state")
+        if self.perception != "truth" and self.policy in ("behaviour", "orca"):
+            raise ConfigError(f"perception: {self.perception} needs a learned policy (a checkpoint); behaviour and orca "
+                              "read the full state")
 
 
 class EvaluatorService(Service[EvaluatorConfig]):
@@ -76,10 +83,10 @@ class EvaluatorService(Service[EvaluatorConfig]):
         self.world = cfg.crowd_config()
         self.policy = make_policy(cfg.policy, self.world, cfg.device)
         self.perception: TrackedPerception | None = None
-        if cfg.perception == "tracker":
+        if cfg.perception != "truth":
             from services.evaluator.perception import TrackedPerception  # scipy, filterpy: only when tracking
 
-            self.perception = TrackedPerception(self.world, self.policy.obs_dim // FEATURES)
+            self.perception = TrackedPerception(self.world, self.policy.obs_dim // FEATURES, source=cfg.perception)
         self.sim = SimClient(self.bus, cfg.robot, self.world, run_prefix="eval")
         self.done_pub = self.bus.publisher(EvaluationFinished, keys.stream(cfg.robot, EvaluationFinished.STREAM))
 

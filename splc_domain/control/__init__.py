@@ -34,8 +34,10 @@ from splc_domain.control.governor import (
 from splc_domain.control.goal_policy import GoalPolicy
 from splc_domain.control.observation import (
     FEATURES,
+    PED_RADIUS_FEATURE,
     TRAINING_GOAL_BEARING,
     observation_for_policy,
+    present_rows,
     rotate_xy,
     select_pedestrians,
     training_frame_rotation,
@@ -60,9 +62,9 @@ from splc_domain.control.twist import (
 __all__ = [
     "ACTION_FRAMES", "goal_bearing", "goal_to_world", "world_to_goal",
     "BASES", "DIFF_DRIVE", "FEATURES", "HOLONOMIC", "HOLONOMIC_MAX", "KINEMATICS", "NON_FINITE", "NOT_CHECKED",
-    "ODOMETRY_TIMEOUT", "OK", "PERCEPTION_TIMEOUT", "POLICY_TIMEOUT", "REASONS", "STOP_COMMAND", "STOP_RADIUS",
+    "ODOMETRY_TIMEOUT", "OK", "PED_RADIUS_FEATURE", "PERCEPTION_TIMEOUT", "POLICY_TIMEOUT", "REASONS", "STOP_COMMAND", "STOP_RADIUS",
     "STOP_REASONS", "TRAINING_GOAL_BEARING", "UNICYCLE", "UNICYCLE_OMEGA_MAX", "UNICYCLE_V_MAX", "ZERO",
     "EpisodeKeys", "GoalPolicy", "GovernorConfig", "Policy", "PolicyInput", "SafetyGovernor", "StopEvent", "Twist", "action_to_twist", "braking", "clip_to_policy_box",
-    "goal_action", "nearest_clearance", "observation_for_policy", "rotate_xy", "select_pedestrians",
+    "goal_action", "nearest_clearance", "observation_for_policy", "present_rows", "rotate_xy", "select_pedestrians",
     "training_frame_rotation", "wrap_angle",
 ]

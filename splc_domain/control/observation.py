@@ -22,11 +22,15 @@ live pedestrian count ``M``:
 * ``M > num_peds``: the ``num_peds`` nearest (centre distance) are kept, in
   their input order (a stable selection, so ``M == num_peds`` leaves the input
   untouched and matches the simulator exactly);
-* ``M < num_peds``: the missing rows are *dummies*: stationary pedestrians
-  ``pad_distance`` (10 m) straight behind the robot, i.e. at ``(-10, 0)`` in
-  the goal frame, appended after the real ones. 10 m is beyond every
-  robot-pedestrian distance of the 4 m crossing circle while moving away from
-  the goal, so a dummy looks like nobody a trained policy must react to.
+* ``M < num_peds``: the missing rows are *absent rows*, appended after the
+  real ones: radius ``r1 = 0`` (so ``r + r1 = r``), which no pedestrian has,
+  standing ``pad_distance`` (10 m) straight behind the robot, i.e. at
+  ``(-10, 0)`` in the goal frame. The policies' set encoders leave rows of
+  radius 0 out of their pooling (:func:`present_rows`), so for them the row is
+  nobody; a network that reads every row sees a pedestrian far behind it.
+  (Before issue 19 the rows were pedestrians of the usual radius, which the
+  mean pooling averaged in: a policy on leg-tracker tracks fell from 90.8% to
+  27.6% success, 75.8% once they were left out; docs/robot.md.)
 """
 from __future__ import annotations
 
@@ -37,9 +41,17 @@ import numpy as np
 from splc_domain.control.twist import HOLONOMIC, KINEMATICS, UNICYCLE
 
 FEATURES = 13
+PED_RADIUS_FEATURE = 10
+"""Index of ``r1`` in a pedestrian row: 0 marks an absent row (see the module docstring)."""
 TWO_PI = 2.0 * math.pi
 TRAINING_GOAL_BEARING = math.pi / 2
 """Bearing of the goal from the start in the training worlds: (0, -4) -> (0, 4), i.e. +y."""
+
+
+def present_rows(obs: np.ndarray, num_peds: int) -> np.ndarray:
+    """(..., num_peds) bool: which pedestrian rows of observations (..., 13 * num_peds) hold a pedestrian."""
+    rows = np.asarray(obs).reshape(*np.shape(obs)[:-1], num_peds, FEATURES)
+    return rows[..., PED_RADIUS_FEATURE] > 0
 
 
 def select_pedestrians(robot_xy: np.ndarray, peds_xy: np.ndarray, peds_vel: np.ndarray, num_peds: int
@@ -120,9 +132,10 @@ def observation_for_policy(
     out[:, 7] = hy * c - hx * s
     out[:, 8] = hvx * c + hvy * s
     out[:, 9] = hvy * c - hvx * s
-    out[:, 10] = r_ped
+    out[:, PED_RADIUS_FEATURE] = r_ped
+    out[m:, PED_RADIUS_FEATURE] = 0.0  # absent rows
     out[:, 11] = np.sqrt(hx * hx + hy * hy)
-    out[:, 12] = r_robot + r_ped
+    out[:, 12] = r_robot + out[:, PED_RADIUS_FEATURE]
     return out.reshape(-1).astype(np.float32)
 
 

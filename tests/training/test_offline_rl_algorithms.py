@@ -48,7 +48,10 @@ def test_bandit_policy_moves_toward_rewarded_action(algo: str, kinematics: str, 
     agent = make_agent(algo, cfg)
     probe = arrays["observations"][:128]
     before = np.linalg.norm(agent.act(probe, bearing=TRAINING_BEARING) - best_a, axis=1).mean()
-    agent, hist = train(algo, arrays, rewards, cfg, steps=300, log_every=50, eval_every=0)
+    # 300 actor updates each: TD3+BC steps its actor every policy_freq (2) updates. At 150 it was still on its
+    # way on the unicycle bandit (0.44 -> 0.57 at 300 steps, 0.06 at 600).
+    steps = 300 * (cfg.policy_freq if algo == "td3bc" else 1)
+    agent, hist = train(algo, arrays, rewards, cfg, steps=steps, log_every=50, eval_every=0)
     after = np.linalg.norm(agent.act(probe, bearing=TRAINING_BEARING) - best_a, axis=1).mean()
     losses = [v for rec in hist["train"] for k, v in rec.items() if k != "step"]
     assert all(math.isfinite(v) for v in losses)

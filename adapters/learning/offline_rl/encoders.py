@@ -18,6 +18,12 @@ pedestrian, flattened to ``num_peds * feat`` (6 x 13 = 78).
 
 Every network (actor, critic, value) builds its own encoder through
 ``make_encoder``; which networks share one is decided by the algorithms.
+
+Absent pedestrians: a row of radius 0 (``splc_domain.control.PED_RADIUS_FEATURE``) is no pedestrian;
+the observation builder writes such rows when it has fewer pedestrians than rows (the robot's
+tracker). The two set encoders leave them out of their attention and pooling, so a policy sees a
+set of any size up to ``num_peds``; with every row present they compute what they computed before,
+to the bit.
 """
 from __future__ import annotations
 
@@ -26,6 +32,8 @@ from typing import Any, Literal
 import torch
 import torch.nn.functional as F
 from torch import nn
+
+from splc_domain.control.observation import PED_RADIUS_FEATURE
 
 EncoderKind = Literal["attention", "deepsets", "mlp"]
 ENCODERS = ("attention", "deepsets", "mlp")
@@ -73,12 +81,28 @@ class STEncoder(nn.Module):
         out = _SmallAttention.apply(qkv[0], qkv[1], qkv[2], d ** -0.5)  # (B*H, P, D)
         return self.attn.out_proj(out.view(b, h, p, d).transpose(1, 2).reshape(b, p, w))
 
+    def _attend_present(self, x: torch.Tensor, present: torch.Tensor) -> torch.Tensor:
+        """Self-attention whose keys are the present rows only (a row with none present attends to all, and is
+        pooled away anyway): the library kernel, slower than ``_attend`` but masked."""
+        b, p, w = x.shape
+        h, d = self.heads, w // self.heads
+        qkv = F.linear(x, self.attn.in_proj_weight, self.attn.in_proj_bias).view(b, p, 3, h, d).permute(2, 0, 3, 1, 4)
+        keys = present | ~present.any(dim=1, keepdim=True)
+        out = F.scaled_dot_product_attention(qkv[0], qkv[1], qkv[2], attn_mask=keys[:, None, None, :])
+        return self.attn.out_proj(out.transpose(1, 2).reshape(b, p, w))
+
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
-        x = F.relu_(self.embed(obs.reshape(obs.shape[0], self.num_peds, self.feat)))
-        x = self.norm1(x + self._attend(x))
+        rows = obs.reshape(obs.shape[0], self.num_peds, self.feat)
+        present = rows[:, :, PED_RADIUS_FEATURE] > 0
+        x = F.relu_(self.embed(rows))
+        if bool(present.all()):
+            x = self.norm1(x + self._attend(x))
+            x = self.norm2(x + self.ffn(x))
+            # Mean pooling makes the code a function of the pedestrian *set*.
+            return x.mean(dim=1)
+        x = self.norm1(x + self._attend_present(x, present))
         x = self.norm2(x + self.ffn(x))
-        # Mean pooling makes the code a function of the pedestrian *set*.
-        return x.mean(dim=1)
+        return masked_mean(x, present)
 
 
 class _SmallAttention(torch.autograd.Function):
@@ -132,7 +156,15 @@ class DeepSetsEncoder(nn.Module):
         # The rows as one 2-D matrix: on a (B, P, F) input nn.Linear returns a view, and the in-place
         # ReLU on it makes autograd copy every gradient back (CopySlices); same numbers, ~5% of a step.
         rows = self.rows(obs.reshape(b * self.num_peds, self.feat)).view(b, self.num_peds, -1)
-        return torch.cat([rows.mean(dim=1), obs[:, :ROBOT_FEATURES]], dim=-1)
+        present = obs.reshape(b, self.num_peds, self.feat)[:, :, PED_RADIUS_FEATURE] > 0
+        pooled = rows.mean(dim=1) if bool(present.all()) else masked_mean(rows, present)
+        return torch.cat([pooled, obs[:, :ROBOT_FEATURES]], dim=-1)
+
+
+def masked_mean(x: torch.Tensor, present: torch.Tensor) -> torch.Tensor:
+    """Mean over dim 1 of ``x`` (B, P, W) over the rows where ``present`` (B, P); zeros where none is."""
+    m = present.to(x.dtype).unsqueeze(-1)
+    return (x * m).sum(dim=1) / m.sum(dim=1).clamp(min=1.0)
 
 
 class MLPEncoder(nn.Module):

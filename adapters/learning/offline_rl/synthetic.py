@@ -12,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 
 from adapters.learning.offline_rl.config import Kinematics, action_bounds
-from splc_domain.control import PolicyInput
+from splc_domain.control import FEATURES, PED_RADIUS_FEATURE, PolicyInput
 
 TRAINING_BEARING = float(np.pi / 2)
 """Goal bearing of every synthetic row (robot at (0, -4), goal at (0, 4)); pass it to ``act``."""
@@ -36,9 +36,10 @@ def random_dataset(n: int = 512, kinematics: Kinematics = "holonomic", obs_dim: 
     rng = np.random.default_rng(seed)
     low, high = action_bounds(kinematics)
     terminals = rng.random(n) < 0.05
+    obs, next_obs = (_with_pedestrians(rng.normal(size=(n, obs_dim)).astype(np.float32)) for _ in range(2))
     return {
-        "observations": rng.normal(size=(n, obs_dim)).astype(np.float32),
-        "next_observations": rng.normal(size=(n, obs_dim)).astype(np.float32),
+        "observations": obs,
+        "next_observations": next_obs,
         "actions": rng.uniform(low, high, size=(n, 2)).astype(np.float32),
         "rewards": rng.normal(size=n).astype(np.float32),
         "terminals": terminals,
@@ -46,6 +47,14 @@ def random_dataset(n: int = 512, kinematics: Kinematics = "holonomic", obs_dim: 
         "robot_pos": np.tile(np.array([0.0, -4.0], np.float32), (n, 1)),
         "robot_goal": np.tile(np.array([0.0, 4.0], np.float32), (n, 1)),
     }
+
+
+def _with_pedestrians(obs: np.ndarray) -> np.ndarray:
+    """Every row a pedestrian of the reference's radius: a random radius feature would mark about half absent."""
+    if obs.shape[1] % FEATURES == 0:
+        r = obs.reshape(len(obs), -1, FEATURES)[:, :, PED_RADIUS_FEATURE]
+        obs.reshape(len(obs), -1, FEATURES)[:, :, PED_RADIUS_FEATURE] = 0.3
+    return obs
 
 
 def bandit_dataset(best: np.ndarray, n: int = 2048, kinematics: Kinematics = "holonomic",

@@ -58,7 +58,7 @@ def test_holonomic_theta_is_zero() -> None:
     assert (obs.reshape(6, FEATURES)[:, 2] == 0).all()
 
 
-def test_fewer_pedestrians_are_padded_with_stationary_dummies_behind_the_robot() -> None:
+def test_fewer_pedestrians_are_padded_with_absent_rows_behind_the_robot() -> None:
     cfg = get_profile("reference")
     w = CrowdWorld(cfg, 1005)
     for _ in range(5):
@@ -70,7 +70,8 @@ def test_fewer_pedestrians_are_padded_with_stationary_dummies_behind_the_robot()
     for row in few[4:]:
         assert row[6] == pytest.approx(-10.0) and row[7] == pytest.approx(0.0, abs=1e-5)  # 10 m behind, goal frame
         assert row[8] == 0 and row[9] == 0 and row[11] == pytest.approx(10.0)
-        assert np.array_equal(row[[0, 1, 2, 3, 4, 5, 10, 12]], full[0, [0, 1, 2, 3, 4, 5, 10, 12]])
+        assert np.array_equal(row[[0, 1, 2, 3, 4, 5]], full[0, [0, 1, 2, 3, 4, 5]])  # the robot's own features
+        assert row[10] == 0.0 and row[12] == full[0, 3]  # absent: radius 0, r + r1 = r
 
 
 def test_no_pedestrians_gives_six_dummies_and_the_pad_distance_is_configurable() -> None:
