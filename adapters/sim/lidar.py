@@ -30,6 +30,10 @@ Noise: Gaussian, ``noise_std`` metres, added to the true range before the
 range limits are applied (so a noisy reading that leaves the valid interval is
 dropped, as on the real sensor). One normal draw per beam is taken whether or
 not the beam hits, so the generator's stream does not depend on the scene.
+Dropout: with ``dropout`` > 0 each beam independently returns no reading
+(``inf``) with that probability, one uniform draw per beam after the noise
+(none at 0, so the default sensor's stream is unchanged): a harsher sensor,
+dark or shiny surfaces that return nothing.
 
 Geometry: moving circles (pedestrian legs, other robots) are intersected with
 the beams in closed form in numpy; static walls and obstacles are ray cast
@@ -57,6 +61,8 @@ class LidarConfig:
     range_max: float = 12.0
     rate_hz: float = 5.5
     noise_std: float = 0.01
+    #: Probability that a beam returns nothing (see the module docstring).
+    dropout: float = 0.0
     #: Laser frame in the robot frame: (x forward m, y left m, yaw rad).
     mount: tuple[float, float, float] = (0.0, 0.0, 0.0)
 
@@ -69,6 +75,8 @@ class LidarConfig:
             raise ValueError(f"rate_hz must be within the A1's 1-10 Hz, got {self.rate_hz}")
         if self.noise_std < 0:
             raise ValueError("noise_std must be >= 0")
+        if not 0.0 <= self.dropout < 1.0:
+            raise ValueError(f"dropout must be in [0, 1), got {self.dropout}")
 
     @property
     def angle_min(self) -> float:
@@ -225,7 +233,7 @@ def render_scans(
     poses = np.asarray(robot_poses, dtype=float).reshape(-1, 3)
     centres = np.asarray(circles_xy, dtype=float).reshape(-1, 2)
     radii = np.broadcast_to(np.asarray(circles_r, dtype=float), (len(centres),))
-    if config.noise_std > 0 and rng is None:
+    if (config.noise_std > 0 or config.dropout > 0) and rng is None:
         raise ValueError("a noisy LiDAR needs an rng (numpy Generator)")
     lasers = sensor_pose(config, poses)
     out = np.empty((len(poses), config.num_beams))
@@ -240,6 +248,9 @@ def render_scans(
     if config.noise_std > 0:
         assert rng is not None
         out += rng.normal(0.0, config.noise_std, size=out.shape)  # inf + x stays inf
+    if config.dropout > 0:
+        assert rng is not None
+        out[rng.random(out.shape) < config.dropout] = np.inf
     out[(out < config.range_min) | (out > config.range_max)] = np.inf
     return out.astype(np.float32)
 
@@ -284,7 +295,7 @@ def render_world_scans(
     nb, k = len(poses), config.num_beams
     centres = np.asarray(circles_xy, dtype=float).reshape(nb, -1, 2)
     radii = np.broadcast_to(np.asarray(circles_r, dtype=float), centres.shape[:2])
-    if config.noise_std > 0 and (rngs is None or len(rngs) != nb):
+    if (config.noise_std > 0 or config.dropout > 0) and (rngs is None or len(rngs) != nb):
         raise ValueError("a noisy LiDAR needs one rng (numpy Generator) per robot")
     lasers = sensor_pose(config, poses)
     ranges = np.full((nb, k), np.inf)
@@ -322,6 +333,10 @@ def render_world_scans(
         assert rngs is not None
         for row, rng in zip(ranges, rngs):
             row += rng.normal(0.0, config.noise_std, size=k)  # inf + x stays inf
+    if config.dropout > 0:
+        assert rngs is not None
+        for row, rng in zip(ranges, rngs):
+            row[rng.random(k) < config.dropout] = np.inf
     ranges[(ranges < config.range_min) | (ranges > config.range_max)] = np.inf
     return ranges.astype(np.float32)
 

@@ -22,6 +22,8 @@ def add_evaluate_arguments(p: argparse.ArgumentParser) -> None:
                    help="what the policy sees: truth (the simulator's pedestrians), tracker (leg-tracker tracks from simulated "
                         "LiDAR scans, as on the robot; needs a checkpoint policy), or that path's controls: true-tracks "
                         "(every true pedestrian as a track) and visible-tracks (the true pedestrians the scan sees)")
+    p.add_argument("--lidar-noise", type=float, metavar="M", help="LiDAR range noise std, m (the simulator's default: 0.01)")
+    p.add_argument("--lidar-dropout", type=float, metavar="P", help="share of LiDAR beams that return nothing (default 0)")
     add_json_flag(p)
 
 
@@ -37,7 +39,7 @@ def run_evaluate(args: argparse.Namespace) -> int:
     out = args.out or default_run_dir("eval", args.label or Path(args.policy).stem)
     try:
         result = evaluate(args.policy, out, args.episodes, args.world, args.worlds, args.label, device=args.device,
-                          perception=args.perception, bus_config=args.bus_config)
+                          perception=args.perception, lidar=_lidar(args), bus_config=args.bus_config)
     except JobError as exc:
         print(f"splc evaluate: {exc} (logs in {out / 'run' / 'logs'})")
         return 1
@@ -46,3 +48,9 @@ def run_evaluate(args: argparse.Namespace) -> int:
     else:
         print(results_markdown([result]), end="")
     return 0
+
+
+def _lidar(args: argparse.Namespace) -> dict[str, float]:
+    """The simulator's sensor settings the flags give (the simulator's own defaults for the others)."""
+    given = {"lidar_noise_m": args.lidar_noise, "lidar_dropout": args.lidar_dropout}
+    return {k: v for k, v in given.items() if v is not None}

@@ -17,6 +17,9 @@ def add_pipeline_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--method", choices=("splc", "hr", "hpr", "rpr"), default="splc", help="reward")
     p.add_argument("--seed", type=int, default=0, help="seed of labels, reward and policy")
     p.add_argument("--device", default="cpu", help="torch device of the reward model and the policy (cpu, cuda)")
+    p.add_argument("--perception", choices=("truth", "tracker"), default="truth",
+                   help="what the policy learns on: the recorded observations, or as the robot's leg tracker gives them "
+                        "(then tested on both; results show tracker_success)")
     p.add_argument("--resume", action="store_true", help="reuse the finished steps of an earlier run in --out")
     add_json_flag(p)
 
@@ -29,7 +32,8 @@ def run_pipeline(args: argparse.Namespace) -> int:
     out = args.out or default_run_dir("pipeline", args.size)
     try:
         results = pipeline(args.size, out, args.world, args.algo, args.method, args.seed, args.resume,
-                           say=lambda s: print(f"pipeline | {s}", flush=True), device=args.device, bus_config=args.bus_config)
+                           say=lambda s: print(f"pipeline | {s}", flush=True), device=args.device, perception=args.perception,
+                           bus_config=args.bus_config)
     except JobError as exc:  # a step failed: its logs are in the run directory (any other error is the CLI's to report)
         print(f"splc pipeline: {exc} (run directory {out})")
         return 1

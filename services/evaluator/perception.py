@@ -48,6 +48,10 @@ def observation_from_pedestrians(world: CrowdConfig, s: WorldsState, row: int, p
                                   ped_radius=world.ped_radius, pad_distance=pad_distance)
 
 
+RECALL_BINS_M = tuple(0.5 * (k + 1) for k in range(16))
+"""Upper edges of the robot-distance bins of ``tracking_recall_by_distance`` (0.5 m wide, to 8 m)."""
+MATCH_M = 0.5
+"""A true pedestrian counts as seen when a track lies within this of it (the MOT scorer's gate)."""
 TRACK_SOURCES = ("tracker", "true-tracks", "visible-tracks")
 """Where the tracks come from: the leg tracker on the scan, every true pedestrian, or the true ones the scan sees."""
 VISIBLE_WITHIN_M = 0.2
@@ -87,6 +91,8 @@ class TrackedPerception:
         self.differs = 0
         self.feature_abs_err = 0.0
         self.scan_ms: list[float] = []
+        self.seen_by_distance = np.zeros(len(RECALL_BINS_M))
+        self.truth_by_distance = np.zeros(len(RECALL_BINS_M))
 
     def _tracker(self, slot: int, episode: int, step: int) -> LegTracker:
         """The slot's tracker, reset when a new episode starts there."""
@@ -136,12 +142,30 @@ class TrackedPerception:
     def _score(self, s: WorldsState, i: int, slot: int, tracks: list[Track], obs: np.ndarray) -> None:
         score_scan(self.tally, tracks, np.asarray(s.ped_pos[i]), np.asarray(s.ped_vel[i]), np.asarray(s.robot_pos[i]), self.last_id[slot])
         self.tally.sim_s += self.world.dt
+        self._score_distance(np.asarray(s.ped_pos[i], dtype=np.float64), np.asarray(s.robot_pos[i], dtype=np.float64), tracks)
         self.tracks_seen += len(tracks)
         self.padded += max(self.num_peds - len(tracks), 0)
         if obs.shape == s.obs[i].shape:  # the ground-truth observation the policy would have seen
             err = np.abs(obs - s.obs[i])
             self.feature_abs_err += float(err.mean())
             self.differs += bool(err.max() > 1e-6)
+
+    def _score_distance(self, peds: np.ndarray, robot: np.ndarray, tracks: list[Track]) -> None:
+        if len(peds) == 0:
+            return
+        d = np.linalg.norm(peds - robot, axis=1)
+        b = np.minimum(np.searchsorted(RECALL_BINS_M, d), len(RECALL_BINS_M) - 1)
+        seen = np.zeros(len(peds), dtype=bool)
+        if tracks:
+            t = np.array([tr.position for tr in tracks], dtype=np.float64).reshape(-1, 2)
+            seen = (np.linalg.norm(peds[:, None, :] - t[None, :, :], axis=2) <= MATCH_M).any(axis=1)
+        np.add.at(self.truth_by_distance, b, 1.0)
+        np.add.at(self.seen_by_distance, b, seen.astype(float))
+
+    def recall_by_distance(self) -> dict[str, float | None]:
+        """Share of the true pedestrians with a track within MATCH_M, per robot-distance bin (upper edge, m)."""
+        return {f"{edge:.1f}": (float(self.seen_by_distance[k] / self.truth_by_distance[k])
+                                if self.truth_by_distance[k] else None) for k, edge in enumerate(RECALL_BINS_M)}
 
     def metrics(self) -> dict[str, float]:
         """Tracking figures over every scan of the run (``tracking_*``), NaN where undefined."""
@@ -164,4 +188,5 @@ class TrackedPerception:
             "tracking_obs_mae": self.feature_abs_err / frames,
             "tracker_scan_ms_p50": float(np.percentile(ms, 50)),
             "tracker_scan_ms_p99": float(np.percentile(ms, 99)),
+            "tracking_recall_by_distance": self.recall_by_distance(),  # type: ignore[dict-item]
         }

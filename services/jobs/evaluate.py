@@ -12,15 +12,16 @@ from services.jobs.runner import run_job
 
 def evaluate(policy: str, out: Path, episodes: int = 500, world_profile: str = "reference", worlds: int = 500,
              label: str = "", robot: str = "eval0", seed_plan: str = "test", seed_start: int = 0, device: str = "cpu", instance: str = "",
-             perception: str = "truth", *, bus_config: BusConfig) -> dict[str, Any]:
+             perception: str = "truth", lidar: dict[str, float] | None = None, *, bus_config: BusConfig) -> dict[str, Any]:
     """The evaluation's results, with ``out`` the directory holding them. ``instance`` runs it under its own
     service names and robot namespace (concurrent evaluations).
 
     ``perception="tracker"``: the policy sees leg-tracker tracks from the simulator's LiDAR scans instead of the
-    true pedestrians (the evaluator asks the simulator for scans in its RunRequest)."""
+    true pedestrians (the evaluator asks the simulator for scans in its RunRequest). ``lidar``: the simulator's
+    sensor settings for it (``lidar_noise_m``, ``lidar_dropout``; a harsher sensor), its defaults where not given."""
     robot = f"eval{instance}" if instance else robot
     overrides = {
-        "sim": {"robot": robot, "profile": world_profile, "worlds": worlds, "serve_requests": True},
+        "sim": {"robot": robot, "profile": world_profile, "worlds": worlds, "serve_requests": True, **(lidar or {})},
         "evaluator": {"robot": robot, "profile": world_profile, "policy": policy, "episodes": episodes, "worlds": worlds,
                       "out_dir": str(out), "label": label, "seed_plan": seed_plan, "seed_start": seed_start, "device": device,
                       "perception": perception},

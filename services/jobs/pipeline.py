@@ -66,32 +66,41 @@ def train_and_evaluate(run: Run, sizes: PipelineSizes, trainer: TrainerConfig, i
     from services.jobs.learning import train_policy
 
     method, algo, seed, world = trainer.reward, trainer.algo, trainer.seed, trainer.eval_profile
-    tag = f"{method}-{algo}-s{seed}"
+    robust = trainer.perception == "tracker"
+    tag = f"{method}-{algo}-s{seed}" + ("-tracker" if robust else "")
     tr = run.step(f"train-{tag}", lambda: _job_result(train_policy(trainer, run.root / "policy" / tag, bus_config,
                                                                    instance=instance), "policy"))
-    label = f"{method.upper()}-{algo.upper()}"
+    label = f"{method.upper()}-{algo.upper()}" + (" (trained for the tracker)" if robust else "")
     ev = run.step(f"evaluate-{tag}", lambda: plain(evaluate(
         tr["out"], run.root / "eval" / tag, sizes.eval_episodes, world, label=label, instance=instance, bus_config=bus_config)))
+    if robust:  # the same policy on the leg tracker's pedestrians, as on the robot
+        tracked = run.step(f"evaluate-{tag}-on-tracker", lambda: plain(evaluate(
+            tr["out"], run.root / "eval" / f"{tag}-on-tracker", sizes.eval_episodes, world, label=f"{label} [tracker]",
+            instance=instance, perception="tracker", bus_config=bus_config)))
+        ev = {**ev, "tracker_success": tracked["success"], "tracker_collision": tracked["collision"]}
     return {"method": method, "algo": algo, "seed": seed, "label": label, "policy": tr["out"], "eval": ev}
 
 
 def pipeline(size: str, out: Path, world: str = "reference", algo: str = "iql", method: str = "splc", seed: int = 0,
-             resume: bool = False, say: Callable[[str], None] = print, device: str = "cpu", *,
+             resume: bool = False, say: Callable[[str], None] = print, device: str = "cpu", perception: str = "truth", *,
              bus_config: BusConfig) -> dict[str, Any]:
+    """``perception="tracker"``: the policy learns on observations as the leg tracker gives them
+    (``TrainerConfig.perception``) and is tested on ground truth and on the tracker (``tracker_success``)."""
     from services.jobs.evaluate import evaluate
 
     sizes = SIZES[size]
     run = Run(out, resume, say, run_config(sizes, world, seed))
     t0 = time.perf_counter()
     shared = shared_data(run, sizes, world, [method], seed, device=device, bus_config=bus_config)
-    trained = train_and_evaluate(run, sizes, sizes.trainer_config(Path(shared["data"]), method, algo, seed, world, device=device),
-                                 bus_config=bus_config)
+    trainer = sizes.trainer_config(Path(shared["data"]), method, algo, seed, world, device=device, perception=perception)
+    trained = train_and_evaluate(run, sizes, trainer, bus_config=bus_config)
     behaviour = run.step("evaluate-behaviour", lambda: plain(evaluate(
         "behaviour", out / "eval" / "behaviour", sizes.eval_episodes, world, label="behaviour (dataset policy)", bus_config=bus_config)))
     # This run's policy first, then any other policies evaluated in this directory (an earlier
     # ``--method hr --resume``, a compare's cells), then the behaviour policy: one table for the directory.
-    others = [v for k, v in run.steps.items() if k.startswith("evaluate-") and k not in (f"evaluate-{trained['method']}-{algo}-s{seed}",
-                                                                                          "evaluate-behaviour")]
+    own = {f"evaluate-{trained['method']}-{algo}-s{seed}", f"evaluate-{trained['method']}-{algo}-s{seed}-tracker"}
+    others = [v for k, v in run.steps.items() if k.startswith("evaluate-") and k not in own | {"evaluate-behaviour"}
+              and not k.endswith("-on-tracker")]
     rows = [trained["eval"], *others, behaviour]
     labels = [r.get("method", "") for r in rows]
     wall = time.perf_counter() - t0
@@ -110,5 +119,6 @@ def pipeline(size: str, out: Path, world: str = "reference", algo: str = "iql", 
 
     comparison_figures(out, [(r.get("method", ""), Path(r["out"]) / "trajectories") for r in rows])
     (out / "manifest.json").write_text(json.dumps(manifest(run, {"profile": size, "world": world, "algo": algo,
-                                                                  "method": method, "seed": seed, "device": device, **sizes.as_dict()}), indent=2))
+                                                                  "method": method, "seed": seed, "device": device, "perception": perception,
+                                                                  **sizes.as_dict()}), indent=2))
     return results

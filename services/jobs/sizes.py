@@ -58,10 +58,11 @@ class PipelineSizes:
                 "action_frame": self.reward_action_frame, "seed": seed, "device": device}
 
     def trainer_config(self, dataset: Path, reward: str, algo: str, seed: int, world: str, threads: int = 0,
-                       device: str = "cpu") -> TrainerConfig:
+                       device: str = "cpu", perception: str = TrainerConfig.perception) -> TrainerConfig:
         """The trainer's job on ``dataset``'s ``reward`` column at these sizes; the best periodic evaluation's
         policy is kept when there are periodic evaluations to choose from."""
-        return build_config(TrainerConfig, self._trainer_values(str(dataset), reward, algo, seed, world, threads, device))
+        values = self._trainer_values(str(dataset), reward, algo, seed, world, threads, device)
+        return build_config(TrainerConfig, {**values, "perception": perception})
 
     def rl_config(self, reward: str, algo: str, seed: int = 0, world: str = "reference", device: str = "cpu") -> OfflineRLConfig:
         """The algorithm's config of one Table III cell at these sizes (no dataset needed: for the benches)."""

@@ -40,6 +40,8 @@ class SimConfig(WorldOptions):
     """Realtime mode: simulated seconds per wall second (1 = real time)."""
     lidar_noise_m: float = opt(0.01, ge=0)
     """LiDAR range noise std, m (realtime mode, and lockstep runs whose RunRequest asks for lidar)."""
+    lidar_dropout: float = opt(0.0, ge=0, lt=1)
+    """Share of LiDAR beams that return nothing, drawn per beam (0: the default sensor; a harsher one, e.g. 0.1)."""
     lidar_hz: float = opt(5.5, ge=1, le=10)
     """Realtime mode: LiDAR scan rate (RPLIDAR A1: 5.5 Hz)."""
 
@@ -92,7 +94,8 @@ class SimService(Service[SimConfig]):
             events.publish(EpisodeEvent(stamp_ns=time.time_ns(), event=event, slot=0, episode=episode, seed=seed,
                                         outcome=outcome, steps=int(round(t / self.robot.cfg.dt)), time_s=t, metrics={}))
 
-        self.robot = SimRobot(cfg.crowd_config(), self.scheduler.seed_of, LidarConfig(noise_std=cfg.lidar_noise_m, rate_hz=cfg.lidar_hz),
+        self.robot = SimRobot(cfg.crowd_config(), self.scheduler.seed_of, LidarConfig(noise_std=cfg.lidar_noise_m, rate_hz=cfg.lidar_hz,
+                                                                                       dropout=cfg.lidar_dropout),
                               on_episode=on_episode, speed=cfg.realtime_speed)
         self.bridge = RobotBridge(self.bus, self.robot, cfg.robot, BridgeRates(scan_hz=cfg.lidar_hz * cfg.realtime_speed))
         self.robot.warm_up()  # before the health token: ready means stepping at full rate
@@ -145,7 +148,8 @@ class SimService(Service[SimConfig]):
             if req.lidar:
                 from adapters.sim.lidar import LidarConfig
 
-                lidar = LidarConfig(noise_std=cfg.lidar_noise_m)  # one scan per tick, at the state before the step
+                # one scan per tick, at the state before the step
+                lidar = LidarConfig(noise_std=cfg.lidar_noise_m, dropout=cfg.lidar_dropout)
             self.runner = LockstepRunner(self.streams, cfg.crowd_config(), min(req.worlds, cfg.worlds), sched, self.log,
                                          cfg.answer_timeout_s, run_id=req.run_id, lidar=lidar)
             self.log.info("run %s: %d %s episodes on %d worlds%s", req.run_id, req.episodes, req.seed_plan, min(req.worlds, cfg.worlds),

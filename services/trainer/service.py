@@ -63,6 +63,9 @@ class TrainerConfig(JobConfig):
     """Torch device (cpu, cuda)."""
     kinematics: str = opt("holonomic", choices=("holonomic", "unicycle"))
     """Action space of the dataset's robot."""
+    perception: str = opt("truth", choices=("truth", "tracker"))
+    """What the policy reads in training: the recorded observations, or the robot's view of them (tracker: pedestrians
+    dropped as the leg tracker misses them by distance, track noise; docs/robot.md). Rewards stay the ground truth's."""
     eval_every: int = opt(0, ge=0)
     """Run evaluation episodes every this many steps (0: none)."""
     eval_episodes: int = opt(20, ge=1)
@@ -92,7 +95,7 @@ class TrainerConfig(JobConfig):
 
         return make_config(self.algo, encoder=self.encoder, batch_size=self.batch_size, seed=self.seed, device=self.device,
                            kinematics=self.kinematics, max_steps=self.steps, action_frame=self.action_frame,
-                           reward_scale=self.reward_scale)
+                           reward_scale=self.reward_scale, perception=self.perception)
 
 
 class PeriodicEvaluator:

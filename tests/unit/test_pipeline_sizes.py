@@ -87,6 +87,17 @@ def test_each_training_gets_the_sizes_settings(tmp_path: Path) -> None:
     assert quick.trainer_config(tmp_path, "hr", "iql", 0, "reference").reward_scale == 1.0  # the handcrafted reward as it is
     no_periodic = dataclasses.replace(quick, eval_every=0)  # splc compare --eval-every 0: the last state, nothing to choose from
     assert not no_periodic.trainer_config(tmp_path, "splc", "iql", 0, "reference").keep_best
+    robust = quick.trainer_config(tmp_path, "splc", "iql", 0, "reference", perception="tracker")
+    assert robust == dataclasses.replace(quick.trainer_config(tmp_path, "splc", "iql", 0, "reference"), perception="tracker")
+    assert robust.rl_config().perception == "tracker" and cfg.rl_config().perception == "truth"
+
+
+def test_a_cells_library_config_is_the_trainer_jobs(tmp_path: Path) -> None:
+    (tmp_path / "meta.json").write_text("{}")
+    paper = SIZES["paper"]
+    assert paper.rl_config("splc", "cql", 1) == paper.trainer_config(tmp_path, "splc", "cql", 1, "reference").rl_config()
+    reward = paper.reward_train_config("hpr")
+    assert reward.model == "mlp" and reward.steps == paper.reward_steps and reward.batch_size == paper.reward_batch
 
 
 def test_resume_reuses_a_directory_only_with_the_same_sizes_world_and_data_seed(tmp_path: Path) -> None:

@@ -49,6 +49,9 @@ class OfflineRLConfig:
     normalize_obs: bool = False            # z-score observations (CORL default on; the reference uses none)
     obs_std_eps: float = 1e-3              # added to the std, as CORL
     timeouts_as_terminal: bool = True      # reference: done = terminals, timeouts included
+    perception: Literal["truth", "tracker"] = "truth"  # what the policy reads in training: the observations as
+    #                                        recorded, or as the robot's leg tracker gives them (rows dropped by
+    #                                        distance as it misses them, track noise; offline_rl.augment)
     # -- runtime --
     seed: int = 0
     device: str = "cpu"
@@ -61,6 +64,8 @@ class OfflineRLConfig:
             raise ValueError(f"encoder must be one of {ENCODERS}, got {self.encoder!r}")
         if self.action_frame not in ACTION_FRAMES:
             raise ValueError(f"action_frame must be one of {ACTION_FRAMES}, got {self.action_frame!r}")
+        if self.perception not in ("truth", "tracker"):
+            raise ValueError(f"perception must be truth or tracker, got {self.perception!r}")
         if self.action_dim != 2:
             raise ValueError("both kinematics have 2-dimensional actions")
 

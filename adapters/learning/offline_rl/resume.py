@@ -45,6 +45,8 @@ class ResumePoint:
     history: dict[str, list[dict[str, Any]]]
     best: dict[str, Any] | None = None
     """``BestPolicy`` fields (step, record, state, key), or None when the run keeps no best."""
+    augment_generator: torch.Tensor | None = None
+    """The tracker augmentation's generator state (``perception = "tracker"``), else None."""
 
 
 @dataclass
@@ -80,7 +82,8 @@ def _comparable(config: Mapping[str, Any]) -> dict[str, Any]:
 def save(path: Path, point: ResumePoint, config: Mapping[str, Any], fingerprint: str) -> None:
     blob = {"format": FORMAT, "config": _comparable(config), "fingerprint": fingerprint, "step": point.step,
             "time_s": point.time_s, "agent": point.agent, "buffer_generator": point.buffer_generator,
-            "torch_rng": point.torch_rng, "history": point.history, "best": point.best}
+            "torch_rng": point.torch_rng, "history": point.history, "best": point.best,
+            "augment_generator": point.augment_generator}
     resume_file.save_atomic(path, blob)
 
 
@@ -92,4 +95,4 @@ def load(path: Path, config: Mapping[str, Any], fingerprint: str) -> tuple[Resum
         return None, why
     return ResumePoint(step=int(blob["step"]), time_s=float(blob["time_s"]), agent=blob["agent"],
                        buffer_generator=blob["buffer_generator"], torch_rng=blob["torch_rng"],
-                       history=blob["history"], best=blob["best"]), ""
+                       history=blob["history"], best=blob["best"], augment_generator=blob.get("augment_generator")), ""

@@ -19,6 +19,7 @@ import numpy as np
 import torch
 
 from adapters.learning.offline_rl.agent import OfflineAgent, set_seed
+from adapters.learning.offline_rl.augment import TrackerAugment
 from adapters.learning.offline_rl.config import CONFIGS, OfflineRLConfig
 from adapters.learning.offline_rl.policy import AgentPolicy
 from adapters.learning.offline_rl.registry import make_agent, make_buffer, make_config
@@ -113,6 +114,8 @@ def train(algo: str, arrays: Mapping[str, np.ndarray], rewards: np.ndarray, cfg:
     if cfg.normalize_obs:
         agent.set_obs_stats(obs)
     buffer = make_buffer(arrays, rewards, cfg)
+    # Its own stream (seed + 3), apart from the init (seed), the agent (seed + 1) and the buffer (seed + 2).
+    augment = TrackerAugment(cfg.seed + 3, cfg.device) if cfg.perception == "tracker" else None
     history: History = {"train": [], "eval": []}
 
     def run_eval(step: int) -> None:
@@ -131,6 +134,8 @@ def train(algo: str, arrays: Mapping[str, np.ndarray], rewards: np.ndarray, cfg:
         agent.load_state_dict(point.agent)
         buffer.generator.set_state(point.buffer_generator)
         torch.set_rng_state(point.torch_rng)
+        if augment is not None and point.augment_generator is not None:
+            augment.generator.set_state(point.augment_generator)
         history = point.history
         if best is not None and point.best is not None:
             best.restore(point.best)
@@ -142,7 +147,8 @@ def train(algo: str, arrays: Mapping[str, np.ndarray], rewards: np.ndarray, cfg:
     for step in range(first, steps + 1):
         if should_stop is not None and should_stop():
             raise TrainingStopped(f"stopped before step {step} of {steps}")
-        window.append(agent.update(buffer.sample(cfg.batch_size)))
+        batch = buffer.sample(cfg.batch_size)
+        window.append(agent.update(augment(batch) if augment is not None else batch))
         logged = step % log_every == 0 or step == steps
         if logged:
             now = time.perf_counter()
@@ -157,6 +163,7 @@ def train(algo: str, arrays: Mapping[str, np.ndarray], rewards: np.ndarray, cfg:
         if resume is not None and logged and (step - last_saved >= resume.every or step == steps):
             resume.save(ResumePoint(step=step, time_s=time_before + time.perf_counter() - t0, agent=agent.state_dict(),
                                     buffer_generator=buffer.generator.get_state(), torch_rng=torch.get_rng_state(),
-                                    history=history, best=best.to_dict() if best is not None else None))
+                                    history=history, best=best.to_dict() if best is not None else None,
+                                    augment_generator=augment.generator.get_state() if augment is not None else None))
             last_saved = step
     return agent, history

@@ -98,3 +98,22 @@ def test_an_episodes_scans_do_not_depend_on_its_slot_or_batch() -> None:
 
     a, b = scans(1, 0), scans(5, 3)
     assert all(np.array_equal(x, y) for x, y in zip(a, b))
+
+
+def test_dropout_blanks_that_share_of_the_beams_and_nothing_at_zero() -> None:
+    poses, legs = random_worlds(np.random.default_rng(5), 64, 6)
+    radii = np.full(legs.shape[:2], DEFAULT_GAIT.leg_radius)
+    rngs = lambda: [np.random.default_rng(k) for k in range(len(poses))]  # noqa: E731
+    plain = render_world_scans(LidarConfig(noise_std=0.01), poses, legs, radii, rngs())
+    same = render_world_scans(LidarConfig(noise_std=0.01, dropout=0.0), poses, legs, radii, rngs())
+    harsh = render_world_scans(LidarConfig(noise_std=0.01, dropout=0.1), poses, legs, radii, rngs())
+    assert np.array_equal(plain, same, equal_nan=True)
+    hits = np.isfinite(plain)
+    assert np.isfinite(harsh).sum() / hits.sum() == pytest.approx(0.9, abs=0.02)
+    assert np.all(np.isinf(harsh[~hits]))
+    kept = np.isfinite(harsh)
+    assert np.array_equal(harsh[kept], plain[kept])  # a beam that still reads reads the same range
+    one = render_scan(LidarConfig(noise_std=0.01, dropout=0.1), poses[0], legs[0], radii[0], None, np.random.default_rng(0))
+    assert np.array_equal(one, harsh[0], equal_nan=True)
+    with pytest.raises(ValueError, match="dropout"):
+        LidarConfig(dropout=1.0)

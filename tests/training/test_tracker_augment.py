@@ -1,0 +1,72 @@
+"""Training observations as the leg tracker gives them: rows dropped at the measured miss rate, track noise."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from adapters.learning.offline_rl.augment import TrackerAugment
+from adapters.learning.offline_rl.registry import make_config
+from adapters.learning.offline_rl.synthetic import TINY, random_dataset
+from adapters.learning.offline_rl.train import train
+from splc_domain.control import FEATURES, PED_RADIUS_FEATURE, observation_for_policy, present_rows
+from splc_domain.tracking.perception_model import POSITION_RMSE_M, tracker_recall
+
+pytestmark = pytest.mark.training
+
+
+def _observations(n: int, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
+    """Observations of 6 pedestrians scattered 0.5-8 m around a robot, as the policy service builds them."""
+    rng = np.random.default_rng(seed)
+    out, peds_all = [], []
+    for _ in range(n):
+        r, a = rng.uniform(0.5, 8.0, 6), rng.uniform(-np.pi, np.pi, 6)
+        peds = np.stack([r * np.cos(a), -4.0 + r * np.sin(a)], axis=1)
+        out.append(observation_for_policy((0.0, -4.0), (0.0, 0.5), 0.0, (0.0, 4.0), peds, rng.normal(0, 0.5, (6, 2)),
+                                          "holonomic", ped_radius=0.3))
+        peds_all.append(peds)
+    return np.stack(out), np.stack(peds_all)
+
+
+def test_rows_are_kept_at_the_trackers_measured_rate_by_distance() -> None:
+    obs, _ = _observations(4000)
+    aug = TrackerAugment(seed=0).observations(torch.as_tensor(obs)).numpy()
+    kept = present_rows(aug, 6)
+    dist = obs.reshape(-1, 6, FEATURES)[:, :, 11]
+    for lo, hi in ((0.5, 2.0), (3.5, 4.5), (5.0, 6.0), (6.5, 8.0)):
+        m = (dist >= lo) & (dist < hi)
+        assert kept[m].mean() == pytest.approx(tracker_recall(dist[m]).mean(), abs=0.03), (lo, hi)
+
+
+def test_a_dropped_row_is_the_absent_row_the_robot_writes_and_kept_rows_carry_track_noise() -> None:
+    obs, peds = _observations(400, seed=1)
+    aug = TrackerAugment(seed=0).observations(torch.as_tensor(obs)).numpy()
+    rows, before = aug.reshape(-1, 6, FEATURES), obs.reshape(-1, 6, FEATURES)
+    i, j = np.argwhere(~present_rows(aug, 6))[0]
+    # the robot's own builder with that pedestrian missing writes the same absent row
+    fewer = observation_for_policy((0.0, -4.0), (0.0, 0.5), 0.0, (0.0, 4.0), np.zeros((0, 2)), np.zeros((0, 2)),
+                                   "holonomic", ped_radius=0.3).reshape(6, FEATURES)[0]
+    np.testing.assert_allclose(rows[i, j], fewer, atol=1e-5)
+    kept = present_rows(aug, 6)
+    err = np.linalg.norm(rows[:, :, 6:8] - before[:, :, 6:8], axis=-1)[kept]
+    assert np.sqrt(np.mean(err ** 2)) == pytest.approx(POSITION_RMSE_M, rel=0.1)
+    assert np.allclose(rows[kept][:, PED_RADIUS_FEATURE], 0.3)
+
+
+def test_the_augmentation_is_seeded() -> None:
+    obs = torch.as_tensor(_observations(50)[0])
+    a, b = TrackerAugment(seed=4).observations(obs), TrackerAugment(seed=4).observations(obs)
+    assert torch.equal(a, b) and not torch.equal(a, TrackerAugment(seed=5).observations(obs))
+
+
+def test_training_on_tracker_observations_is_reproducible_and_differs_from_truth() -> None:
+    arrays = random_dataset(512)
+    rows = arrays["observations"].reshape(len(arrays["observations"]), 6, FEATURES)
+    rows[:, :, 11] = np.abs(rows[:, :, 11]) * 3.0  # distances the drop model acts on
+    cfg = make_config("iql", **TINY, encoder="deepsets", set_width=16, perception="tracker")
+    a1, _ = train("iql", arrays, arrays["rewards"], cfg, steps=20, eval_every=0)
+    a2, _ = train("iql", arrays, arrays["rewards"], cfg, steps=20, eval_every=0)
+    plain, _ = train("iql", arrays, arrays["rewards"], make_config("iql", **TINY, encoder="deepsets", set_width=16),
+                     steps=20, eval_every=0)
+    p = [torch.cat([q.flatten() for q in a.actor.parameters()]) for a in (a1, a2, plain)]
+    assert torch.equal(p[0], p[1]) and not torch.equal(p[0], p[2])
