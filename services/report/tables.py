@@ -32,13 +32,19 @@ def paper_row(label: str) -> dict[str, float] | None:
 
 
 def results_markdown(rows: list[dict[str, object]]) -> str:
-    head = "| method | success | collision | timeout | time (s) | path (m) | discomfort | min sep. (m) | jerk (m/s³) |\n"
-    head += "|---|---|---|---|---|---|---|---|---|\n"
+    """Table III's columns, and a last one for success on the leg tracker's pedestrians when a row has it."""
+    tracked = any("tracker_success" in r for r in rows)
+    head = "| method | success | collision | timeout | time (s) | path (m) | discomfort | min sep. (m) | jerk (m/s³) |"
+    head += " success on the tracker |\n" if tracked else "\n"
+    head += "|---|---|---|---|---|---|---|---|---|" + ("---|\n" if tracked else "\n")
     lines = []
     for r in rows:
         f = lambda k: float("nan") if r.get(k) is None else float(r[k])  # type: ignore[arg-type]  # noqa: E731
-        lines.append(f"| {r['method']} | {f('success'):.1%} | {f('collision'):.1%} | {f('timeout'):.1%} | {f('nav_time_s'):.2f} | "
-                     f"{f('path_length_m'):.2f} | {f('discomfort'):.3f} | {f('min_separation_m'):.3f} | {f('jerk'):.2f} |")
+        line = (f"| {r['method']} | {f('success'):.1%} | {f('collision'):.1%} | {f('timeout'):.1%} | {f('nav_time_s'):.2f} | "
+                f"{f('path_length_m'):.2f} | {f('discomfort'):.3f} | {f('min_separation_m'):.3f} | {f('jerk'):.2f} |")
+        if tracked:
+            line += f" {f('tracker_success'):.1%} |" if "tracker_success" in r else "  |"
+        lines.append(line)
     return head + "\n".join(lines) + "\n"
 
 

@@ -29,3 +29,14 @@ def test_bench_figures_print_text_and_nested_entries(capsys: pytest.CaptureFixtu
     lines = [line.split(maxsplit=1) for line in capsys.readouterr().out.splitlines()]
     assert lines == [["iql_steps_per_s", "7.37"], ["encoder", "attention"], ["quick", "False"], ["eval_episodes", "500.00"],
                      ["roofline.gflop_per_step", "7.50"], ["roofline.matmul_shape", "[1536, 128, 512]"]]
+
+
+def test_results_gain_a_tracker_column_only_when_a_row_has_its_success() -> None:
+    from services.report import results_markdown
+
+    plain = results_markdown([{"method": "b", "success": 0.7}])
+    assert "tracker" not in plain
+    table = results_markdown([{"method": "a", "success": 0.9, "tracker_success": 0.876}, {"method": "b", "success": 0.7}])
+    head, rule, a, b = table.strip().splitlines()
+    assert head.endswith("| success on the tracker |") and rule.count("|") == head.count("|")
+    assert a.endswith("| 87.6% |") and a.count("|") == b.count("|") == head.count("|")
