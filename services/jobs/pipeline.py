@@ -78,7 +78,7 @@ def train_and_evaluate(run: Run, sizes: PipelineSizes, trainer: TrainerConfig, i
             tr["out"], run.root / "eval" / f"{tag}-on-tracker", sizes.eval_episodes, world, label=f"{label} [tracker]",
             instance=instance, perception="tracker", bus_config=bus_config)))
         ev = {**ev, "tracker_success": tracked["success"], "tracker_collision": tracked["collision"]}
-    return {"method": method, "algo": algo, "seed": seed, "label": label, "policy": tr["out"], "eval": ev}
+    return {"method": method, "algo": algo, "seed": seed, "label": label, "tag": tag, "policy": tr["out"], "eval": ev}
 
 
 def pipeline(size: str, out: Path, world: str = "reference", algo: str = "iql", method: str = "splc", seed: int = 0,
@@ -98,9 +98,8 @@ def pipeline(size: str, out: Path, world: str = "reference", algo: str = "iql", 
         "behaviour", out / "eval" / "behaviour", sizes.eval_episodes, world, label="behaviour (dataset policy)", bus_config=bus_config)))
     # This run's policy first, then any other policies evaluated in this directory (an earlier
     # ``--method hr --resume``, a compare's cells), then the behaviour policy: one table for the directory.
-    own = {f"evaluate-{trained['method']}-{algo}-s{seed}", f"evaluate-{trained['method']}-{algo}-s{seed}-tracker"}
-    others = [v for k, v in run.steps.items() if k.startswith("evaluate-") and k not in own | {"evaluate-behaviour"}
-              and not k.endswith("-on-tracker")]
+    own = {f"evaluate-{trained['tag']}", "evaluate-behaviour"}
+    others = [v for k, v in run.steps.items() if k.startswith("evaluate-") and k not in own and not k.endswith("-on-tracker")]
     rows = [trained["eval"], *others, behaviour]
     labels = [r.get("method", "") for r in rows]
     wall = time.perf_counter() - t0
