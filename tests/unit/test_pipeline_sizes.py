@@ -145,7 +145,8 @@ def test_results_show_every_policy_evaluated_in_the_directory(tmp_path: Path, mo
     def train_and_evaluate(run: Run, sizes: Any, trainer: Any, **kw: Any) -> dict[str, Any]:
         method, algo, seed = trainer.reward, trainer.algo, trainer.seed
         ev = run.step(f"evaluate-{method}-{algo}-s{seed}", lambda: evaluation("HR-IQL", 0.8))
-        return {"method": method, "algo": algo, "seed": seed, "label": "HR-IQL", "policy": "p.pt", "eval": ev}
+        return {"method": method, "algo": algo, "seed": seed, "label": "HR-IQL", "tag": f"{method}-{algo}-s{seed}",
+                "policy": "p.pt", "eval": ev}
 
     panels: list[list[tuple[str, Path]]] = []
     (tmp_path / "data").mkdir()
