@@ -3,7 +3,7 @@
     python -m services.bench.device_check [--device cuda] [--rl-steps 3000] [--pt-steps 200] [--json]
 
 Synthetic data of the real shapes on ``device``; each rate is the timed steps after a warm-up,
-synchronised with the device before the clock is read. The configs are those the pipeline trains
+synchronised with the device before the clock is read (``offline_rl_bench.steps_per_s``). The configs are those the pipeline trains
 (``PipelineSizes.rl_config``, ``PipelineSizes.reward_train_config``), moved to ``device``.
 """
 from __future__ import annotations
@@ -12,7 +12,6 @@ import argparse
 import dataclasses
 import json
 import sys
-import time
 from typing import Any
 
 import torch
@@ -20,31 +19,14 @@ import torch
 WARMUP_STEPS = 20
 
 
-def _sync(device: str) -> None:
-    if device.startswith("cuda"):
-        torch.cuda.synchronize()
-
-
 def rl_rate(algo: str, device: str, steps: int) -> dict[str, Any]:
     """Steps/s of ``algo`` in the paper cell's config on ``device`` over ``steps`` timed steps."""
-    from adapters.learning.offline_rl.registry import make_agent, make_buffer
     from adapters.learning.offline_rl.synthetic import random_dataset
-    from services.bench.offline_rl_bench import cell_config
+    from services.bench.offline_rl_bench import cell_config, steps_per_s
 
     cfg = cell_config(algo, device=device)
-    arrays = random_dataset(50_000)
-    agent = make_agent(algo, cfg)
-    buffer = make_buffer(arrays, arrays["rewards"], cfg)
-    for _ in range(WARMUP_STEPS):
-        agent.update(buffer.sample(cfg.batch_size))
-    _sync(device)
-    t = time.perf_counter()
-    for _ in range(steps):
-        agent.update(buffer.sample(cfg.batch_size))
-    _sync(device)
-    seconds = time.perf_counter() - t
-    return {"steps": steps, "seconds": seconds, "steps_per_s": steps / seconds, "encoder": cfg.encoder,
-            "batch": cfg.batch_size}
+    rate = steps_per_s({algo: cfg}, random_dataset(50_000), warmup=WARMUP_STEPS, windows=1, window_steps=steps)[algo]["median"]
+    return {"steps": steps, "seconds": steps / rate, "steps_per_s": rate, "encoder": cfg.encoder, "batch": cfg.batch_size}
 
 
 def pt_rate(device: str, steps: int) -> dict[str, Any]:

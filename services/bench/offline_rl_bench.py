@@ -28,7 +28,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from adapters.learning.offline_rl.config import OfflineRLConfig
+from adapters.learning.offline_rl.config import CONFIGS, OfflineRLConfig
 from adapters.learning.offline_rl.registry import make_agent, make_buffer
 from adapters.learning.offline_rl.synthetic import random_dataset
 from services.bench.roofline import matmul_gflops, step_gflop
@@ -49,7 +49,7 @@ def steps_per_s(configs: Mapping[str, OfflineRLConfig], arrays: dict[str, np.nda
     """{name: {median, best}} steps/s of each config's agent, timed in interleaved windows."""
     runs = {}
     for name, cfg in configs.items():
-        algo = {"IQLConfig": "iql", "CQLConfig": "cql", "TD3BCConfig": "td3bc"}[type(cfg).__name__]
+        algo = next(a for a, cls in CONFIGS.items() if type(cfg) is cls)
         agent = make_agent(algo, cfg)
         runs[name] = (agent, make_buffer(arrays, arrays["rewards"], cfg), cfg)
     sync = torch.cuda.synchronize if any(c.device.startswith("cuda") for c in configs.values()) else (lambda: None)

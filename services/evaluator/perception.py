@@ -35,13 +35,14 @@ import numpy as np
 
 from contracts import WorldsState
 from splc_domain.control import observation_for_policy
+from splc_domain.control.observation import PAD_DISTANCE_M
 from splc_domain.crowd import CrowdConfig
 from splc_domain.tracking import LegTracker, Track, TrackerConfig
 from splc_domain.tracking.mot_metrics import MotTally, score_scan
 
 
 def observation_from_pedestrians(world: CrowdConfig, s: WorldsState, row: int, peds_xy: np.ndarray, peds_vel: np.ndarray,
-                                 num_peds: int, pad_distance: float = 10.0) -> np.ndarray:
+                                 num_peds: int, pad_distance: float = PAD_DISTANCE_M) -> np.ndarray:
     """Row ``row``'s observation with these pedestrians, as the policy service builds it (odom = world)."""
     return observation_for_policy(s.robot_pos[row], s.robot_vel[row], float(s.robot_theta[row]), s.robot_goal[row], peds_xy, peds_vel,
                                   world.kinematics, num_peds=num_peds, radius=world.robot_radius, v_pref=world.robot_v_pref,
@@ -76,7 +77,7 @@ def visible_pedestrians(scan: np.ndarray, angle_min: float, angle_increment: flo
 class TrackedPerception:
     """Observations from tracks, one leg tracker per world slot (or a control's true tracks); tracking figures."""
 
-    def __init__(self, world: CrowdConfig, num_peds: int, tracker: TrackerConfig | None = None, pad_distance: float = 10.0,
+    def __init__(self, world: CrowdConfig, num_peds: int, tracker: TrackerConfig | None = None, pad_distance: float = PAD_DISTANCE_M,
                  source: str = "tracker") -> None:
         if source not in TRACK_SOURCES:
             raise ValueError(f"source must be one of {TRACK_SOURCES}, got {source!r}")

@@ -20,6 +20,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from splc_domain.control import FEATURES, KINEMATICS, Policy, PolicyInput, observation_for_policy
+from splc_domain.control.observation import PAD_DISTANCE_M
 
 if TYPE_CHECKING:
     from adapters.learning.offline_rl.policy import AgentPolicy
@@ -54,7 +55,7 @@ def load_checkpoint_policy(path: Path, name: str, device: str = "cpu", torch_thr
 
 def live_input(policy: Policy, robot_xy: np.ndarray, robot_vel_xy: np.ndarray, robot_yaw: float, goal_xy: np.ndarray,
                peds_xy: np.ndarray, peds_vel: np.ndarray, robot_radius: float = 0.3, ped_radius: float = 0.3,
-               v_pref: float = 1.0, pad_distance: float = 10.0) -> PolicyInput:
+               v_pref: float = 1.0, pad_distance: float = PAD_DISTANCE_M) -> PolicyInput:
     """One robot (world-frame pose, velocities, goal; (M, 2) pedestrians) as a batch of one for ``policy``.
 
     The observation is built, as the simulator builds it, only for a policy that reads one, with its

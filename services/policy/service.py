@@ -55,6 +55,7 @@ from contracts import NavGoal, Odometry, Pedestrians, PolicyAction, keys
 from services.runtime import ConfigError, Service, ServiceConfig, opt
 from services.policy.policies import live_input, load_checkpoint_policy, parse_spec
 from splc_domain.control import HOLONOMIC, KINEMATICS, GoalPolicy, Policy, rotate_xy, training_frame_rotation
+from splc_domain.control.observation import PAD_DISTANCE_M
 
 PERCEPTION_STREAMS = {"truth": "peds/truth", "tracker": "peds/tracked"}
 
@@ -83,7 +84,7 @@ class PolicyConfig(ServiceConfig):
     """Pedestrian radius in the observation, m (the training world's: 0.3)."""
     v_pref: float = opt(1.0, gt=0)
     """Robot preferred speed in the observation, m/s (the training world's: 1)."""
-    pad_distance_m: float = opt(10.0, gt=0)
+    pad_distance_m: float = opt(PAD_DISTANCE_M, gt=0)
     """Missing pedestrians become stationary dummies this far behind the robot, m."""
     device: str = "cpu"
     """Torch device of a checkpoint policy."""

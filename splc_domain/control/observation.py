@@ -41,8 +41,14 @@ import numpy as np
 from splc_domain.control.twist import HOLONOMIC, KINEMATICS, UNICYCLE
 
 FEATURES = 13
+ROBOT_RADIUS_FEATURE, PED_X_FEATURE, PED_Y_FEATURE, PED_VX_FEATURE, PED_VY_FEATURE = 3, 6, 7, 8, 9
+"""Indices of ``r``, ``px1``, ``py1``, ``vx1`` and ``vy1`` in a pedestrian row."""
 PED_RADIUS_FEATURE = 10
 """Index of ``r1`` in a pedestrian row: 0 marks an absent row (see the module docstring)."""
+PED_DISTANCE_FEATURE, RADIUS_SUM_FEATURE = 11, 12
+"""Indices of ``da`` and ``r + r1`` in a pedestrian row."""
+PAD_DISTANCE_M = 10.0
+"""How far straight behind the robot an absent row stands, m (see the module docstring)."""
 TWO_PI = 2.0 * math.pi
 TRAINING_GOAL_BEARING = math.pi / 2
 """Bearing of the goal from the start in the training worlds: (0, -4) -> (0, 4), i.e. +y."""
@@ -80,7 +86,7 @@ def observation_for_policy(
     radius: float = 0.3,
     v_pref: float = 1.0,
     ped_radius: float | None = None,
-    pad_distance: float = 10.0,
+    pad_distance: float = PAD_DISTANCE_M,
 ) -> np.ndarray:
     """(13 * num_peds,) float32 observation, as the simulator builds it.
 
@@ -125,17 +131,17 @@ def observation_for_policy(
     out[:, 0] = dg
     out[:, 1] = v_pref
     out[:, 2] = theta
-    out[:, 3] = r_robot
+    out[:, ROBOT_RADIUS_FEATURE] = r_robot
     out[:, 4] = vx
     out[:, 5] = vy
-    out[:, 6] = hx * c + hy * s
-    out[:, 7] = hy * c - hx * s
-    out[:, 8] = hvx * c + hvy * s
-    out[:, 9] = hvy * c - hvx * s
+    out[:, PED_X_FEATURE] = hx * c + hy * s
+    out[:, PED_Y_FEATURE] = hy * c - hx * s
+    out[:, PED_VX_FEATURE] = hvx * c + hvy * s
+    out[:, PED_VY_FEATURE] = hvy * c - hvx * s
     out[:, PED_RADIUS_FEATURE] = r_ped
     out[m:, PED_RADIUS_FEATURE] = 0.0  # absent rows
-    out[:, 11] = np.sqrt(hx * hx + hy * hy)
-    out[:, 12] = r_robot + out[:, PED_RADIUS_FEATURE]
+    out[:, PED_DISTANCE_FEATURE] = np.sqrt(hx * hx + hy * hy)
+    out[:, RADIUS_SUM_FEATURE] = r_robot + out[:, PED_RADIUS_FEATURE]
     return out.reshape(-1).astype(np.float32)
 
 

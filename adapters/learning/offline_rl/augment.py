@@ -14,12 +14,11 @@ import math
 import torch
 
 from adapters.learning.offline_rl.buffer import Batch
-from splc_domain.control.observation import FEATURES, PED_RADIUS_FEATURE
-from splc_domain.tracking.perception_model import POSITION_RMSE_M, RECALL, RECALL_DISTANCE_M, VELOCITY_RMSE_MPS
-
-PAD_DISTANCE_M = 10.0
-"""Where an absent row stands (straight behind the robot), as ``observation_for_policy``'s default."""
-PX, PY, VX, VY, DA, RSUM, R_ROBOT = 6, 7, 8, 9, 11, 12, 3
+from splc_domain.control.observation import (FEATURES, PAD_DISTANCE_M, PED_DISTANCE_FEATURE as DA, PED_RADIUS_FEATURE,
+                                             PED_VX_FEATURE as VX, PED_VY_FEATURE as VY, PED_X_FEATURE as PX,
+                                             PED_Y_FEATURE as PY, RADIUS_SUM_FEATURE as RSUM,
+                                             ROBOT_RADIUS_FEATURE as R_ROBOT)
+from splc_domain.tracking.perception_model import POSITION_RMSE_M, VELOCITY_RMSE_MPS, tracker_recall
 
 
 class TrackerAugment:
@@ -28,16 +27,10 @@ class TrackerAugment:
     def __init__(self, seed: int, device: torch.device | str = "cpu") -> None:
         self.generator = torch.Generator(device="cpu").manual_seed(int(seed))
         self.device = torch.device(device)
-        self.centres = torch.as_tensor(RECALL_DISTANCE_M, dtype=torch.float32, device=self.device)
-        self.recall = torch.as_tensor(RECALL, dtype=torch.float32, device=self.device)
 
     def _keep_probability(self, distance: torch.Tensor) -> torch.Tensor:
-        """Linear interpolation of the measured recall (constant beyond the ends), like ``tracker_recall``."""
-        c, r = self.centres, self.recall
-        d = distance.clamp(float(c[0]), float(c[-1]))
-        k = torch.searchsorted(c, d.contiguous()).clamp(1, len(c) - 1)
-        c0, c1, r0, r1 = c[k - 1], c[k], r[k - 1], r[k]
-        return r0 + (r1 - r0) * (d - c0) / (c1 - c0)
+        """The measured recall at each distance (``tracker_recall``; a few hundred values a batch)."""
+        return torch.as_tensor(tracker_recall(distance.detach().cpu().numpy()), dtype=distance.dtype, device=distance.device)
 
     def _uniform(self, shape: torch.Size) -> torch.Tensor:
         return torch.rand(shape, generator=self.generator).to(self.device)
@@ -51,9 +44,10 @@ class TrackerAugment:
         keep = present & (self._uniform(present.shape) < self._keep_probability(rows[:, :, DA]))
         noise_p = self._normal(rows[:, :, PX:PY + 1].shape) * (POSITION_RMSE_M / math.sqrt(2))
         noise_v = self._normal(rows[:, :, VX:VY + 1].shape) * (VELOCITY_RMSE_MPS / math.sqrt(2))
-        rows[:, :, PX:PY + 1] += noise_p
-        rows[:, :, VX:VY + 1] += noise_v
-        rows[:, :, DA] = torch.linalg.vector_norm(rows[:, :, PX:PY + 1], dim=-1)
+        tracked = present.unsqueeze(-1)  # rows absent already stay as they were
+        rows[:, :, PX:PY + 1] += torch.where(tracked, noise_p, 0.0)
+        rows[:, :, VX:VY + 1] += torch.where(tracked, noise_v, 0.0)
+        rows[:, :, DA] = torch.where(present, torch.linalg.vector_norm(rows[:, :, PX:PY + 1], dim=-1), rows[:, :, DA])
         drop = present & ~keep
         if bool(drop.any()):
             absent = rows[drop]
@@ -62,7 +56,6 @@ class TrackerAugment:
             absent[:, PED_RADIUS_FEATURE] = 0.0
             absent[:, RSUM] = absent[:, R_ROBOT]
             rows[drop] = absent
-        rows[~present] = obs.reshape(obs.shape[0], -1, FEATURES)[~present]  # rows absent already stay as they were
         return rows.reshape(obs.shape)
 
     def __call__(self, batch: Batch) -> Batch:

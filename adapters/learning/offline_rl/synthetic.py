@@ -52,7 +52,6 @@ def random_dataset(n: int = 512, kinematics: Kinematics = "holonomic", obs_dim: 
 def _with_pedestrians(obs: np.ndarray) -> np.ndarray:
     """Every row a pedestrian of the reference's radius: a random radius feature would mark about half absent."""
     if obs.shape[1] % FEATURES == 0:
-        r = obs.reshape(len(obs), -1, FEATURES)[:, :, PED_RADIUS_FEATURE]
         obs.reshape(len(obs), -1, FEATURES)[:, :, PED_RADIUS_FEATURE] = 0.3
     return obs
 
