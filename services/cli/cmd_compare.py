@@ -13,7 +13,9 @@ def _names(text: str) -> tuple[str, ...]:
 
 
 def add_compare_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--methods", type=_names, default=("hr", "hpr", "rpr", "splc"), help="comma-separated rewards: hr,hpr,rpr,splc")
+    p.add_argument("--methods", type=_names, default=("hr", "hpr", "rpr", "splc"), help="comma-separated rewards: hr,hpr,rpr,splc (and human, with --human-labels)")
+    p.add_argument("--human-labels", type=Path,
+                   help="method human: people's labels of this run's dataset (a splc label-ui --out directory or its human_labels.jsonl)")
     p.add_argument("--algos", type=_names, default=("iql", "td3bc"), help="comma-separated algorithms: iql,cql,td3bc")
     p.add_argument("--seeds", type=lambda t: tuple(int(x) for x in _names(t)), default=(0, 1, 2), help="comma-separated RL seeds")
     p.add_argument("--size", choices=("quick", "paper"), default="quick", help="base sizes (see splc pipeline)")
@@ -44,7 +46,7 @@ def run_compare(args: argparse.Namespace) -> int:
                                    "eval_every": args.eval_every}.items() if v is not None}
     try:
         spec = CompareSpec(methods=args.methods, algos=args.algos, seeds=args.seeds, world=args.world, workers=args.workers,
-                           threads=args.threads, sizes=dataclasses.replace(SIZES[args.size], **overrides))
+                           threads=args.threads, human_labels=str(args.human_labels.resolve()) if args.human_labels else "", sizes=dataclasses.replace(SIZES[args.size], **overrides))
     except ValueError as exc:
         print(f"splc compare: {exc}")
         return 2

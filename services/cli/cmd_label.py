@@ -17,7 +17,7 @@ def add_label_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--rules", choices=("paper", "reference"), default="paper", help="SPLC rule set")
     p.add_argument("--length", type=int, default=15, help="segment length L")
     p.add_argument("--seed", type=int, default=0, help="pair sampling seed (same seed: same pairs for every method)")
-    p.add_argument("--human-labels", type=Path, help="JSON lines {start0, start1, label} for --method human")
+    p.add_argument("--human-labels", type=Path, help="JSON lines {start0, start1, label} for --method human, or a splc label-ui --out directory")
     add_json_flag(p)
 
 
@@ -34,6 +34,11 @@ def run_label(args: argparse.Namespace) -> int:
     out = args.out or default_run_dir("label", args.method)
     opts = {"sampling": args.sampling, "rules": args.rules, "length": args.length, "seed": args.seed}
     if args.human_labels:
+        from adapters.dataset_store import load
+        from services.labeller.service import read_human_labels
+
+        data = load(dataset)  # a file of another dataset's labels is refused here, in one line, before any process starts
+        read_human_labels(args.human_labels, data.id, data.transitions, args.length)
         opts["human_labels"] = str(args.human_labels.resolve())
     try:
         info = label(dataset, args.method, args.queries, out, bus_config=args.bus_config, **opts)

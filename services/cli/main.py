@@ -26,6 +26,8 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "replay": ("services.cli.cmd_replay", "republish a recording onto the bus"),
     "collect": ("services.cli.cmd_collect", "collect an offline dataset: simulator, behaviour policy and recorder over the bus"),
     "label": ("services.cli.cmd_label", "label segment pairs of a dataset (splc, hpr or human) into a preference dataset"),
+    "label-ui": ("services.cli.cmd_label_ui", "a labelling page in the browser: people label the pairs splc label would draw"),
+    "label-agreement": ("services.cli.cmd_label_ui", "agreement of a label-ui session, between annotators and with SPLC (also: splc label agreement DIR)"),
     "reward": ("services.cli.cmd_reward", "train a reward model from preferences, or relabel a dataset with it"),
     "train": ("services.cli.cmd_train", "offline RL (IQL, CQL, TD3+BC) on a reward column of a dataset"),
     "evaluate": ("services.cli.cmd_evaluate", "run a policy on the fixed test cases through the simulator and report Table III metrics"),
@@ -43,14 +45,21 @@ def build_parser() -> argparse.ArgumentParser:
         p = sub.add_parser(name, help=help_text, description=help_text)
         p.set_defaults(_module=module, _name=name)
         mod = importlib.import_module(module)
-        getattr(mod, f"add_{name}_arguments", getattr(mod, "add_arguments", lambda _p: None))(p)
+        getattr(mod, f"add_{name.replace('-', '_')}_arguments", getattr(mod, "add_arguments", lambda _p: None))(p)
     return parser
 
 
+SPELLINGS = {("label", "agreement"): "label-agreement"}
+"""Two-word commands that argparse would read as a command and a positional argument."""
+
+
 def main(argv: Sequence[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if tuple(argv[:2]) in SPELLINGS:
+        argv = [SPELLINGS[tuple(argv[:2])], *argv[2:]]  # type: ignore[index]
     args = build_parser().parse_args(argv)
     mod = importlib.import_module(args._module)
-    runner = getattr(mod, f"run_{args._name}", None) or getattr(mod, "run")
+    runner = getattr(mod, f"run_{args._name.replace('-', '_')}", None) or getattr(mod, "run")
     # SIGTERM (kill, systemd, a job runner) takes Ctrl-C's way out, so that the launchers' finally blocks stop
     # the services they started: those run in their own sessions and would otherwise outlive us.
     signal.signal(signal.SIGTERM, _interrupt)
@@ -61,7 +70,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         args.bus_config = bus_config_from_environ(os.environ)
         return int(runner(args) or 0)
     except SplcError as exc:  # a bad setting, file or field: one line that names it, not a traceback
-        print(f"splc {args._name}: {exc}", file=sys.stderr)
+        spoken = {name: " ".join(words) for words, name in SPELLINGS.items()}.get(args._name, args._name)
+        print(f"splc {spoken}: {exc}", file=sys.stderr)
         return EXIT_ERROR
     except KeyboardInterrupt:  # Ctrl-C: the services were stopped on the way out (launcher/job finally blocks)
         print(f"splc {args._name}: interrupted", file=sys.stderr)

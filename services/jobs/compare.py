@@ -27,19 +27,21 @@ from services.jobs.run_dir import Run, manifest, run_config
 from services.jobs.sizes import SIZES, PipelineSizes
 from services.report import aggregate, plain, table_markdown
 
-METHODS = ("hr", "hpr", "rpr", "splc")
+METHODS = ("hr", "hpr", "rpr", "splc", "human")
+"""Every reward a comparison can hold; human (people's labels from splc label-ui, HPR's model) needs human_labels."""
 ALGOS = ("iql", "cql", "td3bc")
 
 
 @dataclasses.dataclass(frozen=True)
 class CompareSpec:
-    methods: tuple[str, ...] = METHODS
+    methods: tuple[str, ...] = ("hr", "hpr", "rpr", "splc")
     algos: tuple[str, ...] = ("iql", "td3bc")
     seeds: tuple[int, ...] = (0, 1, 2)
     sizes: PipelineSizes = SIZES["quick"]
     world: str = "reference"
     workers: int = 1
     threads: int = 0   # torch threads per trainer; 0: 1 with several workers, else torch's default
+    human_labels: str = ""  # method human: a splc label-ui session directory or a JSON-lines label file
 
     def __post_init__(self) -> None:
         for name, values, allowed in (("methods", self.methods, METHODS), ("algos", self.algos, ALGOS)):
@@ -48,6 +50,8 @@ class CompareSpec:
                 raise ValueError(f"{name}: {bad or 'empty'} not in {allowed}")
         if not self.seeds or len(set(self.seeds)) != len(self.seeds):
             raise ValueError(f"seeds: need distinct seeds, got {self.seeds}")
+        if ("human" in self.methods) != bool(self.human_labels):
+            raise ValueError("human_labels: method human needs --human-labels, and --human-labels needs method human")
         if self.workers < 1:
             raise ValueError(f"workers: at least 1, got {self.workers}")
 
@@ -59,12 +63,12 @@ def compare(spec: CompareSpec, out: Path, resume: bool = False, say: Callable[[s
     sizes = spec.sizes
     run = Run(out, resume, say, run_config(sizes, spec.world, 0))
     t0 = time.perf_counter()
-    shared = shared_data(run, sizes, spec.world, list(spec.methods), seed=0, bus_config=bus_config)
+    shared = shared_data(run, sizes, spec.world, list(spec.methods), seed=0, bus_config=bus_config, human_labels=spec.human_labels)
     data_dir = Path(shared["data"])
     rewards: dict[str, dict[str, float]] = {}
     for m in spec.methods:
         metrics = dict(shared["columns"][m]["metrics"])
-        if m in ("hpr", "rpr", "splc"):
+        if m != "hr":
             metrics["heldout_accuracy"] = run.steps[f"reward-{m}"]["metrics"].get("heldout_accuracy", float("nan"))
         rewards[m] = {k: float(v) for k, v in metrics.items() if isinstance(v, (int, float))}
     threads = spec.threads or (1 if spec.workers > 1 else 0)

@@ -18,9 +18,10 @@ from services.trainer.service import TrainerConfig
 
 
 def shared_data(run: Run, sizes: PipelineSizes, world: str, methods: list[str], seed: int,
-                device: str = "cpu", *, bus_config: BusConfig) -> dict[str, Any]:
+                device: str = "cpu", *, bus_config: BusConfig, human_labels: str = "") -> dict[str, Any]:
     """Dataset, label sets, reward models and every reward column, shared by all trainings; the reward
-    models train on ``device``. Each step reads the paths the steps before it returned."""
+    models train on ``device``. Each step reads the paths the steps before it returned. Method ``human``
+    takes its labels from ``human_labels`` (a label-ui session or a JSON-lines file) of the same dataset."""
     from services.jobs.collect import collect
     from services.jobs.label import label
     from services.jobs.learning import relabel, train_reward
@@ -31,8 +32,15 @@ def shared_data(run: Run, sizes: PipelineSizes, world: str, methods: list[str], 
     data_dir = root / "data"
     labels = {}
     for label_set in sorted({METHOD_LABELS[m][0] for m in methods if m in METHOD_LABELS}):
-        labels[label_set] = run.step(f"label-{label_set}", lambda ls=label_set: plain(
-            label(dataset, ls, sizes.queries, root / "labels" / ls, seed=seed, bus_config=bus_config)))
+        people = {"human_labels": human_labels} if label_set == "human" else {}
+        if people:  # refused before a process starts when they label another dataset (one line, exit 2)
+            from adapters.dataset_store import load
+            from services.labeller.service import LabellerConfig, read_human_labels
+
+            data = load(dataset)
+            read_human_labels(human_labels, data.id, data.transitions, LabellerConfig.length)
+        labels[label_set] = run.step(f"label-{label_set}", lambda ls=label_set, kw=people: plain(
+            label(dataset, ls, sizes.queries, root / "labels" / ls, seed=seed, bus_config=bus_config, **kw)))
     columns = {}
     for m in methods:
         if m == "hr":
@@ -40,14 +48,14 @@ def shared_data(run: Run, sizes: PipelineSizes, world: str, methods: list[str], 
             columns[m] = r
             continue
         label_set, reward_method = METHOD_LABELS[m]
-        rw = run.step(f"reward-{m}", lambda lbl=label_set, rm=reward_method: _job_result(train_reward(
-            sizes.reward_config(Path(labels[lbl]["out"]), rm, dataset, seed, device), root / "reward" / rm, bus_config), "model"))
+        rw = run.step(f"reward-{m}", lambda lbl=label_set, rm=reward_method, m=m: _job_result(train_reward(
+            sizes.reward_config(Path(labels[lbl]["out"]), rm, dataset, seed, device), root / "reward" / m, bus_config), "model"))
         # A Bradley-Terry model on equal-length segments cannot see a constant added to every step's reward,
         # yet the offline RL return depends on it through episode ends (a positive offset rewards surviving
         # to the time limit). z-scoring fixes the offset at zero; measured in the first quick runs
         # (docs/experiments.md, "Earlier: the reward's offset").
-        columns[m] = run.step(f"relabel-{m}", lambda rm=reward_method, model=rw["out"]: _job_result(
-            relabel(relabel_config(dataset, rm, Path(model)), data_dir, bus_config), "dataset"))
+        columns[m] = run.step(f"relabel-{m}", lambda m=m, model=rw["out"]: _job_result(
+            relabel(relabel_config(dataset, m, Path(model)), data_dir, bus_config), "dataset"))
     # Every relabelling adds its column to the one dataset directory: the last one returned holds them all.
     data = columns[methods[-1]]["out"]
     return {"dataset": str(dataset), "data": data, "columns": columns, "collect": col}

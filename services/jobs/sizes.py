@@ -106,7 +106,8 @@ LEARNED_REWARD_SCALE = 0.1
 """The z-scored learned rewards enter the RL update at std 0.1: at std 1, IQL's advantage weights
 exp(beta * A) concentrate on few transitions and the policy fell apart (quick data, 200 test episodes:
 39.8% at scale 1 and 15k steps, 80% at scale 0.1 and 20k steps; docs/experiments.md, "What the policy needed")."""
-METHOD_LABELS = {"splc": ("splc", "splc"), "hpr": ("hpr", "hpr"), "rpr": ("hpr", "rpr")}  # method -> (label set, reward method)
+METHOD_LABELS = {"splc": ("splc", "splc"), "hpr": ("hpr", "hpr"), "rpr": ("hpr", "rpr"),
+                 "human": ("human", "hpr")}  # method -> (label set, reward method); human: people's labels, HPR's model
 
 
 def relabel_config(dataset: Path, column: str, model: Path | None = None) -> RelabelConfig:

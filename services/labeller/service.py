@@ -44,7 +44,7 @@ class LabellerConfig(ServiceConfig):
     teacher_mistake: float = opt(0.1, ge=0, le=1)
     """HPR: probability of flipping a label."""
     human_labels: str = ""
-    """JSON-lines file of human labels for method human."""
+    """JSON-lines file of human labels for method human (or a splc label-ui session directory)."""
     require_recorder: bool = True
     """Wait for a recorder on the query stream before publishing (no query is lost at start)."""
     start_timeout_s: float = opt(60.0, gt=0)
@@ -61,8 +61,45 @@ class LabellerConfig(ServiceConfig):
             raise ConfigError("human_labels: needed with method = human")
 
 
-def human_queries(arrays: dict[str, np.ndarray], path: str, length: int) -> LabelledQueries:
-    rows = [json.loads(line) for line in Path(path).read_text().splitlines() if line.strip()]
+def human_label_file(path: str | Path) -> Path:
+    """The JSON-lines file of human labels that ``path`` names: the file itself, or a ``splc label-ui --out``
+    directory's human_labels.jsonl."""
+    p = Path(path)
+    return p / "human_labels.jsonl" if p.is_dir() else p
+
+
+def read_human_labels(path: str | Path, dataset_id: str, transitions: int, length: int) -> list[dict[str, object]]:
+    """The rows of a human label file, checked against the dataset they must index into: a row that names its
+    dataset (the labelling page's do) must name this one, and every segment must lie inside it."""
+    file = human_label_file(path)
+    try:
+        text = file.read_text()
+    except OSError as exc:
+        raise ConfigError(f"human_labels: cannot read {file} ({exc.strerror or exc})") from None
+    rows = []
+    for i, line in enumerate(text.splitlines(), 1):
+        if not line.strip():
+            continue
+        try:
+            row = json.loads(line)
+        except json.JSONDecodeError as exc:
+            raise ConfigError(f"human_labels: {file} line {i} is not JSON ({exc.msg})") from None
+        if not isinstance(row, dict):
+            raise ConfigError(f"human_labels: {file} line {i} is not an object")
+        if "dataset" in row and row["dataset"] != dataset_id:
+            raise ConfigError(f"human_labels: {file} holds labels of dataset {row['dataset']}, not of this one ({dataset_id})")
+        for key in ("start0", "start1"):
+            v = row.get(key)
+            if isinstance(v, bool) or not isinstance(v, int) or not 0 <= v <= transitions - length:
+                raise ConfigError(f"human_labels: {file} line {i}: {key} {v!r} is not a segment start of this dataset "
+                                  f"(0..{transitions - length})")
+        rows.append(row)
+    if not rows:
+        raise ConfigError(f"human_labels: {file} holds no labels")
+    return rows
+
+
+def human_queries(arrays: dict[str, np.ndarray], rows: list[dict[str, object]], length: int) -> LabelledQueries:
     y = load_human_labels(rows)
     episode = np.asarray(arrays["episode"])
     pairs = SegmentPairs.from_pairs([(Segment(int(episode[r["start0"]]), int(r["start0"]), length),
@@ -88,7 +125,8 @@ class LabellerService(Service[LabellerConfig]):
     def _label(self) -> LabelledQueries:
         cfg = self.config
         if cfg.method == "human":
-            return human_queries(self.arrays, cfg.human_labels, cfg.length)
+            rows = read_human_labels(cfg.human_labels, self.dataset, len(self.arrays["episode"]), cfg.length)
+            return human_queries(self.arrays, rows, cfg.length)
         teacher = TeacherParams(beta=cfg.teacher_beta, gamma=cfg.teacher_gamma, eps_mistake=cfg.teacher_mistake)
         return label(self.arrays, LabelRequest(cfg.method, cfg.queries, cfg.sampling, cfg.length, cfg.rules, cfg.seed, teacher),
                      self.dt)

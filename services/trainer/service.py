@@ -43,7 +43,7 @@ EVAL_SEED_START = TRAIN_EVAL_SEED_OFFSET  # the validation seeds (splc_domain.cr
 class TrainerConfig(JobConfig):
     dataset: str = ""
     """Dataset directory (relabelled datasets carry reward_<column>.npy)."""
-    reward: str = opt("splc", choices=("env", "hr", "hpr", "rpr", "splc"))
+    reward: str = opt("splc", choices=("env", "hr", "hpr", "rpr", "splc", "human"))
     """Reward column: env (the simulator's), hr (handcrafted), hpr, rpr, splc (learned; the project's method)."""
     algo: str = opt("iql", choices=("iql", "cql", "td3bc"))
     """Offline RL algorithm (CORL defaults)."""
