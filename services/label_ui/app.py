@@ -20,7 +20,7 @@ from pydantic import BaseModel
 
 from services.label_ui.agreement import session_agreement
 from services.label_ui.session import LabelSession
-from splc_domain.preferences.annotation import AnnotationError, check_annotator
+from splc_domain.preferences.annotation import check_annotator
 
 STATIC = Path(str(resources.files("services.label_ui") / "static"))
 
@@ -52,7 +52,7 @@ def create_app(session: LabelSession) -> FastAPI:
     def next_pair(annotator: str = Query(...)) -> dict[str, Any]:
         try:
             name = check_annotator(annotator)
-        except AnnotationError as exc:
+        except ValueError as exc:
             raise HTTPException(400, str(exc)) from None
         out = session.next_for(name)
         if out["pair"] is not None:
@@ -63,7 +63,7 @@ def create_app(session: LabelSession) -> FastAPI:
     def answer(body: AnswerIn) -> dict[str, Any]:
         try:
             return session.answer(body.model_dump(exclude_none=True))
-        except AnnotationError as exc:
+        except ValueError as exc:
             raise HTTPException(409 if "already answered" in str(exc) else 400, str(exc)) from None
 
     @app.get("/api/agreement")

@@ -26,7 +26,7 @@ from adapters import dataset_store, preference_store
 from contracts.errors import SplcError
 from services.label_ui.scenes import segment_scene
 from splc_domain.crowd.config import get_profile
-from splc_domain.preferences.annotation import CHOICE_LABELS, AnnotationBook, AnnotationError
+from splc_domain.preferences.annotation import CHOICE_LABELS, AnnotationBook
 from splc_domain.preferences.labelling import LabelRequest, label
 
 FORMAT = "splc-label-ui/1"
@@ -234,7 +234,7 @@ class LabelSession:
 
     def scene(self, pair: int) -> dict[str, Any]:
         if not 0 <= pair < self.pairs:
-            raise AnnotationError(f"pair: an index in [0, {self.pairs}), got {pair}")
+            raise ValueError(f"pair: an index in [0, {self.pairs}), got {pair}")
         i, L, dt = self._info, self.settings.length, self.data.dt
         return {"pair": pair, "left": segment_scene(self.data.arrays, i["start0"][pair], L, dt, self.discomfort_m),
                 "right": segment_scene(self.data.arrays, i["start1"][pair], L, dt, self.discomfort_m)}

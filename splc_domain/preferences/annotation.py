@@ -15,6 +15,9 @@ is shown to them again. Each pair is wanted ``per_pair`` times (by different peo
 pair someone is looking at right now counts toward that, so two people starting together
 are not both given the same pair when one label is wanted.
 
+An event that cannot be applied (unknown kind, pair or choice, a bad annotator name, a pair
+answered twice) raises ValueError naming the field; the book is then unchanged.
+
 Choices follow Uni-RLHF's label values, the ones ``splc label --method human`` reads:
 left (segment 0 better) 0, right (segment 1 better) 1, equal -1.
 """
@@ -30,17 +33,13 @@ EVENT_KINDS = ("label", "skip", "undo")
 MAX_ANNOTATOR_NAME = 64
 
 
-class AnnotationError(ValueError):
-    """An event that cannot be applied: unknown kind, pair or choice, or a bad annotator name."""
-
-
 def check_annotator(name: object) -> str:
     """The annotator's name, stripped; one line of 1-64 printable characters."""
     if not isinstance(name, str) or not name.strip():
-        raise AnnotationError("annotator: give a name")
+        raise ValueError("annotator: give a name")
     name = name.strip()
     if len(name) > MAX_ANNOTATOR_NAME or not name.isprintable():
-        raise AnnotationError(f"annotator: at most {MAX_ANNOTATOR_NAME} printable characters")
+        raise ValueError(f"annotator: at most {MAX_ANNOTATOR_NAME} printable characters")
     return name
 
 
@@ -65,9 +64,9 @@ class AnnotationBook:
 
     def __post_init__(self) -> None:
         if self.pairs < 1:
-            raise AnnotationError(f"pairs: at least 1, got {self.pairs}")
+            raise ValueError(f"pairs: at least 1, got {self.pairs}")
         if self.per_pair < 1:
-            raise AnnotationError(f"per_pair: at least 1, got {self.per_pair}")
+            raise ValueError(f"per_pair: at least 1, got {self.per_pair}")
 
     @classmethod
     def replay(cls, pairs: int, per_pair: int, events: Iterable[Mapping[str, Any]]) -> "AnnotationBook":
@@ -77,24 +76,24 @@ class AnnotationBook:
         return book
 
     def check(self, event: Mapping[str, Any]) -> dict[str, Any]:
-        """The event in its canonical form (what the log keeps), or AnnotationError saying what is wrong."""
+        """The event in its canonical form (what the log keeps), or ValueError saying what is wrong."""
         kind = event.get("kind")
         if kind not in EVENT_KINDS:
-            raise AnnotationError(f"kind: one of {EVENT_KINDS}, got {kind!r}")
+            raise ValueError(f"kind: one of {EVENT_KINDS}, got {kind!r}")
         out: dict[str, Any] = {"kind": kind, "annotator": check_annotator(event.get("annotator"))}
         if kind == "undo":
             if not self._answers.get(out["annotator"]):
-                raise AnnotationError("undo: nothing to take back")
+                raise ValueError("undo: nothing to take back")
             return out
         pair = event.get("pair")
         if isinstance(pair, bool) or not isinstance(pair, int) or not 0 <= pair < self.pairs:
-            raise AnnotationError(f"pair: an index in [0, {self.pairs}), got {pair!r}")
+            raise ValueError(f"pair: an index in [0, {self.pairs}), got {pair!r}")
         out["pair"] = pair
         if any(a.pair == pair for a in self._answers.get(out["annotator"], ())):
-            raise AnnotationError(f"pair {pair}: already answered by {out['annotator']} (undo first)")
+            raise ValueError(f"pair {pair}: already answered by {out['annotator']} (undo first)")
         if kind == "label":
             if event.get("choice") not in CHOICE_LABELS:
-                raise AnnotationError(f"choice: one of {tuple(CHOICE_LABELS)}, got {event.get('choice')!r}")
+                raise ValueError(f"choice: one of {tuple(CHOICE_LABELS)}, got {event.get('choice')!r}")
             out["choice"] = event["choice"]
         return out
 

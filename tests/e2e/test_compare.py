@@ -37,3 +37,38 @@ def test_compare_runs_the_matrix_on_shared_data(tmp_path: Path) -> None:
     assert {k for k in steps if k.startswith("reward-")} == {"reward-rpr", "reward-splc"}
     assert set(res["rewards"]) == {"hr", "rpr", "splc"} and "auc_collision_vs_goal" in res["rewards"]["hr"]
     assert "SPLC-IQL | 2 |" in (out / "compare.md").read_text()
+
+
+def test_compare_gives_peoples_labels_a_row(tmp_path: Path) -> None:
+    """``--methods human`` with a label-ui session of the run's own dataset; a session of another dataset is refused."""
+    from services.label_ui.session import LabelSession, SessionSettings
+
+    out = tmp_path / "cmp"
+    base = [sys.executable, "-m", "services.cli.main", "compare", "--algos", "iql", "--seeds", "0", "--transitions", "4000",
+            "--queries", "16", "--reward-steps", "20", "--rl-steps", "50", "--encoder", "mlp", "--episodes", "4",
+            "--eval-every", "0", "--out", str(out), "--json"]
+    env = {**os.environ, "PYTHONPATH": str(REPO)}
+    first = subprocess.run(base + ["--methods", "hr"], capture_output=True, text=True, cwd=tmp_path, timeout=900, env=env)
+    assert first.returncode == 0, first.stdout[-3000:] + first.stderr[-3000:]
+    people = tmp_path / "people"
+    session = LabelSession(out / "collect" / "dataset", people, SessionSettings(queries=16))
+    try:
+        for p in range(16):
+            session.answer({"kind": "label", "annotator": "ann", "pair": p, "choice": ("left", "right", "equal")[p % 3]})
+    finally:
+        session.close()
+    p = subprocess.run(base + ["--methods", "hr,human", "--human-labels", str(people), "--resume"], capture_output=True, text=True,
+                       cwd=tmp_path, timeout=900, env=env)
+    assert p.returncode == 0, p.stdout[-3000:] + p.stderr[-3000:]
+    res = json.loads(p.stdout.strip().splitlines()[-1])
+    assert {r["method"] for r in res["table"]} == {"HR-IQL", "HUMAN-IQL"} and not res["failed"]
+    steps = json.loads((out / "steps.json").read_text())
+    assert steps["label-human"]["queries_recorded"] == 16 and "reward-human" in steps
+    assert 0.0 <= res["rewards"]["human"]["heldout_accuracy"] <= 1.0
+
+    foreign = tmp_path / "foreign.jsonl"
+    foreign.write_text(json.dumps({"pair": 0, "start0": 0, "start1": 30, "label": 0, "dataset": "ffffffffffffffff"}) + "\n")
+    bad = subprocess.run(base + ["--methods", "hr,human", "--human-labels", str(foreign), "--resume", "--out", str(tmp_path / "c2")],
+                         capture_output=True, text=True, cwd=tmp_path, timeout=900, env=env)
+    assert bad.returncode == 2 and len(bad.stderr.strip().splitlines()) == 1, bad.stdout[-2000:] + bad.stderr
+    assert "holds labels of dataset ffffffffffffffff" in bad.stderr
