@@ -331,11 +331,41 @@ class _Up:
         return self.p.wait()
 
 
-def measure(mapping: str, duration_s: float, warmup_s: float = 2.0, sets: tuple[str, ...] = (), log: bool = False
-            ) -> dict[str, float]:
-    """One mapping: figures as in the module docstring, keys prefixed ``<mapping>_``."""
+class _View:
+    """``splc view`` on the profile's bus, with a Foxglove client subscribed to every channel (``--view``)."""
+
+    def __init__(self, run_dir: Path, hub: str) -> None:
+        from services.bench.foxglove_drain import FoxgloveDrain
+
+        self.port = _free_port()
+        self.p = subprocess.Popen([sys.executable, "-m", "services.view", "--hub", hub, "--robot", ROBOT, "--port", str(self.port),
+                                   "--robot-radius", "0.17"], cwd=run_dir, env={**os.environ, "PYTHONPATH": str(REPO)},
+                                  stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        self.client = FoxgloveDrain(f"ws://127.0.0.1:{self.port}", timeout_s=60.0)
+        if not self.client.connected.wait(60.0):
+            self.stop()
+            raise RuntimeError("splc view did not accept a Foxglove client within 60 s")
+
+    def stop(self) -> float:
+        self.client.close()
+        if self.p.poll() is None:
+            self.p.send_signal(signal.SIGINT)
+            try:
+                self.p.wait(timeout=20)
+            except subprocess.TimeoutExpired:
+                self.p.kill()
+        return float(self.client.messages)
+
+
+def measure(mapping: str, duration_s: float, warmup_s: float = 2.0, sets: tuple[str, ...] = (), log: bool = False,
+            view: bool = False) -> dict[str, float]:
+    """One mapping: figures as in the module docstring, keys prefixed ``<mapping>_`` (``<mapping>_view_`` with
+    ``view``: the same with ``splc view`` attached and a Foxglove client receiving every channel)."""
     cmd_vel_type = MAPPINGS[mapping]
     distro = "jazzy"
+    prefix = f"{mapping}_view" if view else mapping
+    viewer: _View | None = None
+    viewed = 0.0
     with tempfile.TemporaryDirectory(prefix="splc-latency-") as tmp:
         up = _Up(Path(tmp), mapping, cmd_vel_type, sets)
         rec = _Log()
@@ -343,6 +373,8 @@ def measure(mapping: str, duration_s: float, warmup_s: float = 2.0, sets: tuple[
         status: dict[str, dict[str, float]] = {}
         try:
             up.wait_ready(180)
+            if view:
+                viewer = _View(Path(tmp), up.hub)
             # the ROS side first, so that every command the bench sees on the SPLC side is also seen forwarded
             ros = Bus.open(BusConfig(mode="client", connect=(up.ros,), require_peers_s=10.0))
             rmap = RosMapping(mapping, 0, "", distro)
@@ -368,39 +400,42 @@ def measure(mapping: str, duration_s: float, warmup_s: float = 2.0, sets: tuple[
             for b in (splc, ros):
                 if b is not None:
                     b.close()
+            if viewer is not None:
+                viewed = viewer.stop()
             code = up.stop()
         if code != 0:
             raise RuntimeError(f"splc up exited {code}:\n" + "\n".join(up.lines[-40:]))
     window = (t_start + int(warmup_s * 1e9), t_end - int(0.5e9))
     with rec.lock:
         stages, counts = trace(rec, distro, cmd_vel_type, window)
-    out: dict[str, float] = {}
+    out: dict[str, float] = {f"{prefix}_foxglove_messages": viewed} if view else {}
     for stage, xs in stages.items():
         for k, v in _pct(xs).items():
-            out[f"{mapping}_{stage}_ms_{k}"] = v
-    out[f"{mapping}_scan_to_cmd_count"] = float(counts["traced"])
-    out[f"{mapping}_scans"] = float(counts["scans"])
-    out[f"{mapping}_untraced"] = float(counts["scans"] - counts["traced"])
+            out[f"{prefix}_{stage}_ms_{k}"] = v
+    out[f"{prefix}_scan_to_cmd_count"] = float(counts["traced"])
+    out[f"{prefix}_scans"] = float(counts["scans"])
+    out[f"{prefix}_untraced"] = float(counts["scans"] - counts["traced"])
     for k in ("no_tracks", "no_action", "no_cmd", "no_ros_cmd"):
-        out[f"{mapping}_untraced/{k}"] = float(counts[k])
-    out[f"{mapping}_ambiguous_cmd_pairing"] = float(counts["ambiguous"])
-    out[f"{mapping}_splc_cmds"], out[f"{mapping}_ros_cmds"] = float(counts["splc_cmds"]), float(counts["ros_cmds"])
+        out[f"{prefix}_untraced/{k}"] = float(counts[k])
+    out[f"{prefix}_ambiguous_cmd_pairing"] = float(counts["ambiguous"])
+    out[f"{prefix}_splc_cmds"], out[f"{prefix}_ros_cmds"] = float(counts["splc_cmds"]), float(counts["ros_cmds"])
     span_s = (window[1] - window[0]) / 1e9
-    out[f"{mapping}_cmd_rate_hz"] = counts["window_cmds"] / span_s if span_s > 0 else math.nan
-    out[f"{mapping}_cmd_gap_ms_min"] = counts["cmd_gap_ns_min"] / 1e6 if counts["cmd_gap_ns_min"] >= 0 else math.nan
+    out[f"{prefix}_cmd_rate_hz"] = counts["window_cmds"] / span_s if span_s > 0 else math.nan
+    out[f"{prefix}_cmd_gap_ms_min"] = counts["cmd_gap_ns_min"] / 1e6 if counts["cmd_gap_ns_min"] >= 0 else math.nan
     for svc, key in (("leg_tracker", "scan_ms_p99"), ("policy", "infer_ms_p99"), ("policy", "perception_ticks"),
                      ("actuation", "cycle_ms_p99"), ("actuation", "overruns"), ("emulator", "cmd_rejected"),
                      ("actuation", "cycles/action"), ("actuation", "cycles/tick"), ("actuation", "actions_coalesced"),
                      ("actuation", "actions_rate_limited"), ("actuation", "action_wait_ms_p50"),
                      ("actuation", "action_wait_ms_p99"), ("actuation", "max_command_rate_hz")):
         if key in status.get(svc, {}):
-            out[f"{mapping}_{svc}/{key}"] = status[svc][key]
+            out[f"{prefix}_{svc}/{key}"] = status[svc][key]
     return out
 
 
 def run(duration_s: float = 60.0, quick: bool = False, mappings: tuple[str, ...] = tuple(MAPPINGS), sets: tuple[str, ...] = (),
-        log: bool = False) -> dict[str, float]:
-    """Both mappings one after the other, ``duration_s`` of scans each (``quick``: 8 s)."""
+        log: bool = False, view: bool = False) -> dict[str, float]:
+    """Both mappings one after the other, ``duration_s`` of scans each (``quick``: 8 s). ``view``: each mapping
+    also with ``splc view`` and a Foxglove client attached, right after the run without, and the ratio of the p99s."""
     t0 = time.monotonic()
     seconds = min(duration_s, 8.0) if quick else duration_s
     out: dict[str, float] = {"duration_s": seconds, "target_p99_ms": TARGET_P99_MS}
@@ -408,6 +443,9 @@ def run(duration_s: float = 60.0, quick: bool = False, mappings: tuple[str, ...]
         if m not in MAPPINGS:
             raise ValueError(f"mapping {m!r} is not one of {list(MAPPINGS)}")
         out.update(measure(m, seconds, sets=sets, log=log))
+        if view:
+            out.update(measure(m, seconds, sets=sets, log=log, view=True))
+            out[f"{m}_view_p99_ratio"] = out[f"{m}_view_scan_to_cmd_ms_p99"] / out[f"{m}_scan_to_cmd_ms_p99"]
     out["wall_s"] = time.monotonic() - t0
     return out
 
@@ -421,5 +459,6 @@ if __name__ == "__main__":
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--mapping", action="append", choices=tuple(MAPPINGS), help="only this mapping (repeatable)")
     ap.add_argument("--set", action="append", default=[], metavar="SERVICE.KEY=VALUE", help="extra profile override")
+    ap.add_argument("--view", action="store_true", help="also measure with splc view and a Foxglove client attached")
     a = ap.parse_args()
-    print(json.dumps(run(a.duration, a.quick, tuple(a.mapping or MAPPINGS), tuple(a.set), log=True), sort_keys=True))
+    print(json.dumps(run(a.duration, a.quick, tuple(a.mapping or MAPPINGS), tuple(a.set), log=True, view=a.view), sort_keys=True))

@@ -15,6 +15,7 @@ def add_bench_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--collect", type=int, default=0, metavar="N", help="sim: also time collecting N transitions through bus and recorder")
     p.add_argument("--duration", type=float, default=60.0, metavar="S",
                    help="latency: seconds of scans per mapping (--quick: 8)")
+    p.add_argument("--view", action="store_true", help="latency: also with splc view and a Foxglove client attached")
     add_json_flag(p)
 
 
@@ -30,7 +31,7 @@ def run_bench(args: argparse.Namespace) -> int:
     elif args.target == "latency":
         from services.bench.latency_bench import run as run_latency
 
-        result = run_latency(duration_s=args.duration, quick=args.quick)
+        result = run_latency(duration_s=args.duration, quick=args.quick, view=args.view)
     elif args.target == "reward":
         from services.bench.reward_bench import run as run_reward
 

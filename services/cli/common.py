@@ -8,6 +8,8 @@ import time
 from pathlib import Path
 from typing import Any
 
+from contracts.errors import SplcError
+
 
 def parse_sets(items: list[str] | None) -> dict[str, dict[str, Any]]:
     """``--set recorder.out_dir=/tmp/x`` -> {"recorder": {"out_dir": "/tmp/x"}}."""
@@ -53,3 +55,40 @@ def add_old_spelling(p: argparse.ArgumentParser, old: str, new: argparse.Action)
     Hidden from --help, and with no default of its own, so that it leaves ``new``'s alone."""
     p.add_argument(old, dest=new.dest, choices=new.choices, action=_OldSpelling, new=new.option_strings[0],
                    default=argparse.SUPPRESS, help=argparse.SUPPRESS)
+
+
+MCAP_MAGIC = b"\x89MCAP0\r\n"
+
+
+class InputError(SplcError, ValueError):
+    """A file or directory named on the command line cannot be used; the message names it."""
+
+
+def mcap_inputs(paths: list[Path]) -> list[Path]:
+    """The MCAP files that ``paths`` name (files, or directories of ``*.mcap``), each checked to be MCAP."""
+    files: list[Path] = []
+    for p in paths:
+        if p.is_dir():
+            found = sorted(p.glob("*.mcap"))
+            if not found:
+                raise InputError(f"{p}: a directory with no .mcap file")
+            files += found
+        elif not p.exists():
+            raise InputError(f"{p}: no such file")
+        else:
+            files.append(p)
+    for f in files:
+        with open(f, "rb") as fh:
+            if fh.read(len(MCAP_MAGIC)) != MCAP_MAGIC:
+                raise InputError(f"{f}: not an MCAP file")
+    return files
+
+
+def fresh_output(out: Path, inputs: list[Path]) -> Path:
+    """``out`` if it can be written without touching anything the user has: it must not exist, nor be an input."""
+    resolved = {p.resolve() for p in inputs}
+    if out.resolve() in resolved:
+        raise InputError(f"-o {out}: is one of the inputs")
+    if out.exists() or out.is_symlink():
+        raise InputError(f"-o {out}: exists; name a new path (nothing is overwritten)")
+    return out

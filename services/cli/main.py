@@ -33,6 +33,9 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "evaluate": ("services.cli.cmd_evaluate", "run a policy on the fixed test cases through the simulator and report Table III metrics"),
     "dataset": ("services.cli.cmd_dataset", "build an offline dataset from recordings, or print its statistics"),
     "bench": ("services.cli.cmd_bench", "benchmarks that print figures (bus, sim, ...)"),
+    "view": ("services.cli.cmd_view", "a live Foxglove view of one robot's streams (Foxglove WebSocket on 127.0.0.1:8765)"),
+    "export": ("services.cli.cmd_export", "a recording as Foxglove MCAP (foxglove) or a ROS 2 bag (rosbag2)"),
+    "import": ("services.cli.cmd_import", "a ROS 2 bag's /scan and /odom (a TurtleBot 4 run) as a recording"),
     "render": ("services.cli.cmd_render", "draw an episode of a dataset (PNG) or animate it (GIF)"),
 }
 

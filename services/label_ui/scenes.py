@@ -2,7 +2,7 @@
 
 A segment of L transitions gives L + 1 states: the rows' observations and the next
 observation of the last row. Pedestrians are recovered from the robot-centric observation
-(:func:`services.report.figures.pedestrians_world`); an absent row (radius 0) is nobody.
+(:func:`splc_domain.control.observation.pedestrians_world`); an absent row (radius 0) is nobody.
 The robot's heading is its direction of travel (the simulator's holonomic robot has no other).
 """
 from __future__ import annotations
@@ -13,8 +13,7 @@ from typing import Any
 
 import numpy as np
 
-from services.report.figures import pedestrians_world
-from splc_domain.control.observation import FEATURES, PED_RADIUS_FEATURE, ROBOT_RADIUS_FEATURE
+from splc_domain.control.observation import FEATURES, PED_RADIUS_FEATURE, ROBOT_RADIUS_FEATURE, pedestrians_world
 from splc_domain.dataset import OUTCOME_COLLISION, OUTCOME_SUCCESS
 
 

@@ -115,6 +115,17 @@ def _raw(path: Path, seen: tuple[Path, ...] = ()) -> dict[str, Any]:
     return merged
 
 
+def with_recorder(profile: Profile, out_dir: Path, key_expressions: tuple[str, ...] = ("splc/**",)) -> Profile:
+    """``profile`` plus a recorder of ``key_expressions`` into ``out_dir`` (``splc up PROFILE --record DIR``). It
+    comes first: started before the others, so their first messages are recorded, and stopped after them (the
+    launcher stops in reverse order), so their last ones are too."""
+    taken = {s.name for s in profile.services}
+    name = next(n for n in ("recorder", "record", *(f"record{i}" for i in range(2, 100))) if n not in taken)
+    spec = ServiceSpec(module="recorder", name=name, restart="on-failure",
+                       config={"keys": list(key_expressions), "out_dir": str(out_dir)})
+    return dataclasses.replace(profile, services=(spec, *profile.services))
+
+
 def load_profile(name_or_path: str, bus_config: BusConfig = BusConfig()) -> Profile:
     """The profile; its ``[bus]`` table applies over ``bus_config`` (the entry point's: SPLC_HUB's hub, say)."""
     path = profile_path(name_or_path)

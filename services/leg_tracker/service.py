@@ -9,6 +9,8 @@ from __future__ import annotations
 import dataclasses
 import threading
 import time
+from collections.abc import Iterable
+from pathlib import Path
 
 import numpy as np
 
@@ -30,6 +32,41 @@ class LegTrackerConfig(ServiceConfig):
     """Stream the tracks are published on (splc/<robot>/<stream>)."""
 
 
+def make_tracker(cfg: LegTrackerConfig) -> LegTracker:
+    return LegTracker(dataclasses.replace(TrackerConfig(), accel_std=cfg.process_accel_std, measurement_std=cfg.measurement_std))
+
+
+def track_scan(tracker: LegTracker, scan: LaserScan, odom: Odometry) -> Pedestrians:
+    """One scan through the tracker with the odometry the service holds when it arrives; the tracks as published."""
+    tracks = tracker.update(scan.ranges, scan.angle_min, scan.angle_increment, scan.range_min, scan.range_max,
+                            robot_pose=(odom.x, odom.y, odom.yaw), stamp_s=scan.stamp_ns / 1e9)
+    n = len(tracks)
+    return Pedestrians(
+        stamp_ns=scan.stamp_ns, frame_id=odom.frame_id, source="tracker",
+        ids=np.array([t.id for t in tracks], dtype=np.int32),
+        position=np.array([t.position for t in tracks], dtype=np.float64).reshape(n, 2),
+        velocity=np.array([t.velocity for t in tracks], dtype=np.float64).reshape(n, 2),
+        covariance=np.array([t.covariance for t in tracks], dtype=np.float32).reshape(n, 4, 4),
+        radius=np.full(n, 0.3, dtype=np.float32))
+
+
+def track_recording(paths: Iterable[str | Path], robot: str = "sim0", cfg: LegTrackerConfig | None = None) -> list[Pedestrians]:
+    """The tracks the service would publish for a recording's scans, each with the newest odometry logged before it
+    (as on the bus, where the service holds the last odometry it received)."""
+    from adapters.recording import iter_contracts
+
+    tracker = make_tracker(cfg or LegTrackerConfig(robot=robot))
+    odom: Odometry | None = None
+    out = []
+    wanted = (keys.stream(robot, Odometry.STREAM), keys.stream(robot, LaserScan.STREAM))
+    for _rec, msg in iter_contracts(paths, keys=wanted):
+        if isinstance(msg, Odometry):
+            odom = msg
+        elif isinstance(msg, LaserScan) and odom is not None:
+            out.append(track_scan(tracker, msg, odom))
+    return out
+
+
 class LegTrackerService(Service[LegTrackerConfig]):
     """LiDAR leg detection and Kalman tracking of pedestrians."""
 
@@ -38,8 +75,7 @@ class LegTrackerService(Service[LegTrackerConfig]):
 
     def setup(self) -> None:
         cfg = self.config
-        self.tracker = LegTracker(dataclasses.replace(TrackerConfig(), accel_std=cfg.process_accel_std,
-                                                      measurement_std=cfg.measurement_std))
+        self.tracker = make_tracker(cfg)
         self._odom: Odometry | None = None
         self._lock = threading.Lock()
         self.scans = self.stale = 0
@@ -61,16 +97,7 @@ class LegTrackerService(Service[LegTrackerConfig]):
             return  # no pose yet: tracks would be in the wrong frame
         if abs(scan.stamp_ns - odom.stamp_ns) / 1e9 > self.config.max_odom_age_s:
             self.stale += 1
-        tracks = self.tracker.update(scan.ranges, scan.angle_min, scan.angle_increment, scan.range_min, scan.range_max,
-                                     robot_pose=(odom.x, odom.y, odom.yaw), stamp_s=scan.stamp_ns / 1e9)
-        n = len(tracks)
-        self.pub.publish(Pedestrians(
-            stamp_ns=scan.stamp_ns, frame_id=odom.frame_id, source="tracker",
-            ids=np.array([t.id for t in tracks], dtype=np.int32),
-            position=np.array([t.position for t in tracks], dtype=np.float64).reshape(n, 2),
-            velocity=np.array([t.velocity for t in tracks], dtype=np.float64).reshape(n, 2),
-            covariance=np.array([t.covariance for t in tracks], dtype=np.float32).reshape(n, 4, 4),
-            radius=np.full(n, 0.3, dtype=np.float32)))
+        self.pub.publish(track_scan(self.tracker, scan, odom))
         self.scans += 1
         self.latency_ms.append((time.perf_counter() - t0) * 1e3)
         if len(self.latency_ms) > 1000:

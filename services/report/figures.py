@@ -26,9 +26,11 @@ from matplotlib.patches import Circle
 if TYPE_CHECKING:
     from adapters.dataset_store import Dataset
 
+from splc_domain.control.observation import pedestrians_world  # noqa: F401  (re-exported: the figures' geometry)
+
 FEATURES_PER_PED = 13
 # indices inside one pedestrian's 13 features
-_R_ROBOT, _PX1, _PY1, _R_PED = 3, 6, 7, 10
+_R_ROBOT, _R_PED = 3, 10
 
 OUTCOME_NAMES = {0: "running", 1: "success", 2: "collision", 3: "timeout"}
 ROBOT_COLOUR = "gold"
@@ -38,32 +40,6 @@ PED_COLOURS = ("tab:blue", "tab:red", "tab:green", "tab:purple", "tab:cyan", "ta
 
 
 # --------------------------------------------------------------------------- geometry
-
-
-def pedestrians_world(obs: np.ndarray, robot_pos: np.ndarray, robot_goal: np.ndarray) -> np.ndarray:
-    """World positions of the pedestrians from robot-centric observations.
-
-    The observation frame has its origin at the robot and +x towards the robot's
-    goal, ``rot = atan2(gy - py, gx - px)``; a pedestrian's ``(px1, py1)`` is its
-    offset from the robot rotated by ``-rot``. The inverse is therefore
-
-        p_world = robot_pos + R(rot) @ [px1, py1],   R(a) = [[cos a, -sin a], [sin a, cos a]].
-
-    obs: (..., 13·n), robot_pos and robot_goal: (..., 2), broadcast together.
-    Returns (..., n, 2) float64.
-    """
-    obs = np.asarray(obs, dtype=np.float64)
-    if obs.shape[-1] % FEATURES_PER_PED:
-        raise ValueError(f"observation width {obs.shape[-1]} is not a multiple of {FEATURES_PER_PED}")
-    feats = obs.reshape(*obs.shape[:-1], obs.shape[-1] // FEATURES_PER_PED, FEATURES_PER_PED)
-    pos = np.asarray(robot_pos, dtype=np.float64)
-    to_goal = np.asarray(robot_goal, dtype=np.float64) - pos
-    rot = np.arctan2(to_goal[..., 1], to_goal[..., 0])[..., None]  # (..., 1), one angle per state
-    c, s = np.cos(rot), np.sin(rot)
-    px1, py1 = feats[..., _PX1], feats[..., _PY1]
-    x = pos[..., None, 0] + c * px1 - s * py1
-    y = pos[..., None, 1] + s * px1 + c * py1
-    return np.stack([x, y], axis=-1)
 
 
 # --------------------------------------------------------------------------- episodes

@@ -60,6 +60,32 @@ def present_rows(obs: np.ndarray, num_peds: int) -> np.ndarray:
     return rows[..., PED_RADIUS_FEATURE] > 0
 
 
+def pedestrians_world(obs: np.ndarray, robot_pos: np.ndarray, robot_goal: np.ndarray) -> np.ndarray:
+    """World positions of the pedestrians from robot-centric observations.
+
+    The observation frame has its origin at the robot and +x towards the robot's
+    goal, ``rot = atan2(gy - py, gx - px)``; a pedestrian's ``(px1, py1)`` is its
+    offset from the robot rotated by ``-rot``. The inverse is therefore
+
+        p_world = robot_pos + R(rot) @ [px1, py1],   R(a) = [[cos a, -sin a], [sin a, cos a]].
+
+    obs: (..., 13·n), robot_pos and robot_goal: (..., 2), broadcast together.
+    Returns (..., n, 2) float64.
+    """
+    obs = np.asarray(obs, dtype=np.float64)
+    if obs.shape[-1] % FEATURES:
+        raise ValueError(f"observation width {obs.shape[-1]} is not a multiple of {FEATURES}")
+    feats = obs.reshape(*obs.shape[:-1], obs.shape[-1] // FEATURES, FEATURES)
+    pos = np.asarray(robot_pos, dtype=np.float64)
+    to_goal = np.asarray(robot_goal, dtype=np.float64) - pos
+    rot = np.arctan2(to_goal[..., 1], to_goal[..., 0])[..., None]  # (..., 1), one angle per state
+    c, s = np.cos(rot), np.sin(rot)
+    px1, py1 = feats[..., PED_X_FEATURE], feats[..., PED_Y_FEATURE]
+    x = pos[..., None, 0] + c * px1 - s * py1
+    y = pos[..., None, 1] + s * px1 + c * py1
+    return np.stack([x, y], axis=-1)
+
+
 def select_pedestrians(robot_xy: np.ndarray, peds_xy: np.ndarray, peds_vel: np.ndarray, num_peds: int
                        ) -> tuple[np.ndarray, np.ndarray]:
     """The ``num_peds`` nearest pedestrians (by centre distance), kept in their input order."""

@@ -177,6 +177,11 @@ def test_two_annotators_label_by_keyboard_and_a_killed_server_loses_nothing(data
         assert [r["label"] for r in rows if r["annotator"] == "ann"] == [code[k] for k in ann_keys]
         assert [r["label"] for r in rows if r["annotator"] == "bob"] == [code[k] for k in bob_keys]
 
+        ann.get(server.url.rstrip("/") + "/agreement")  # the agreement page: its tables filled from /api/agreement
+        WebDriverWait(ann, 20).until(lambda d: "ann & bob" in d.find_element("id", "between").text)
+        assert "criterion" in ann.find_element("id", "splc").text
+        ann.get(server.url)
+        WebDriverWait(ann, 20).until(lambda d: mine(d) == 10)
         server.kill()
         before = (out / "human_labels.jsonl").read_text()
         port = server.url.rstrip("/").rsplit(":", 1)[1]

@@ -1,0 +1,1 @@
+"""``splc view``: the running system in Foxglove, over its WebSocket protocol (issue 17)."""
