@@ -4,19 +4,20 @@ The service subscribes to the robot's odometry, scan, pedestrians (truth and tra
 action and command, and to every service's health token, and logs each message into the channels of
 :class:`adapters.foxglove.scene.FoxgloveScene`, which the Foxglove SDK's server sends to connected
 clients (Foxglove's app, or any client of the protocol). It listens on 127.0.0.1 unless ``host`` says
-otherwise. It only listens on the bus: its subscribers run on the bus's own worker threads, so the
-robot path never waits for it (the latest-QoS streams drop for a slow subscriber, never block).
+otherwise. It only listens on the bus, with latest-only queues (a slow view drops, never blocks a
+publisher), and shows at most ``max_rate_hz`` messages a second per stream, decoding only those.
 """
 from __future__ import annotations
 
 import dataclasses
 import time
+from collections.abc import Callable
 
 import foxglove
 
-from adapters.bus import Received
+from adapters.bus import RawSample
 from adapters.foxglove.scene import FoxgloveScene
-from contracts import LaserScan, NavGoal, Odometry, Pedestrians, PolicyAction, VelocityCommand, keys
+from contracts import Contract, ContractError, LaserScan, NavGoal, Odometry, Pedestrians, PolicyAction, Qos, VelocityCommand, keys
 from services.runtime import ConfigError, Service, ServiceConfig, opt
 
 LOOPBACK = ("127.0.0.1", "::1", "localhost")
@@ -31,6 +32,9 @@ class ViewConfig(ServiceConfig):
     """Needed to listen beyond loopback: the view has no authentication of its own."""
     port: int = opt(8765, ge=0, le=65535)
     """Foxglove WebSocket port (Foxglove's default 8765; 0: any free port, said in the status message)."""
+    max_rate_hz: float = opt(15.0, gt=0)
+    """Messages shown per second and stream at most: a viewer needs no more, and the view's CPU stays off the robot
+    path's (odometry comes at 20 Hz, commands at 50; scans and tracks at 5.5 pass untouched)."""
     robot_radius: float = opt(0.3, gt=0)
     """Footprint radius drawn for the robot, m (the simulator's robot 0.3; a TurtleBot 4 about 0.17)."""
 
@@ -55,16 +59,34 @@ class ViewService(Service[ViewConfig]):
         self.log.info("%s (open it in Foxglove: Open connection, Foxglove WebSocket)", self.message)
         self.shown = 0
         robot = cfg.robot
+        self.skipped = self.malformed = 0
+        self._next_ns: dict[str, int] = {}
         for contract, stream in ((Odometry, Odometry.STREAM), (LaserScan, LaserScan.STREAM), (NavGoal, NavGoal.STREAM),
                                  (PolicyAction, PolicyAction.STREAM), (VelocityCommand, VelocityCommand.STREAM),
                                  (Pedestrians, "peds/truth"), (Pedestrians, "peds/tracked")):
-            self.bus.subscribe(contract, keys.stream(robot, stream), self._show)
+            # raw, with the latest-only queue: a message is decoded only if it is to be shown (max_rate_hz)
+            self.bus.subscribe_raw(keys.stream(robot, stream), self._shower(contract), qos=Qos.LATEST, capacity=1)
         self.alive: dict[str, bool] = {}
         self._tokens = self.bus.watch_tokens(keys.HEALTH_ALL, self._on_token)
 
-    def _show(self, r: Received[object]) -> None:
-        self.scene.log(r.msg, time.time_ns())
-        self.shown += 1
+    def _shower(self, contract: type[Contract]) -> Callable[[RawSample], None]:
+        period_ns = int(1e9 / self.config.max_rate_hz)
+
+        def show(raw: RawSample) -> None:
+            if raw.received_ns < self._next_ns.get(raw.key, 0):
+                self.skipped += 1
+                return
+            self._next_ns[raw.key] = raw.received_ns + period_ns
+            try:
+                msg = contract.decode(raw.payload)
+            except ContractError as exc:
+                self.malformed += 1
+                self.bus.ratelog.warning(f"bad:{raw.key}", "dropped malformed message on %s: %s", raw.key, exc)
+                return
+            self.scene.log(msg, time.time_ns())
+            self.shown += 1
+
+        return show
 
     def _on_token(self, key: str, alive: bool) -> None:
         service = keys.service_of_health_key(key)
@@ -82,4 +104,4 @@ class ViewService(Service[ViewConfig]):
 
     def detail(self) -> dict[str, float]:
         return {"port": float(getattr(self, "port", 0)), "shown": float(getattr(self, "shown", 0)),
-                "clients": float(getattr(self, "server", None) is not None)}
+                "skipped": float(getattr(self, "skipped", 0)), "malformed": float(getattr(self, "malformed", 0))}

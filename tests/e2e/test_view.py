@@ -107,6 +107,15 @@ def foxglove_channels(path: Path) -> dict[str, tuple[str, str, int]]:
 
 
 def test_the_sim_live_recording_exports_to_foxglove(live: dict) -> None:
+    from mcap.reader import make_reader
+
+    files = sorted(live["recording"].glob("*.mcap"))
+    assert files
+    for f in files:  # stopped by a signal, the recorder still finished the file: summary and all
+        with open(f, "rb") as fh:
+            summary = make_reader(fh).get_summary()
+        assert summary is not None and summary.statistics is not None and summary.statistics.message_count > 0
+        assert {"splc/sim0/scan", "splc/sim0/odom", "splc/sim0/cmd_vel"} <= {c.topic for c in summary.channels.values()}
     out = live["tmp"] / "live-foxglove.mcap"
     res = splc("export", "foxglove", str(live["recording"]), "-o", str(out), "--json", cwd=live["tmp"])
     assert res.returncode == 0, res.stderr

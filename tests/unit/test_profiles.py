@@ -70,3 +70,15 @@ def test_a_profiles_own_bus_table_wins_over_the_entry_points_bus(tmp_path: Path)
     p = tmp_path / "own.toml"
     p.write_text('[bus]\nhub = "tcp/127.0.0.1:7997"\n[[service]]\nmodule = "recorder"\n')
     assert load_profile(str(p), BusConfig(hub="tcp/127.0.0.1:7999")).bus.hub == "tcp/127.0.0.1:7997"
+
+
+def test_up_record_adds_a_recorder_that_starts_first_and_stops_last(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    from services.launcher.profile import load_profile, with_recorder
+
+    profile = load_profile("sim-live")
+    recorded = with_recorder(profile, tmp_path / "rec")
+    first = recorded.services[0]
+    assert first.module == "recorder" and first.config == {"keys": ["splc/**"], "out_dir": str(tmp_path / "rec")}
+    assert recorded.services[1:] == profile.services
+    again = with_recorder(recorded, tmp_path / "other")  # a profile with a recorder of its own keeps it, under its name
+    assert [s.name for s in again.services[:2]] == ["record", "recorder"]
