@@ -125,11 +125,21 @@ def load(path: str | Path, mmap: bool = True) -> Dataset:
     meta_path = root / "meta.json"
     if not meta_path.exists():
         raise DatasetError(f"{root} is not a dataset (no meta.json)")
-    meta = json.loads(meta_path.read_text())
-    if meta.get("format") != FORMAT:
-        raise DatasetError(f"{root}: format {meta.get('format')!r}, expected {FORMAT!r}")
-    arrays = {name: np.load(root / f"{name}.npy", mmap_mode="r" if mmap else None, allow_pickle=False)
-              for name in meta["fields"]}
+    try:
+        meta = json.loads(meta_path.read_text())
+    except (OSError, json.JSONDecodeError) as exc:
+        raise DatasetError(f"{meta_path}: unreadable ({exc})") from None
+    if not isinstance(meta, dict) or meta.get("format") != FORMAT:
+        raise DatasetError(f"{root}: format {meta.get('format') if isinstance(meta, dict) else None!r}, expected {FORMAT!r}")
+    arrays = {}
+    for name, spec in meta.get("fields", {}).items():
+        path = root / f"{name}.npy"
+        try:  # a cut file cannot be mapped: numpy says so with OSError or ValueError
+            arrays[name] = np.load(path, mmap_mode="r" if mmap else None, allow_pickle=False)
+        except (OSError, ValueError) as exc:
+            raise DatasetError(f"{path}: unreadable ({exc}); the dataset is incomplete") from None
+        if list(arrays[name].shape) != list(spec.get("shape", arrays[name].shape)):
+            raise DatasetError(f"{path}: shape {list(arrays[name].shape)}, meta.json says {spec['shape']}")
     return Dataset(root, arrays, meta)
 
 

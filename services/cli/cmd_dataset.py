@@ -5,7 +5,7 @@ import argparse
 from pathlib import Path
 from typing import Any
 
-from services.cli.common import add_json_flag, print_json
+from services.cli.common import InputError, add_json_flag, damaged_recordings, mcap_inputs, print_json
 
 
 def add_dataset_arguments(p: argparse.ArgumentParser) -> None:
@@ -53,11 +53,22 @@ def run_dataset(args: argparse.Namespace) -> int:
             print(f"success {stats['success']:.1%}  collision {stats['collision']:.1%}  timeout {stats['timeout']:.1%}  "
                   f"time {stats['nav_time_s']:.2f} s")
         return 0
+    from mcap.exceptions import McapError
+
     from adapters.dataset_store import build
     from splc_domain.crowd import get_profile
 
+    if args.transitions is not None and args.transitions < 1:
+        raise InputError(f"--transitions must be at least 1, got {args.transitions}")
+    files = mcap_inputs(args.recordings)
+    if args.out.exists() and (not args.out.is_dir() or any(args.out.iterdir())):
+        raise InputError(f"-o {args.out}: exists and is not empty; name a new directory (nothing is overwritten)")
     meta = {"profile": args.world, "dt": get_profile(args.world).dt, "sources": [str(p) for p in args.recordings]}
-    info = build(args.recordings, args.out, args.transitions, meta)
+    try:
+        info = build(files, args.out, args.transitions, meta)
+    except McapError as exc:  # a cut or damaged file: say which, and how to salvage it
+        bad = damaged_recordings(files) or files
+        raise InputError(f"{bad[0]}: damaged ({type(exc).__name__}); salvage it with splc recover {bad[0]}") from None
     if args.json:
         print_json(info)
     else:

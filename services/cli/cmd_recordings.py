@@ -4,7 +4,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from services.cli.common import add_json_flag, print_json
+from services.cli.common import InputError, add_json_flag, fresh_output, mcap_inputs, print_json
 
 
 def add_recover_arguments(p: argparse.ArgumentParser) -> None:
@@ -16,10 +16,11 @@ def add_recover_arguments(p: argparse.ArgumentParser) -> None:
 def run_recover(args: argparse.Namespace) -> int:
     from adapters.recording import recover
 
-    if not args.file.exists():
-        print(f"splc recover: {args.file} does not exist")
-        return 2
-    report = recover(args.file, args.output)
+    if args.file.is_dir():
+        raise InputError(f"{args.file}: a directory; name one MCAP file")
+    source = mcap_inputs([args.file])[0]  # missing or not MCAP (bad magic): refused before anything is written
+    output = fresh_output(args.output or source.with_name(source.stem + ".recovered.mcap"), [source])
+    report = recover(source, output)
     if args.json:
         print_json(report.as_dict())
     else:

@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
 
 from adapters.bus.config import add_bus_arguments
@@ -19,10 +20,19 @@ def run_replay(args: argparse.Namespace) -> int:
     from adapters.bus import Bus, bus_config_from_args
     from services.jobs.replay import replay
 
+    from mcap.exceptions import McapError
+
+    from services.cli.common import InputError, damaged_recordings, mcap_inputs
+
     if args.speed < 0:
-        print("splc replay: --speed must be >= 0")
+        print("splc replay: --speed must be >= 0", file=sys.stderr)
         return 2
-    with Bus.open(bus_config_from_args(args, args.bus_config)) as bus:
-        n = replay(bus, args.files, args.speed, args.keys, args.wait_subscribers)
+    files = mcap_inputs(args.files)
+    try:
+        with Bus.open(bus_config_from_args(args, args.bus_config)) as bus:
+            n = replay(bus, files, args.speed, args.keys, args.wait_subscribers)
+    except McapError as exc:
+        bad = damaged_recordings(files) or files
+        raise InputError(f"{bad[0]}: damaged ({type(exc).__name__}); salvage it with splc recover {bad[0]}") from None
     print(f"replayed {n} messages")
     return 0

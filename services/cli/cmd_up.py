@@ -4,7 +4,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from services.cli.common import default_run_dir, parse_sets
+from services.cli.common import InputError, default_run_dir, parse_sets
 
 
 def add_up_arguments(p: argparse.ArgumentParser) -> None:
@@ -23,6 +23,11 @@ def run_up(args: argparse.Namespace) -> int:
     if args.record:
         profile = with_recorder(profile, args.record.resolve())
     run_dir = args.run_dir or default_run_dir("up", profile.name)
-    launcher = Launcher(profile, run_dir, parse_sets(args.set))
+    sets = parse_sets(args.set)
+    unknown = sorted(set(sets) - {s.name for s in profile.services})
+    if unknown:  # a typo would otherwise be ignored and the service run with its old setting
+        raise InputError(f"--set {unknown[0]}.KEY: profile {profile.name} has no service {unknown[0]!r} "
+                         f"(it has {', '.join(s.name for s in profile.services)})")
+    launcher = Launcher(profile, run_dir, sets)
     launcher.say(f"profile {profile.name}: {profile.description or profile.path}; run dir {run_dir}")
     return launcher.run()

@@ -11,12 +11,19 @@ from typing import Any
 from contracts.errors import SplcError
 
 
+MCAP_MAGIC = b"\x89MCAP0\r\n"
+
+
+class InputError(SplcError, ValueError):
+    """A file or directory named on the command line cannot be used; the message names it."""
+
+
 def parse_sets(items: list[str] | None) -> dict[str, dict[str, Any]]:
     """``--set recorder.out_dir=/tmp/x`` -> {"recorder": {"out_dir": "/tmp/x"}}."""
     out: dict[str, dict[str, Any]] = {}
     for item in items or []:
         if "=" not in item or "." not in item.split("=", 1)[0]:
-            raise SystemExit(f"--set {item!r}: expected SERVICE.KEY=VALUE")
+            raise InputError(f"--set {item!r}: expected SERVICE.KEY=VALUE")
         lhs, value = item.split("=", 1)
         service, key = lhs.split(".", 1)
         try:
@@ -57,13 +64,6 @@ def add_old_spelling(p: argparse.ArgumentParser, old: str, new: argparse.Action)
                    default=argparse.SUPPRESS, help=argparse.SUPPRESS)
 
 
-MCAP_MAGIC = b"\x89MCAP0\r\n"
-
-
-class InputError(SplcError, ValueError):
-    """A file or directory named on the command line cannot be used; the message names it."""
-
-
 def mcap_inputs(paths: list[Path]) -> list[Path]:
     """The MCAP files that ``paths`` name (files, or directories of ``*.mcap``), each checked to be MCAP."""
     files: list[Path] = []
@@ -82,6 +82,21 @@ def mcap_inputs(paths: list[Path]) -> list[Path]:
             if fh.read(len(MCAP_MAGIC)) != MCAP_MAGIC:
                 raise InputError(f"{f}: not an MCAP file")
     return files
+
+
+def damaged_recordings(files: list[Path]) -> list[Path]:
+    """The files among ``files`` whose end the mcap reader cannot find (cut, or left by a killed recorder)."""
+    from mcap.reader import make_reader
+
+    bad = []
+    for f in files:
+        try:
+            with open(f, "rb") as fh:
+                if make_reader(fh).get_summary() is None:
+                    bad.append(f)
+        except Exception:  # the mcap package raises several kinds for a torn file
+            bad.append(f)
+    return bad
 
 
 def fresh_output(out: Path, inputs: list[Path]) -> Path:

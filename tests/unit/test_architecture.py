@@ -162,7 +162,7 @@ def test_no_import_cycle_anywhere_in_the_tree() -> None:
     assert not cycle, "import cycle: " + " -> ".join(cycle)
 
 
-TIERS = ("unit", "training", "integration", "e2e")
+TIERS = ("unit", "training", "integration", "e2e", "reliability")
 
 
 @pytest.mark.parametrize("path", sorted((REPO / "tests").rglob("test_*.py")), ids=lambda p: str(p.relative_to(REPO / "tests")))
