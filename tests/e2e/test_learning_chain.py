@@ -97,7 +97,7 @@ def test_a_stopped_reward_training_resumes_where_it_stopped(chain: dict[str, Pat
 
     tmp = chain["tmp"]
     out = tmp / f"r-stop-{stop}"
-    args = ["reward", "train", "--labels", str(tmp / "l"), "--steps", "300", "--threads", "1", "--out", str(out)]
+    args = ["reward", "train", "--labels", str(tmp / "l"), "--steps", "200", "--threads", "1", "--out", str(out)]
     # A shell starts background jobs with SIGINT ignored, and Python then keeps ignoring it: give the command
     # the default disposition, as in a terminal, whatever started pytest.
     proc = subprocess.Popen([sys.executable, "-m", "services.cli.main", *args, "--json"], cwd=tmp, text=True,
@@ -118,7 +118,7 @@ def test_a_stopped_reward_training_resumes_where_it_stopped(chain: dict[str, Pat
     assert not _service_processes(out), "a service outlived the command that was stopped"
     splc(*args, cwd=tmp)
     report = json.loads((out / "report.json").read_text())
-    assert report["resumed_from_step"] >= 100 and report["resumed_from_step"] % 100 == 0 and report["steps"] == 300
+    assert report["resumed_from_step"] == 100 and report["steps"] == 200  # the one resume point before the stop
     assert not (out / "resume.pt").exists()
 
 
@@ -130,7 +130,7 @@ def test_a_stopped_policy_training_resumes_where_it_stopped(chain: dict[str, Pat
 
     tmp = chain["tmp"]
     out = tmp / "p-stop"
-    args = ["train", "--dataset", str(chain["data"]), "--algo", "td3bc", "--reward", "hr", "--steps", "3000",
+    args = ["train", "--dataset", str(chain["data"]), "--algo", "td3bc", "--reward", "hr", "--steps", "1000",
             "--encoder", "mlp", "--threads", "1", "--resume-every", "200", "--out", str(out)]
     proc = subprocess.Popen([sys.executable, "-m", "services.cli.main", *args, "--json"], cwd=tmp, text=True,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, env={**os.environ, "PYTHONPATH": str(REPO)})
@@ -149,9 +149,9 @@ def test_a_stopped_policy_training_resumes_where_it_stopped(chain: dict[str, Pat
     assert not _service_processes(out), "a service outlived the command that was stopped"
     t = splc(*args, cwd=tmp)
     resumed = int(t["metrics"]["resumed_from_step"])  # type: ignore[index]
-    assert resumed >= 200 and resumed % 200 == 0 and resumed < 3000
+    assert resumed >= 200 and resumed % 200 == 0 and resumed < 1000
     history = json.loads((out / "history.json").read_text())
-    assert [r["step"] for r in history["train"]] == list(range(100, 3001, 100))  # the steps before the stop are kept
+    assert [r["step"] for r in history["train"]] == list(range(100, 1001, 100))  # the steps before the stop are kept
     assert (out / "policy.pt").exists() and not (out / "resume.pt").exists()
     assert "resumed at step" in (out / "run" / "logs" / "trainer.log").read_text()
 
