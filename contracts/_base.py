@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import reprlib
 import types
 import typing
 from typing import Any, ClassVar, TypeVar, Union, get_args, get_origin, get_type_hints
@@ -25,12 +26,32 @@ T = TypeVar("T", bound="Contract")
 # Bounds for untrusted input: a message may never be larger than this.
 MAX_PAYLOAD_BYTES = 256 * 1024 * 1024
 MAX_DEPTH = 32
+MAX_QUOTED_CHARS = 200
+"""An error quotes at most this much of a message (a field name, a value): log lines stay short whatever arrives."""
+
+_quote = reprlib.Repr()  # keyword arguments only from Python 3.12: set the limits one by one
+_quote.maxlevel, _quote.maxstring, _quote.maxother = 3, 80, 80
+_quote.maxlist = _quote.maxdict = _quote.maxtuple = _quote.maxset = 6
+
+
+def quoted(value: Any) -> str:
+    """A short, bounded repr of untrusted input (deep nesting and long strings are cut, never recursed into)."""
+    try:
+        text = _quote.repr(value)
+    except Exception:  # a repr that fails (or recurses) on hostile input
+        text = f"<{type(value).__name__}>"
+    return text if len(text) <= MAX_QUOTED_CHARS else text[: MAX_QUOTED_CHARS - 3] + "..."
+
+
+def _short(text: str) -> str:
+    return text if len(text) <= MAX_QUOTED_CHARS else text[: MAX_QUOTED_CHARS - 3] + "..."
 
 
 class ContractError(SplcError, ValueError):
     """Raised for any message that does not match its contract; names the field."""
 
     def __init__(self, contract: str, field: str, reason: str) -> None:
+        contract, field, reason = _short(str(contract)), _short(str(field)), _short(str(reason))
         super().__init__(f"{contract}.{field}: {reason}")
         self.contract = contract
         self.field = field
@@ -83,7 +104,13 @@ class Contract:
             raw = msgpack.unpackb(bytes(data), raw=False, strict_map_key=True, use_list=True)
         except Exception as exc:  # msgpack raises several unrelated types
             raise ContractError(cls.NAME, "<payload>", f"not a msgpack message ({type(exc).__name__}: {exc})") from None
-        return cls.from_wire(raw)
+        try:
+            return cls.from_wire(raw)
+        except ContractError:
+            raise
+        except (RecursionError, ValueError, TypeError, KeyError, IndexError, OverflowError, AttributeError) as exc:
+            # odd shapes and deep nesting: malformed input, whatever part of the checks noticed it
+            raise ContractError(cls.NAME, "<payload>", f"malformed ({type(exc).__name__}: {exc})") from None
 
     @classmethod
     def from_wire(cls: type[T], raw: Any) -> T:
@@ -91,9 +118,9 @@ class Contract:
             raise ContractError(cls.NAME, "<payload>", f"expected a map, got {type(raw).__name__}")
         name, version = raw.get("_c"), raw.get("_v")
         if name != cls.NAME:
-            raise ContractError(cls.NAME, "_c", f"message is {name!r}")
+            raise ContractError(cls.NAME, "_c", f"message is {quoted(name)}")
         if version != cls.VERSION:
-            raise ContractError(cls.NAME, "_v", f"schema version {version!r}, expected {cls.VERSION}")
+            raise ContractError(cls.NAME, "_v", f"schema version {quoted(version)}, expected {cls.VERSION}")
         body = {k: v for k, v in raw.items() if k not in ("_c", "_v")}
         return cls._from_body(body, depth=0)
 
@@ -218,7 +245,7 @@ def _check(contract: str, info: _FieldInfo, value: Any) -> Any:
             raise ContractError(contract, info.name, f"expected str, got {type(value).__name__}")
         choices = getattr(spec, "choices", None)
         if choices is not None and value not in choices:
-            raise ContractError(contract, info.name, f"{value!r} not one of {list(choices)}")
+            raise ContractError(contract, info.name, f"{quoted(value)} not one of {list(choices)}")
         return value
     if kind == "bytes":
         if not isinstance(value, (bytes, bytearray, memoryview)):
@@ -243,7 +270,7 @@ def _check(contract: str, info: _FieldInfo, value: Any) -> Any:
         out = []
         for v in value:
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(float(v)):
-                raise ContractError(contract, info.name, f"bad element {v!r}")
+                raise ContractError(contract, info.name, f"bad element {quoted(v)}")
             out.append(float(v))
         return tuple(out)
     if kind == "dict":
@@ -257,7 +284,7 @@ def _check_dict(contract: str, info: _FieldInfo, value: Any) -> dict[str, Any]:
     out: dict[str, Any] = {}
     for k, v in value.items():
         if not isinstance(k, str):
-            raise ContractError(contract, info.name, f"key {k!r} is not a string")
+            raise ContractError(contract, info.name, f"key {quoted(k)} is not a string")
         if info.target is str:
             ok = isinstance(v, str)
         elif info.target is int:
@@ -266,7 +293,7 @@ def _check_dict(contract: str, info: _FieldInfo, value: Any) -> dict[str, Any]:
             ok = isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(float(v))
             v = float(v) if ok else v
         if not ok:
-            raise ContractError(contract, f"{info.name}[{k}]", f"expected {info.target.__name__}, got {v!r}")
+            raise ContractError(contract, f"{info.name}[{k}]", f"expected {info.target.__name__}, got {quoted(v)}")
         out[k] = v
     return out
 
@@ -349,9 +376,9 @@ def _array_from_wire(contract: str, name: str, spec: Arr, raw: Any) -> np.ndarra
     dtype_text, shape, data = raw["dtype"], raw["shape"], raw["data"]
     expected = np.dtype(spec.dtype).newbyteorder("<")
     if dtype_text != expected.str:
-        raise ContractError(contract, name, f"dtype {dtype_text!r}, expected {expected.str!r}")
+        raise ContractError(contract, name, f"dtype {quoted(dtype_text)}, expected {expected.str!r}")
     if not isinstance(shape, list) or not all(isinstance(n, int) and not isinstance(n, bool) and n >= 0 for n in shape):
-        raise ContractError(contract, name, f"bad shape {shape!r}")
+        raise ContractError(contract, name, f"bad shape {quoted(shape)}")
     if not isinstance(data, bytes):
         raise ContractError(contract, name, "data must be bytes")
     count = math.prod(shape)

@@ -43,6 +43,8 @@ class Counters:
     lost: int = 0
     skipped: int = 0
     handler_errors: int = 0
+    invalid_stamps: int = 0
+    """Attachments whose sequence jumped implausibly far (adapters.bus.stamps.MAX_PLAUSIBLE_GAP): not losses."""
 
     def as_dict(self) -> dict[str, int]:
         return dict(self.__dict__)
@@ -153,7 +155,10 @@ class Subscription:
                 self._cond.notify_all()
             stamp = parse_stamp(raw.attachment)
             if stamp is not None:
+                invalid = self.gaps.invalid
                 missed = self.gaps.observe(stamp)
+                if self.gaps.invalid != invalid:
+                    self._bus.counters.invalid_stamps += 1
                 if missed:
                     if self.qos is Qos.LATEST:
                         self.skipped += missed

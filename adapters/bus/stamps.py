@@ -14,6 +14,7 @@ from dataclasses import dataclass
 
 _FMT = struct.Struct("<16sQq")
 ATTACHMENT_SIZE = _FMT.size
+_SEQ_LIMIT = 2**64 - 1  # the next expected number stays a uint64 (status replies carry it)
 
 
 @dataclass(frozen=True)
@@ -61,11 +62,19 @@ def pack_stamp(stamp: Stamp) -> bytes:
     return _FMT.pack(stamp.publisher, stamp.seq, stamp.stamp_ns)
 
 
+MAX_PLAUSIBLE_GAP = 1_000_000
+"""A jump in one publisher's sequence larger than this is not counted as lost messages but as an invalid
+stamp (a crafted or corrupted attachment: a real publisher cannot lose a million messages between two that
+arrive); the receiver takes the new number as that publisher's baseline."""
+
+
 class GapCounter:
     """Counts sequence gaps per publisher.
 
     ``gaps`` are messages never seen (lost, or skipped on a latest-only stream);
-    ``late`` are messages that arrived after a later one (reordering or duplicates).
+    ``late`` are messages that arrived after a later one (reordering or duplicates);
+    ``invalid`` are stamps whose jump exceeds :data:`MAX_PLAUSIBLE_GAP` (stamps are untrusted input,
+    so no single message can add more than that to ``gaps``, and the counters stay small integers).
     The first message of a publisher sets its baseline, so joining late is not a loss;
     use ``expect_from_zero`` where the receiver was up before the publisher.
     """
@@ -75,6 +84,7 @@ class GapCounter:
         self.expect_from_zero = expect_from_zero
         self.gaps = 0
         self.late = 0
+        self.invalid = 0
         self.seen = 0
 
     def observe(self, stamp: Stamp) -> int:
@@ -87,8 +97,11 @@ class GapCounter:
             self.late += 1
             return 0
         missed = stamp.seq - expected
+        self._next[stamp.publisher] = min(stamp.seq + 1, _SEQ_LIMIT)
+        if missed > MAX_PLAUSIBLE_GAP:
+            self.invalid += 1
+            return 0
         self.gaps += missed
-        self._next[stamp.publisher] = stamp.seq + 1
         return missed
 
     def per_publisher_next(self) -> dict[str, int]:

@@ -7,9 +7,11 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TypeVar
 
+import zstandard
 from mcap.reader import make_reader
 
 from contracts import REGISTRY, Contract, ContractError
+from contracts.errors import SplcError
 
 C = TypeVar("C", bound=Contract)
 
@@ -32,9 +34,47 @@ def expand(paths: Iterable[str | Path]) -> list[Path]:
     return out
 
 
-def _iter_file(path: Path, keys: set[str] | None, contract: str | None = None) -> Iterator[tuple[int, int, Record]]:
+class RecordingDamaged(SplcError, ValueError):
+    """A recording's chunk fails its CRC or does not decompress; the message names the file and the chunk's offset."""
+
+
+def damaged_chunk(path: Path) -> tuple[int, str] | None:
+    """The offset of the first chunk of ``path`` that fails its CRC or its decompression, and why (None: all good).
+    A diagnostic pass over the chunk index, run once reading has failed."""
+    from mcap.records import Chunk
+    from mcap.stream_reader import StreamReader, get_chunk_data_stream
+
     with open(path, "rb") as f:
-        reader = make_reader(f)
+        summary = make_reader(f).get_summary()
+        if summary is None:
+            return None
+        for index in sorted(summary.chunk_indexes, key=lambda c: c.chunk_start_offset):
+            f.seek(index.chunk_start_offset)
+            try:
+                record = next(iter(StreamReader(f, skip_magic=True, emit_chunks=True).records))
+                if not isinstance(record, Chunk):
+                    return index.chunk_start_offset, f"no chunk there ({type(record).__name__})"
+                get_chunk_data_stream(record, validate_crc=True)
+            except Exception as exc:  # CRCValidationError, a zstd error, a torn record
+                return index.chunk_start_offset, f"{type(exc).__name__}: {exc}"
+    return None
+
+
+def _iter_file(path: Path, keys: set[str] | None, contract: str | None = None) -> Iterator[tuple[int, int, Record]]:
+    try:
+        yield from _iter_file_unchecked(path, keys, contract)
+    except (ValueError, OSError, zstandard.ZstdError) as exc:  # mcap's CRCValidationError is a ValueError
+        if isinstance(exc, SplcError):
+            raise
+        bad = damaged_chunk(path)
+        if bad is None:
+            raise
+        raise RecordingDamaged(f"{path}: the chunk at byte offset {bad[0]} is damaged ({bad[1]})") from None
+
+
+def _iter_file_unchecked(path: Path, keys: set[str] | None, contract: str | None) -> Iterator[tuple[int, int, Record]]:
+    with open(path, "rb") as f:
+        reader = make_reader(f, validate_crcs=True)  # a flipped byte is an error, never a wrong value
         topics = None
         if contract is not None:  # read only the chunks of channels that carry this contract
             summary = reader.get_summary()

@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import argparse
+import shutil
 from pathlib import Path
 
 from services.cli.common import add_json_flag, fresh_output, mcap_inputs, print_json
@@ -26,14 +27,18 @@ def add_export_arguments(p: argparse.ArgumentParser) -> None:
 def run_export(args: argparse.Namespace) -> int:
     inputs = mcap_inputs(args.inputs)
     out = fresh_output(args.out, inputs)
-    if args.format == "foxglove":
-        from adapters.foxglove.export import export_foxglove
+    try:
+        if args.format == "foxglove":
+            from adapters.foxglove.export import export_foxglove
 
-        info = export_foxglove(inputs, out, set(args.episode) if args.episode else None, args.robot_radius)
-    else:
-        from adapters.turtlebot.rosbag2 import export_rosbag2
+            info = export_foxglove(inputs, out, set(args.episode) if args.episode else None, args.robot_radius)
+        else:
+            from adapters.turtlebot.rosbag2 import export_rosbag2
 
-        info = export_rosbag2(inputs, out, args.distro)
+            info = export_rosbag2(inputs, out, args.distro)
+    except BaseException:  # a damaged input, Ctrl-C: leave no half-written output behind (it did not exist before)
+        shutil.rmtree(out) if out.is_dir() else out.unlink(missing_ok=True)
+        raise
     if args.json:
         print_json(info)
     else:

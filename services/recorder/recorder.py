@@ -142,7 +142,8 @@ class RecorderService(Service[RecorderConfig]):
                 "gaps": float(sum(g.gaps for g in self.gaps.values())), "pending": float(len(self._pending))}
 
     def report(self) -> dict[str, object]:
-        per_key = {k: {"messages": n, "lost": self.gaps[k].gaps if k in self.gaps else 0} for k, n in sorted(self.counts.items())}
+        per_key = {k: {"messages": n, "lost": self.gaps[k].gaps if k in self.gaps else 0,
+                       "invalid_stamps": self.gaps[k].invalid if k in self.gaps else 0} for k, n in sorted(self.counts.items())}
         return {"files": self.files, "messages": self.written, "lost": sum(v["lost"] for v in per_key.values()), "keys": per_key}
 
     def teardown(self) -> None:

@@ -68,7 +68,8 @@ class Service(Generic[Cfg]):
             service=self.name, kind=self.kind, state=self.state, pid=os.getpid(),
             uptime_s=time.monotonic() - self.started, received=c.received, published=c.published,
             dropped=c.dropped, lost=c.lost,
-            detail={"skipped": float(c.skipped), "handler_errors": float(c.handler_errors), **self.detail(),
+            detail={"skipped": float(c.skipped), "handler_errors": float(c.handler_errors),
+                    "invalid_stamps": float(c.invalid_stamps), **self.detail(),
                     **{f"publishes/{k}": 1.0 for k in sorted(self.bus.published_keys)}},
             message=self.message,
         )
