@@ -15,12 +15,22 @@ from tests.conftest import REPO
 pytestmark = pytest.mark.e2e
 
 
-def test_compare_runs_the_matrix_on_shared_data(tmp_path: Path) -> None:
-    out = tmp_path / "cmp"
-    cmd = [sys.executable, "-m", "services.cli.main", "compare", "--methods", "hr,rpr,splc", "--algos", "iql", "--seeds", "0,1",
-           "--transitions", "4000", "--queries", "16", "--reward-steps", "20", "--rl-steps", "100", "--encoder", "mlp",
-           "--episodes", "6", "--eval-every", "0", "--workers", "2", "--out", str(out), "--json"]
-    p = subprocess.run(cmd, capture_output=True, text=True, cwd=tmp_path, timeout=900, env={**os.environ, "PYTHONPATH": str(REPO)})
+SETTINGS = ["--algos", "iql", "--seeds", "0,1", "--transitions", "4000", "--queries", "16", "--reward-steps", "20",
+            "--rl-steps", "100", "--encoder", "mlp", "--episodes", "6", "--eval-every", "0", "--workers", "2"]
+ENV = {**os.environ, "PYTHONPATH": str(REPO)}
+
+
+@pytest.fixture(scope="module")
+def matrix(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, subprocess.CompletedProcess[str]]:
+    """One small comparison; the test of people's labels adds its row to the same run with --resume."""
+    tmp = tmp_path_factory.mktemp("compare")
+    out = tmp / "cmp"
+    cmd = [sys.executable, "-m", "services.cli.main", "compare", "--methods", "hr,rpr,splc", *SETTINGS, "--out", str(out), "--json"]
+    return out, subprocess.run(cmd, capture_output=True, text=True, cwd=tmp, timeout=900, env=ENV)
+
+
+def test_compare_runs_the_matrix_on_shared_data(matrix: tuple[Path, subprocess.CompletedProcess[str]]) -> None:
+    out, p = matrix
     assert p.returncode == 0, p.stdout[-3000:] + p.stderr[-3000:]
     res = json.loads(p.stdout.strip().splitlines()[-1])
     assert not res["failed"]
@@ -39,17 +49,13 @@ def test_compare_runs_the_matrix_on_shared_data(tmp_path: Path) -> None:
     assert "SPLC-IQL | 2 |" in (out / "compare.md").read_text()
 
 
-def test_compare_gives_peoples_labels_a_row(tmp_path: Path) -> None:
-    """``--methods human`` with a label-ui session of the run's own dataset; a session of another dataset is refused."""
+def test_compare_gives_peoples_labels_a_row(matrix: tuple[Path, subprocess.CompletedProcess[str]], tmp_path: Path) -> None:
+    """``--methods human`` with a label-ui session of the run's own dataset, added to the run above with --resume
+    (its dataset, HR column and HR cells are reused); a session of another dataset is refused."""
     from services.label_ui.session import LabelSession, SessionSettings
 
-    out = tmp_path / "cmp"
-    base = [sys.executable, "-m", "services.cli.main", "compare", "--algos", "iql", "--seeds", "0", "--transitions", "4000",
-            "--queries", "16", "--reward-steps", "20", "--rl-steps", "50", "--encoder", "mlp", "--episodes", "4",
-            "--eval-every", "0", "--out", str(out), "--json"]
-    env = {**os.environ, "PYTHONPATH": str(REPO)}
-    first = subprocess.run(base + ["--methods", "hr"], capture_output=True, text=True, cwd=tmp_path, timeout=900, env=env)
-    assert first.returncode == 0, first.stdout[-3000:] + first.stderr[-3000:]
+    out, first = matrix
+    assert first.returncode == 0, first.stderr[-3000:]
     people = tmp_path / "people"
     session = LabelSession(out / "collect" / "dataset", people, SessionSettings(queries=16))
     try:
@@ -57,18 +63,20 @@ def test_compare_gives_peoples_labels_a_row(tmp_path: Path) -> None:
             session.answer({"kind": "label", "annotator": "ann", "pair": p, "choice": ("left", "right", "equal")[p % 3]})
     finally:
         session.close()
-    p = subprocess.run(base + ["--methods", "hr,human", "--human-labels", str(people), "--resume"], capture_output=True, text=True,
-                       cwd=tmp_path, timeout=900, env=env)
+    base = [sys.executable, "-m", "services.cli.main", "compare", *SETTINGS, "--json"]
+    p = subprocess.run(base + ["--methods", "hr,human", "--human-labels", str(people), "--resume", "--out", str(out)],
+                       capture_output=True, text=True, cwd=tmp_path, timeout=900, env=ENV)
     assert p.returncode == 0, p.stdout[-3000:] + p.stderr[-3000:]
     res = json.loads(p.stdout.strip().splitlines()[-1])
     assert {r["method"] for r in res["table"]} == {"HR-IQL", "HUMAN-IQL"} and not res["failed"]
+    assert "collect: reusing" in p.stdout and "train-hr-iql-s0: reusing" in p.stdout  # only human's steps ran
     steps = json.loads((out / "steps.json").read_text())
     assert steps["label-human"]["queries_recorded"] == 16 and "reward-human" in steps
     assert 0.0 <= res["rewards"]["human"]["heldout_accuracy"] <= 1.0
 
     foreign = tmp_path / "foreign.jsonl"
     foreign.write_text(json.dumps({"pair": 0, "start0": 0, "start1": 30, "label": 0, "dataset": "ffffffffffffffff"}) + "\n")
-    bad = subprocess.run(base + ["--methods", "hr,human", "--human-labels", str(foreign), "--resume", "--out", str(tmp_path / "c2")],
-                         capture_output=True, text=True, cwd=tmp_path, timeout=900, env=env)
+    bad = subprocess.run(base + ["--methods", "hr,human", "--human-labels", str(foreign), "--resume", "--out", str(out)],
+                         capture_output=True, text=True, cwd=tmp_path, timeout=900, env=ENV)
     assert bad.returncode == 2 and len(bad.stderr.strip().splitlines()) == 1, bad.stdout[-2000:] + bad.stderr
     assert "holds labels of dataset ffffffffffffffff" in bad.stderr
