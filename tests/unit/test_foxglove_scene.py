@@ -1,12 +1,11 @@
-"""Our contracts as Foxglove messages: channels made on first use, covariance ellipses, one scene per world."""
+"""Our contracts as Foxglove messages: channels made on first use, covariance ellipses, tracks with them and truth without."""
 from __future__ import annotations
 
 import math
 
+import foxglove
 import numpy as np
 import pytest
-
-import foxglove
 
 from adapters.foxglove.scene import FoxgloveScene, covariance_ellipse
 from contracts import LaserScan, Odometry, Pedestrians, VelocityCommand
