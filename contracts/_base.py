@@ -40,7 +40,7 @@ def quoted(value: Any) -> str:
         text = _quote.repr(value)
     except Exception:  # a repr that fails (or recurses) on hostile input
         text = f"<{type(value).__name__}>"
-    return text if len(text) <= MAX_QUOTED_CHARS else text[: MAX_QUOTED_CHARS - 3] + "..."
+    return _short(text)
 
 
 def _short(text: str) -> str:

@@ -157,12 +157,12 @@ def import_rosbag2(bag: str | Path, out: str | Path, robot: str = "sim0", scan_t
                 msg = codec.deserialize(data, conn.msgtype)
                 if conn.msgtype == LASER_SCAN:
                     s = codec.scan_reading(msg)
-                    ours: Any = LaserScan(stamp_ns=_ns(s.stamp_s, msg), frame_id=str(msg.header.frame_id), angle_min=s.angle_min,
+                    ours: Any = LaserScan(stamp_ns=_ns(msg), frame_id=str(msg.header.frame_id), angle_min=s.angle_min,
                                           angle_increment=s.angle_increment, range_min=s.range_min, range_max=s.range_max,
                                           scan_time=s.scan_time, ranges=np.asarray(s.ranges, dtype=np.float32))
                 else:
                     o = codec.odometry_reading(msg)
-                    ours = Odometry(stamp_ns=_ns(o.stamp_s, msg), frame_id=str(msg.header.frame_id) or "odom", x=o.x, y=o.y,
+                    ours = Odometry(stamp_ns=_ns(msg), frame_id=str(msg.header.frame_id) or "odom", x=o.x, y=o.y,
                                     yaw=o.yaw, vx=o.vx, vy=o.vy, wz=o.wz)
                 key = keys.stream(robot, type(ours).STREAM)
                 payload = ours.encode()
@@ -173,7 +173,7 @@ def import_rosbag2(bag: str | Path, out: str | Path, robot: str = "sim0", scan_t
     return {"out": str(out), "messages": dict(counts)}
 
 
-def _ns(_stamp_s: float, msg: Any) -> int:
+def _ns(msg: Any) -> int:
     """The header's stamp exactly, in ns (not through the float seconds of the readings)."""
     st = msg.header.stamp
     return int(st.sec) * 1_000_000_000 + int(st.nanosec)

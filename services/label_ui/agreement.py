@@ -10,13 +10,12 @@ two pairs, or both sides always giving one and the same answer).
 from __future__ import annotations
 
 import itertools
-import json
 import warnings
 from collections import defaultdict
 from pathlib import Path
 from typing import Any
 
-from services.label_ui.session import FORMAT, SessionError, read_events
+from services.label_ui.session import read_events, read_session_info
 from splc_domain.preferences.annotation import CHOICE_LABELS, AnnotationBook
 
 ANSWERS = sorted(CHOICE_LABELS.values())
@@ -40,13 +39,7 @@ def _compare(a: list[int], b: list[int]) -> dict[str, Any]:
 
 def session_agreement(out: Path) -> dict[str, Any]:
     """Agreement figures of the labelling session in ``out`` (a ``splc label-ui --out`` directory)."""
-    path = Path(out) / "session.json"
-    try:
-        info = json.loads(path.read_text())
-    except (OSError, json.JSONDecodeError) as exc:
-        raise SessionError(f"{out}: not a labelling session ({exc.__class__.__name__}: {exc})") from None
-    if info.get("format") != FORMAT:
-        raise SessionError(f"{out}: not a labelling session (format {info.get('format')!r})")
+    info = read_session_info(out)
     pairs = len(info["start0"])
     book = AnnotationBook.replay(pairs, 1, read_events(Path(out) / "events.jsonl"))
     given: dict[str, dict[int, int]] = defaultdict(dict)  # annotator -> pair -> label value

@@ -28,6 +28,7 @@ from services.label_ui.scenes import segment_scene
 from splc_domain.crowd.config import get_profile
 from splc_domain.preferences.annotation import CHOICE_LABELS, AnnotationBook
 from splc_domain.preferences.labelling import LabelRequest, label
+from splc_domain.preferences.teacher import load_human_labels
 
 FORMAT = "splc-label-ui/1"
 PREFERENCES_EVERY_S = 1.0
@@ -86,6 +87,18 @@ def read_events(path: Path) -> list[dict[str, Any]]:
     return events
 
 
+def read_session_info(out: Path) -> dict[str, Any]:
+    """``out/session.json`` of a labelling session, or SessionError saying why it is not one."""
+    path = Path(out) / "session.json"
+    try:
+        info = json.loads(path.read_text())
+    except (OSError, json.JSONDecodeError) as exc:
+        raise SessionError(f"{out}: not a labelling session ({exc.__class__.__name__}: {exc})") from None
+    if not isinstance(info, dict) or info.get("format") != FORMAT:
+        raise SessionError(f"{out}: not a labelling session (format {info.get('format') if isinstance(info, dict) else None!r})")
+    return info
+
+
 class LabelSession:
     """The labelling session in ``out``: pairs of ``dataset`` sampled by ``settings``, answers from several people at once."""
 
@@ -123,12 +136,7 @@ class LabelSession:
         path = self.out / "session.json"
         s = self.settings
         if path.exists():
-            try:
-                info = json.loads(path.read_text())
-            except json.JSONDecodeError as exc:
-                raise SessionError(f"{path}: not a labelling session ({exc.msg})") from None
-            if info.get("format") != FORMAT:
-                raise SessionError(f"{path}: not a labelling session (format {info.get('format')!r})")
+            info = read_session_info(self.out)
             if info["dataset_id"] != self.data.id:
                 raise SessionError(f"{self.out} holds labels of dataset {info['dataset_id']} ({info['dataset']}), "
                                    f"not of {self.dataset} ({self.data.id})")
@@ -176,7 +184,7 @@ class LabelSession:
         s0 = np.array([r["start0"] for r in rows], dtype=np.int64)
         s1 = np.array([r["start1"] for r in rows], dtype=np.int64)
         window = np.arange(L)
-        y = np.array([[1.0, 0.0] if r["label"] == 0 else [0.0, 1.0] if r["label"] == 1 else [0.5, 0.5] for r in rows])
+        y = load_human_labels(rows)
         arrays = {"obs0": np.asarray(arr["observations"][s0[:, None] + window]), "act0": np.asarray(arr["actions"][s0[:, None] + window]),
                   "obs1": np.asarray(arr["observations"][s1[:, None] + window]), "act1": np.asarray(arr["actions"][s1[:, None] + window]),
                   "y": y, "alpha": np.zeros(len(rows)), "start0": s0, "start1": s1,
