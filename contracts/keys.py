@@ -57,6 +57,10 @@ def service_query(service: str, query: str) -> str:
     return f"{ROOT}/svc/{_chunk(service, 'service')}/{_chunk(query, 'query')}"
 
 
+SERVICE_STATUS_ALL = f"{ROOT}/svc/*/status"
+"""Every service's status queryable (a cell's progress is read from its services' replies)."""
+
+
 def service_queries(service: str) -> str:
     return f"{ROOT}/svc/{_chunk(service, 'service')}/**"
 

@@ -5,7 +5,8 @@ import argparse
 import dataclasses
 from pathlib import Path
 
-from services.cli.common import add_json_flag, print_json
+from services.cli.common import InputError, add_json_flag, print_json
+from services.cli.executor_flags import add_executor_arguments, make_executor
 
 
 def _names(text: str) -> tuple[str, ...]:
@@ -27,15 +28,19 @@ def add_compare_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--episodes", type=int, help="override: test episodes per cell (the paper: 500)")
     p.add_argument("--eval-every", type=int,
                    help="override: periodic evaluation (validation seeds) every N RL steps; with keep-best sizes the best is kept (0: none, the last state)")
+    p.add_argument("--resume-every", type=int, help="override: RL steps between a trainer's resume points")
     p.add_argument("--world", choices=("reference", "paper"), default="reference", help="world profile")
+    p.add_argument("--device", default="cpu", help="torch device of the reward models and the policies (cpu, cuda)")
     p.add_argument("--workers", type=int, default=1, help="cells trained at once (each its own processes on the bus)")
     p.add_argument("--threads", type=int, default=0, help="torch threads per trainer (0: 1 with several workers)")
     p.add_argument("--out", type=Path, help="run directory (default runs/compare/<size>__<time>)")
     p.add_argument("--resume", action="store_true", help="reuse the finished steps and cells of an earlier run in --out")
+    add_executor_arguments(p)
     add_json_flag(p)
 
 
 def run_compare(args: argparse.Namespace) -> int:
+    from adapters.cluster import CellError
     from services.cli.common import default_run_dir
     from services.jobs.compare import CompareSpec, compare
     from services.jobs.runner import JobError
@@ -43,19 +48,27 @@ def run_compare(args: argparse.Namespace) -> int:
 
     overrides = {k: v for k, v in {"transitions": args.transitions, "queries": args.queries, "reward_steps": args.reward_steps,
                                    "rl_steps": args.rl_steps, "encoder": args.encoder, "eval_episodes": args.episodes,
-                                   "eval_every": args.eval_every}.items() if v is not None}
+                                   "eval_every": args.eval_every, "resume_every": args.resume_every}.items() if v is not None}
     try:
         spec = CompareSpec(methods=args.methods, algos=args.algos, seeds=args.seeds, world=args.world, workers=args.workers,
-                           threads=args.threads, human_labels=str(args.human_labels.resolve()) if args.human_labels else "", sizes=dataclasses.replace(SIZES[args.size], **overrides))
+                           threads=args.threads, device=args.device, human_labels=str(args.human_labels.resolve()) if args.human_labels else "", sizes=dataclasses.replace(SIZES[args.size], **overrides))
     except ValueError as exc:
         print(f"splc compare: {exc}")
         return 2
     out = args.out or default_run_dir("compare", args.size)
+    say = lambda s: print(f"compare | {s}", flush=True)  # noqa: E731
     try:
-        results = compare(spec, out, args.resume, say=lambda s: print(f"compare | {s}", flush=True), bus_config=args.bus_config)
-    except JobError as exc:  # a step failed: its logs are in the run directory (any other error is the CLI's to report)
+        executor = make_executor(args, say)
+    except InputError as exc:
+        print(f"splc compare: {exc}")
+        return 2
+    try:
+        results = compare(spec, out, args.resume, say=say, bus_config=args.bus_config, executor=executor)
+    except (JobError, CellError) as exc:  # a step failed: its logs are in the run directory (any other error is the CLI's to report)
         print(f"splc compare: {exc} (run directory {out})")
         return 1
+    finally:
+        executor.close()
     if args.json:
         print_json(results)
     else:

@@ -4,7 +4,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from services.cli.common import add_json_flag, add_old_spelling, print_json
+from services.cli.common import InputError, add_json_flag, add_old_spelling, print_json
+from services.cli.executor_flags import add_executor_arguments, make_executor
 
 
 def add_pipeline_arguments(p: argparse.ArgumentParser) -> None:
@@ -21,22 +22,31 @@ def add_pipeline_arguments(p: argparse.ArgumentParser) -> None:
                    help="what the policy learns on: the recorded observations, or as the robot's leg tracker gives them "
                         "(then tested on both; results show tracker_success)")
     p.add_argument("--resume", action="store_true", help="reuse the finished steps of an earlier run in --out")
+    add_executor_arguments(p)
     add_json_flag(p)
 
 
 def run_pipeline(args: argparse.Namespace) -> int:
+    from adapters.cluster import CellError
     from services.cli.common import default_run_dir
     from services.jobs.runner import JobError
     from services.jobs.pipeline import pipeline
 
     out = args.out or default_run_dir("pipeline", args.size)
+    say = lambda s: print(f"pipeline | {s}", flush=True)  # noqa: E731
     try:
-        results = pipeline(args.size, out, args.world, args.algo, args.method, args.seed, args.resume,
-                           say=lambda s: print(f"pipeline | {s}", flush=True), device=args.device, perception=args.perception,
-                           bus_config=args.bus_config)
-    except JobError as exc:  # a step failed: its logs are in the run directory (any other error is the CLI's to report)
+        executor = make_executor(args, say)
+    except InputError as exc:
+        print(f"splc pipeline: {exc}")
+        return 2
+    try:
+        results = pipeline(args.size, out, args.world, args.algo, args.method, args.seed, args.resume, say=say,
+                           device=args.device, perception=args.perception, bus_config=args.bus_config, executor=executor)
+    except (JobError, CellError) as exc:  # a step failed: its logs are in the run directory (any other error is the CLI's to report)
         print(f"splc pipeline: {exc} (run directory {out})")
         return 1
+    finally:
+        executor.close()
     if args.json:
         print_json(results)
     else:

@@ -60,7 +60,7 @@ _LEFT = {"service", "kind", "state", "message"}
 
 def print_table(rows: list[dict[str, object]]) -> None:
     """One row per service; columns as wide as their widest cell, so long kinds never run into the state,
-    and the message (a long job's progress, e.g. ``step 300: loss 0.58``) last."""
+    and the message (a long job's progress, e.g. ``step 300/1000: loss 0.58``) last."""
     cells = [[str(r.get(key, "")) for _, key in _COLUMNS] for r in rows]
     widths = [max(len(title), *(len(c[i]) for c in cells)) for i, (title, _) in enumerate(_COLUMNS)]
 

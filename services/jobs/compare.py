@@ -10,7 +10,8 @@ or the reward models, so the confidence intervals are over RL seeds.
 ``--workers N`` runs N cells at once, each under its own service names and robot
 namespaces on the same bus, with ``threads`` torch threads per trainer (1 by default when
 N > 1: two 1-thread trainers use two cores better than one 2-thread trainer with small
-networks).
+networks). ``--executor ray`` runs every step as a cell on a Ray cluster instead
+(``adapters.cluster.ray_executor``; docs/cluster.md), with the same run directory as a result.
 """
 from __future__ import annotations
 
@@ -22,6 +23,8 @@ from pathlib import Path
 from typing import Any, Callable
 
 from adapters.bus import BusConfig
+from adapters.cluster import Executor, LocalExecutor
+from services.jobs.cells import evaluate_cell
 from services.jobs.pipeline import shared_data, train_and_evaluate
 from services.jobs.run_dir import Run, manifest, run_config
 from services.jobs.sizes import SIZES, PipelineSizes
@@ -40,7 +43,10 @@ class CompareSpec:
     sizes: PipelineSizes = SIZES["quick"]
     world: str = "reference"
     workers: int = 1
-    threads: int = 0   # torch threads per trainer; 0: 1 with several workers, else torch's default
+    """Cells at once with the local executor (a cluster's executor places them itself)."""
+    threads: int = 0   # torch threads per trainer; 0: the executor's (1 with several local workers, else torch's default)
+    device: str = "cpu"
+    """torch device of the reward models and the policies (cpu, cuda)."""
     human_labels: str = ""  # method human: a splc label-ui session directory or a JSON-lines label file
 
     def __post_init__(self) -> None:
@@ -57,13 +63,17 @@ class CompareSpec:
 
 
 def compare(spec: CompareSpec, out: Path, resume: bool = False, say: Callable[[str], None] = print, *,
-            bus_config: BusConfig) -> dict[str, Any]:
-    from services.jobs.evaluate import evaluate
-
+            bus_config: BusConfig, executor: Executor | None = None) -> dict[str, Any]:
+    """``executor``: where the cells run (default: here, ``spec.workers`` at once, on ``bus_config``). With an
+    executor that fails fast (a cluster's), the first failed cell ends the run with its error; else it is
+    reported in ``failed`` and the others go on."""
+    ex = executor or LocalExecutor(bus_config, spec.workers)
     sizes = spec.sizes
     run = Run(out, resume, say, run_config(sizes, spec.world, 0))
+    out = run.root
     t0 = time.perf_counter()
-    shared = shared_data(run, sizes, spec.world, list(spec.methods), seed=0, bus_config=bus_config, human_labels=spec.human_labels)
+    shared = shared_data(run, sizes, spec.world, list(spec.methods), seed=0, device=spec.device, bus_config=bus_config,
+                         human_labels=spec.human_labels, executor=ex)
     data_dir = Path(shared["data"])
     rewards: dict[str, dict[str, float]] = {}
     for m in spec.methods:
@@ -71,28 +81,34 @@ def compare(spec: CompareSpec, out: Path, resume: bool = False, say: Callable[[s
         if m != "hr":
             metrics["heldout_accuracy"] = run.steps[f"reward-{m}"]["metrics"].get("heldout_accuracy", float("nan"))
         rewards[m] = {k: float(v) for k, v in metrics.items() if isinstance(v, (int, float))}
-    threads = spec.threads or (1 if spec.workers > 1 else 0)
+    threads = spec.threads or ex.threads
     plan = [(m, a, s) for a in spec.algos for m in spec.methods for s in spec.seeds]
     cells: list[dict[str, Any]] = []
     failed: list[dict[str, str]] = []
-    with ThreadPoolExecutor(max_workers=spec.workers) as pool:
-        futures = {pool.submit(train_and_evaluate, run, sizes, sizes.trainer_config(data_dir, m, a, s, spec.world, threads),
-                               instance=f"c{i}" if spec.workers > 1 else "", bus_config=bus_config): (m, a, s)
+    with ThreadPoolExecutor(max_workers=min(ex.workers, len(plan))) as pool:
+        futures = {pool.submit(train_and_evaluate, run, sizes,
+                               sizes.trainer_config(data_dir, m, a, s, spec.world, threads, device=spec.device),
+                               instance=ex.instance(i), bus_config=bus_config, executor=ex): (m, a, s)
                    for i, (m, a, s) in enumerate(plan)}
-        for fut in as_completed(futures):
-            m, a, s = futures[fut]
-            try:
-                cell = fut.result()
-            except Exception as exc:  # one failed cell is reported, the others go on
-                failed.append({"method": m, "algo": a, "seed": str(s), "error": str(exc)})
-                say(f"{m}-{a}-s{s} failed: {exc}")
-                continue
-            cells.append(cell)
-            e = cell["eval"]
-            say(f"{cell['label']} seed {s}: success {e['success']:.1%}, collision {e['collision']:.1%}, timeout {e['timeout']:.1%}")
-    behaviour = run.step("evaluate-behaviour", lambda: plain(evaluate(
-        "behaviour", out / "eval" / "behaviour", sizes.eval_episodes, spec.world, label="behaviour (dataset policy)",
-        bus_config=bus_config)))
+        try:
+            for fut in as_completed(futures):
+                m, a, s = futures[fut]
+                try:
+                    cell = fut.result()
+                except Exception as exc:  # one failed cell is reported, the others go on (unless the executor fails fast)
+                    if ex.fail_fast:
+                        raise
+                    failed.append({"method": m, "algo": a, "seed": str(s), "error": str(exc)})
+                    say(f"{m}-{a}-s{s} failed: {exc}")
+                    continue
+                cells.append(cell)
+                e = cell["eval"]
+                say(f"{cell['label']} seed {s}: success {e['success']:.1%}, collision {e['collision']:.1%}, timeout {e['timeout']:.1%}")
+        except BaseException:
+            ex.cancel()  # the cells under way stop too, so that the pool can end
+            raise
+    behaviour = run.step("evaluate-behaviour", lambda: ex.execute(evaluate_cell(
+        out, "behaviour", "behaviour", sizes.eval_episodes, spec.world, "behaviour (dataset policy)")))
     order = {(m, a): i for i, (m, a) in enumerate((m, a) for a in spec.algos for m in spec.methods)}
     cells.sort(key=lambda c: (order[(c["method"], c["algo"])], c["seed"]))
     rows = aggregate(cells)
@@ -104,5 +120,5 @@ def compare(spec: CompareSpec, out: Path, resume: bool = False, say: Callable[[s
     (out / "compare.md").write_text(f"# splc compare ({spec.world}, {len(cells)} runs, {wall / 60:.1f} min)\n\n"
                                     + table_markdown(rows, rewards, behaviour)
                                     + (f"\nFailed cells: {failed}\n" if failed else ""))
-    (out / "manifest.json").write_text(json.dumps(manifest(run, {"compare": results["spec"]}), indent=2, default=str))
+    (out / "manifest.json").write_text(json.dumps(manifest(run, {"compare": results["spec"]}, ex), indent=2, default=str))
     return results

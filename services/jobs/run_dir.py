@@ -47,9 +47,11 @@ class Run:
     paper-sized step (nor the reverse). A directory from before ``run.json`` is taken as it is."""
 
     def __init__(self, root: Path, resume: bool, say: Callable[[str], None], config: dict[str, Any] | None = None) -> None:
-        self.root, self.resume, self.say = root, resume, say
+        # absolute, so that the paths in steps.json (and in a cell sent to another machine) hold from anywhere
+        self.root, self.resume, self.say = root.resolve(), resume, say
         self.steps: dict[str, dict[str, Any]] = {}
         self.lock = threading.Lock()  # steps may run in worker threads (splc compare)
+        root = self.root
         self.state_file = root / "steps.json"
         config_file = root / "run.json"
         if config is not None:
@@ -82,15 +84,19 @@ class Run:
         return result
 
 
-def manifest(run: Run, config: dict[str, Any]) -> dict[str, Any]:
+def manifest(run: Run, config: dict[str, Any], executor: Any = None) -> dict[str, Any]:
+    """``executor`` (optional): where the cells ran (its ``describe()``)."""
     hashes: dict[str, str] = {}
     for p in sorted(run.root.rglob("*")):
         if p.is_file() and p.suffix in (".pt", ".npz", ".mcap") or p.name == "meta.json":
             hashes[str(p.relative_to(run.root))] = sha256_file(p)
+    where = {"executor": executor.describe()} if executor is not None else {}
     return {"config": config, "git_revision": git_revision(), "packages": package_versions(), "artifacts": hashes,
-            "created": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())}
+            "created": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()), **where}
 
 
 def run_config(sizes: PipelineSizes, world: str, data_seed: int) -> dict[str, Any]:
-    """What a run directory's steps depend on besides the method, algorithm and RL seed (in the step names)."""
-    return {"sizes": sizes.as_dict(), "world": world, "data_seed": data_seed}
+    """What a run directory's steps depend on besides the method, algorithm and RL seed (in the step names).
+    How often resume points are written decides no number, so a directory may be resumed with another."""
+    numbers = {k: v for k, v in sizes.as_dict().items() if k != "resume_every"}
+    return {"sizes": numbers, "world": world, "data_seed": data_seed}

@@ -36,6 +36,8 @@ class PipelineSizes:
     """Share of the reward's training queries that picks its logged state (validation accuracy, then loss)."""
     reward_patience: int = RewardLearnerConfig.patience
     """Log steps (100 steps each) without a better validation score before the reward stops early (0: never)."""
+    resume_every: int = TrainerConfig.resume_every
+    """RL steps between the trainer's resume points (what a stopped run, or a cell whose node was lost, continues from)."""
     reward_action_frame: str = RewardLearnerConfig.action_frame
     """Frame of the actions the reward models read. Goal-frame actions rank the labels better but gave the quick
     size a worse policy (82.6% against 90.8%, one seed each; docs/experiments.md, "What limits the reward's held-out accuracy")."""
@@ -74,7 +76,7 @@ class PipelineSizes:
                 "steps": self.rl_steps, "encoder": self.encoder, "eval_every": self.eval_every,
                 "eval_episodes": self.periodic_episodes, "keep_best": self.keep_best and self.eval_every > 0,
                 "reward_scale": 1.0 if reward in ("hr", "env") else LEARNED_REWARD_SCALE, "threads": threads,
-                "device": device}
+                "device": device, "resume_every": self.resume_every}
 
 SIZES = {
     # Both sizes train one reward-model member, the reward learner's default (its ``ensemble`` says why).

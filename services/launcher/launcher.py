@@ -13,6 +13,7 @@ environment variable it does not leak into whatever the service itself starts.
 """
 from __future__ import annotations
 
+import ctypes
 import dataclasses
 import json
 import signal
@@ -26,6 +27,20 @@ from typing import Any, TextIO
 from adapters.bus import Bus, BusError
 from contracts import keys
 from services.launcher.profile import Profile, ServiceSpec
+
+_PR_SET_PDEATHSIG = 1
+_libc = ctypes.CDLL(None, use_errno=True) if sys.platform.startswith("linux") else None
+
+
+def die_with_parent() -> None:
+    """In a new service process, before it runs: SIGTERM when the launching thread's process dies, even by SIGKILL.
+
+    A launcher killed outright (a Ray node lost under a cell, ``kill -9`` of ``splc up``) would otherwise leave its
+    services running, each its own session, holding the hub's port and the CPU. Linux only; elsewhere a no-op.
+    The launcher starts and restarts services from the thread that supervises them, which lives as long as they do."""
+    if _libc is not None:
+        _libc.prctl(_PR_SET_PDEATHSIG, signal.SIGTERM)
+
 
 EXIT_MEANING = {2: "invalid configuration", 3: "could not join the bus (endpoint or credentials)"}
 
@@ -94,7 +109,8 @@ class Launcher:
         # -u: unbuffered output, so that each log line reaches the pump (and a crash's last words the log) at once
         cmd = [sys.executable, "-u", "-m", f"services.{spec.module}", "--config", str(cfg), *spec.args]
         proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                                start_new_session=True)  # our own signals only; Ctrl-C reaches us
+                                start_new_session=True,  # our own signals only; Ctrl-C reaches us
+                                preexec_fn=die_with_parent)
         logdir = self.run_dir / "logs"
         logdir.mkdir(parents=True, exist_ok=True)
         pump = threading.Thread(target=self._pump, args=(spec.name, proc.stdout, logdir / f"{spec.name}.log"), daemon=True)

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import time
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -124,18 +125,25 @@ class RewardLearnerService(JobService):
                 queries[f"act{i}"] = segment_actions(data.arrays, arrays[f"start{i}"], arrays[f"act{i}"], tcfg.action_frame)
         bar = _bar(cfg.steps, f"reward {cfg.method}")
 
+        clock = {"t": time.perf_counter(), "step": 0}
+
         def progress(step: int, loss: float, acc: float) -> None:
+            now = time.perf_counter()
+            rate = (step - clock["step"]) / max(now - clock["t"], 1e-9)
+            clock.update(t=now, step=step)
             if bar is not None:
                 bar.n = step
                 bar.set_postfix(loss=f"{loss:.3f}", acc=f"{acc:.3f}", refresh=False)
                 bar.refresh()
-            self.message = f"step {step}: loss {loss:.4f} acc {acc:.3f}"
+            # the trainer's shape (step n/N, rate): splc status and a cluster's progress lines read both alike
+            self.message = f"step {step}/{cfg.steps}: loss {loss:.4f} acc {acc:.3f} ({rate:.1f} steps/s)"
 
         def on_resume(step: int, note: str) -> None:  # said when training starts, not when it ends
             if note:
                 self.log.warning("starting afresh: %s", note)
             elif step:
                 self.log.info("resumed at step %d of %d", step, tcfg.steps)
+                clock.update(t=time.perf_counter(), step=step)  # the rate counts this run's steps only
                 if bar is not None:
                     bar.reset()  # restart the clock; from ``initial`` the rate counts this run's steps only
                     bar.initial = bar.n = bar.last_print_n = step

@@ -10,13 +10,13 @@ pytestmark = pytest.mark.unit
 
 def test_columns_never_run_together(capsys: pytest.CaptureFixture[str]) -> None:
     rows = [{"service": "reward", "kind": "reward_learner", "state": "ready", "pid": 19782, "uptime_s": 324.5,
-             "received": 0, "published": 0, "dropped": 0, "lost": 0, "message": "step 300: loss 0.5776 acc 0.871"},
+             "received": 0, "published": 0, "dropped": 0, "lost": 0, "message": "step 300/1000: loss 0.5776 acc 0.871 (1.1 steps/s)"},
             {"service": "sim", "state": "unresponsive"}]
     print_table(rows)
     header, first, second = capsys.readouterr().out.splitlines()
     assert header.split() == ["service", "kind", "state", "pid", "uptime_s", "recv", "pub", "drop", "lost", "message"]
     assert first.split()[:3] == ["reward", "reward_learner", "ready"]
-    assert first.endswith("step 300: loss 0.5776 acc 0.871")
+    assert first.endswith("step 300/1000: loss 0.5776 acc 0.871 (1.1 steps/s)")
     assert header.index("state") == first.index("ready")  # state column starts after the widest kind
     assert second.split() == ["sim", "unresponsive"]
 
