@@ -1,0 +1,71 @@
+"""A launcher killed outright takes its services with it (issue 15, point 9: ``launcher_kill_orphans`` 0).
+
+Its services run in sessions of their own (so a Ctrl-C meant for ``splc up`` reaches only the launcher, which
+stops them in order); the kernel's parent-death signal (``PR_SET_PDEATHSIG``, set before each service runs)
+ends them when the launcher is gone, ``kill -9`` included. The same holds for a Ray worker lost with its node.
+"""
+from __future__ import annotations
+
+import os
+import re
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from tests.conftest import REPO
+
+pytestmark = pytest.mark.reliability
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    try:  # a zombie waiting for its (gone) parent to reap it is not running
+        return Path(f"/proc/{pid}/stat").read_text().split(")")[-1].split()[0] != "Z"
+    except FileNotFoundError:
+        return False
+
+
+def test_a_sigkilled_splc_up_leaves_no_service_running(tmp_path: Path) -> None:
+    profile = tmp_path / "two.toml"
+    profile.write_text('[[service]]\nmodule = "recorder"\n[service.config]\nkeys = ["splc/**"]\n'
+                       f'out_dir = "{tmp_path / "rec"}"\n'
+                       '[[service]]\nmodule = "sim"\n')
+    cmd = [sys.executable, "-m", "services.cli.main", "up", str(profile), "--run-dir", str(tmp_path / "run")]
+    up = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                          env={**os.environ, "PYTHONPATH": str(REPO), "PYTHONUNBUFFERED": "1"})
+    pids: dict[str, int] = {}
+    ready: set[int] = set()
+    assert up.stdout is not None
+    deadline = time.monotonic() + 120
+    try:
+        for line in up.stdout:
+            m = re.search(r"started (\w+) \(python -m services\.\w+, pid (\d+)\)", line)
+            if m:
+                pids[m.group(1)] = int(m.group(2))
+            r = re.search(r"ready \(pid (\d+)\)", line)
+            if r:
+                ready.add(int(r.group(1)))
+            if len(pids) == 2 and ready >= set(pids.values()):
+                break
+            assert time.monotonic() < deadline, "splc up did not come up"
+        assert set(pids) == {"recorder", "sim"} and all(_alive(p) for p in pids.values())
+        up.send_signal(signal.SIGKILL)
+        up.wait(timeout=10)
+        deadline = time.monotonic() + 15
+        while any(_alive(p) for p in pids.values()) and time.monotonic() < deadline:
+            time.sleep(0.1)
+        orphans = {name: pid for name, pid in pids.items() if _alive(pid)}
+    finally:
+        for pid in pids.values():
+            if _alive(pid):
+                os.kill(pid, signal.SIGKILL)
+        if up.poll() is None:
+            up.kill()
+    assert not orphans, f"left running after kill -9 of splc up: {orphans}"
