@@ -74,6 +74,8 @@ class Contract:
     VERSION: ClassVar[int]
     STREAM: ClassVar[str]
     QOS: ClassVar[Qos]
+    MAX_BYTES: ClassVar[int]
+    """Largest encoded size a subscriber accepts (see :func:`contract`)."""
     _FIELDS: ClassVar[tuple[_FieldInfo, ...]]
 
     # -- construction-time validation -------------------------------------------------
@@ -395,14 +397,23 @@ def _array_from_wire(contract: str, name: str, spec: Arr, raw: Any) -> np.ndarra
 REGISTRY: dict[str, type[Contract]] = {}
 
 
-def contract(name: str, version: int, stream: str, qos: Qos) -> typing.Callable[[type[T]], type[T]]:
-    """Class decorator: turn an annotated class into a frozen, registered contract."""
+MAX_BYTES = 16 * 1024 * 1024
+"""A message's encoded size limit unless its contract sets a smaller one (the largest, a TransitionBatch of
+64 worlds, is a few hundred KiB)."""
+
+
+def contract(name: str, version: int, stream: str, qos: Qos, max_bytes: int = MAX_BYTES) -> typing.Callable[[type[T]], type[T]]:
+    """Class decorator: turn an annotated class into a frozen, registered contract. ``max_bytes``: the largest
+    encoded message a subscriber takes; a larger payload is counted and dropped before it is copied or decoded
+    (a flood of 50 MB payloads on a control key must not stall the loop that reads it)."""
+    if max_bytes < 1:
+        raise TypeError(f"contract {name!r}: max_bytes must be positive")
 
     def wrap(cls: type[T]) -> type[T]:
         if name in REGISTRY:
             raise TypeError(f"contract {name!r} declared twice")
         dc = dataclasses.dataclass(frozen=True, kw_only=True, eq=False)(cls)
-        dc.NAME, dc.VERSION, dc.STREAM, dc.QOS = name, version, stream, qos
+        dc.NAME, dc.VERSION, dc.STREAM, dc.QOS, dc.MAX_BYTES = name, version, stream, qos, max_bytes
         dc._FIELDS = _field_infos(dc)
         REGISTRY[name] = dc
         return dc

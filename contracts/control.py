@@ -9,7 +9,7 @@ from contracts._base import Contract, contract
 from contracts._fields import Arr, F, Qos
 
 
-@contract("splc.PolicyAction", version=1, stream="policy/action", qos=Qos.LATEST)
+@contract("splc.PolicyAction", version=1, stream="policy/action", qos=Qos.LATEST, max_bytes=4096)
 class PolicyAction(Contract):
     """A policy's action in its own units; the actuation service converts, limits and sends it (or not)."""
 

@@ -14,7 +14,7 @@ from contracts._base import Contract, contract
 from contracts._fields import Arr, F, Qos
 
 
-@contract("splc.Odometry", version=1, stream="odom", qos=Qos.LATEST)
+@contract("splc.Odometry", version=1, stream="odom", qos=Qos.LATEST, max_bytes=16384)
 class Odometry(Contract):
     """Robot pose in the odom frame and its velocity in the base frame."""
 
@@ -28,7 +28,7 @@ class Odometry(Contract):
     wz: Annotated[float, F(unit="rad/s", doc="yaw rate")]
 
 
-@contract("splc.Pedestrians", version=1, stream="peds", qos=Qos.LATEST)
+@contract("splc.Pedestrians", version=1, stream="peds", qos=Qos.LATEST, max_bytes=1024 * 1024)
 class Pedestrians(Contract):
     """Pedestrian states: ground truth from the simulator or tracks from the leg tracker."""
 
@@ -42,7 +42,7 @@ class Pedestrians(Contract):
     radius: Annotated[np.ndarray, Arr("float32", (None,), unit="m", ge=0)]
 
 
-@contract("splc.LaserScan", version=1, stream="scan", qos=Qos.LATEST)
+@contract("splc.LaserScan", version=1, stream="scan", qos=Qos.LATEST, max_bytes=1024 * 1024)
 class LaserScan(Contract):
     """A planar scan like sensor_msgs/LaserScan: beam i at angle_min + i * angle_increment."""
 
@@ -56,7 +56,7 @@ class LaserScan(Contract):
     ranges: Annotated[np.ndarray, Arr("float32", (None,), unit="m", finite=False, doc="+inf where no return")]
 
 
-@contract("splc.VelocityCommand", version=1, stream="cmd_vel", qos=Qos.LATEST)
+@contract("splc.VelocityCommand", version=1, stream="cmd_vel", qos=Qos.LATEST, max_bytes=4096)
 class VelocityCommand(Contract):
     """A base-frame velocity command, like geometry_msgs/Twist restricted to the plane."""
 
@@ -67,7 +67,7 @@ class VelocityCommand(Contract):
     source: Annotated[str, F(doc="who commanded it")] = ""
 
 
-@contract("splc.StopCommand", version=1, stream="stop", qos=Qos.LOSSLESS)
+@contract("splc.StopCommand", version=1, stream="stop", qos=Qos.LOSSLESS, max_bytes=4096)
 class StopCommand(Contract):
     """Emergency stop (stop=True) or release (stop=False); always wins over commands."""
 
@@ -76,7 +76,7 @@ class StopCommand(Contract):
     reason: Annotated[str, F()] = ""
 
 
-@contract("splc.NavGoal", version=1, stream="goal", qos=Qos.LATEST)
+@contract("splc.NavGoal", version=1, stream="goal", qos=Qos.LATEST, max_bytes=4096)
 class NavGoal(Contract):
     """Where the robot should go, in the odom frame; republished periodically so late joiners get it."""
 

@@ -7,7 +7,7 @@ from contracts._base import Contract, contract
 from contracts._fields import F, Qos
 
 
-@contract("splc.ServiceStatus", version=1, stream="status", qos=Qos.LOSSLESS)
+@contract("splc.ServiceStatus", version=1, stream="status", qos=Qos.LOSSLESS, max_bytes=256 * 1024)
 class ServiceStatus(Contract):
     """Reply of a service's status queryable: health and per-service counters."""
 

@@ -18,7 +18,7 @@ import zenoh
 from adapters.bus.config import BusConfig
 from adapters.bus.ratelimit import RateLimitedLog
 from adapters.bus.stamps import GapCounter, Stamp, Stamper, parse_stamp
-from contracts import Contract, ContractError, Qos
+from contracts import MAX_BYTES, Contract, ContractError, Qos
 from contracts.errors import SplcError
 
 log = logging.getLogger("splc.bus")
@@ -45,6 +45,9 @@ class Counters:
     handler_errors: int = 0
     invalid_stamps: int = 0
     """Attachments whose sequence jumped implausibly far (adapters.bus.stamps.MAX_PLAUSIBLE_GAP): not losses."""
+    oversize: int = 0
+    """Payloads over their key's size limit (the contract's ``MAX_BYTES``), dropped before they were copied or
+    decoded; also counted in ``dropped``."""
 
     def as_dict(self) -> dict[str, int]:
         return dict(self.__dict__)
@@ -88,10 +91,11 @@ class Publisher:
         """True when at least one subscriber is known for this key."""
         return bool(self._pub.matching_status.matching)
 
-    def wait_for_subscribers(self, timeout_s: float) -> bool:
+    def wait_for_subscribers(self, timeout_s: float, stop: threading.Event | None = None) -> bool:
+        """True once a subscriber matches; False after ``timeout_s`` or when ``stop`` is set (a service stopping)."""
         deadline = time.monotonic() + timeout_s
         while not self.matching():
-            if time.monotonic() > deadline:
+            if time.monotonic() > deadline or (stop is not None and stop.is_set()):
                 return False
             time.sleep(0.01)
         return True
@@ -122,8 +126,9 @@ class Subscription:
     sequence gaps it jumps over are counted as ``skipped``.
     """
 
-    def __init__(self, bus: Bus, key: str, qos: Qos, handle: Callable[[RawSample], None], capacity: int = 4096) -> None:
-        self.key, self.qos, self._bus, self._handle = key, qos, bus, handle
+    def __init__(self, bus: Bus, key: str, qos: Qos, handle: Callable[[RawSample], None], capacity: int = 4096,
+                 max_bytes: int = MAX_BYTES) -> None:
+        self.key, self.qos, self._bus, self._handle, self.max_bytes = key, qos, bus, handle, max_bytes
         self.gaps = GapCounter()
         self.received = self.dropped = self.skipped = self.lost = 0
         self._queue: collections.deque[RawSample] = collections.deque(maxlen=1 if qos is Qos.LATEST else None)
@@ -135,6 +140,14 @@ class Subscription:
         self._sub = bus.session.declare_subscriber(key, self._on_sample)
 
     def _on_sample(self, sample: zenoh.Sample) -> None:
+        size = len(sample.payload)
+        if size > self.max_bytes:  # before the copy out of Zenoh's buffer and before any decoding or logging
+            self.dropped += 1
+            self._bus.counters.dropped += 1
+            self._bus.counters.oversize += 1
+            self._bus.ratelog.warning(f"oversize:{self.key}", "dropped a %d-byte message on %s (limit %d bytes)",
+                                      size, self.key, self.max_bytes)
+            return
         att = sample.attachment
         raw = RawSample(str(sample.key_expr), sample.payload.to_bytes(), att.to_bytes() if att is not None else None, time.time_ns())
         with self._cond:
@@ -294,12 +307,14 @@ class Bus:
             sub.received += 1
             handler(Received(msg, raw.key, parse_stamp(raw.attachment)))
 
-        sub = Subscription(self, key, qos or contract.QOS, handle, capacity)
+        sub = Subscription(self, key, qos or contract.QOS, handle, capacity, max_bytes=contract.MAX_BYTES)
         self._keep(sub)
         return sub
 
-    def subscribe_raw(self, key: str, handler: Callable[[RawSample], None], qos: Qos = Qos.LOSSLESS, capacity: int = 65536) -> Subscription:
-        sub = Subscription(self, key, qos, handler, capacity)
+    def subscribe_raw(self, key: str, handler: Callable[[RawSample], None], qos: Qos = Qos.LOSSLESS, capacity: int = 65536,
+                      max_bytes: int = MAX_BYTES) -> Subscription:
+        """Undecoded samples; larger than ``max_bytes`` (pass the contract's ``MAX_BYTES`` when there is one) dropped."""
+        sub = Subscription(self, key, qos, handler, capacity, max_bytes)
         self._keep(sub)
         return sub
 
@@ -322,11 +337,17 @@ class Bus:
         self._keep(_Undeclarer(q))
         return q
 
-    def query(self, selector: str, payload: bytes | None = None, timeout_s: float = 2.0) -> list[tuple[str, bytes]]:
-        """All ok replies as (key, payload); error replies are logged and skipped."""
+    def query(self, selector: str, payload: bytes | None = None, timeout_s: float = 2.0,
+              max_bytes: int = MAX_BYTES) -> list[tuple[str, bytes]]:
+        """All ok replies as (key, payload); error replies, and replies over ``max_bytes``, are logged and skipped."""
         out = []
         for reply in self.session.get(selector, payload=payload, timeout=timeout_s):
             if reply.ok is not None:
+                if len(reply.ok.payload) > max_bytes:
+                    self.counters.oversize += 1
+                    self.ratelog.warning(f"oversize-reply:{selector}", "skipped a %d-byte reply to %s (limit %d bytes)",
+                                         len(reply.ok.payload), selector, max_bytes)
+                    continue
                 out.append((str(reply.ok.key_expr), reply.ok.payload.to_bytes()))
             else:
                 log.debug("error reply to %s: %s", selector, reply.err.payload.to_bytes())

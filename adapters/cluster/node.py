@@ -106,7 +106,7 @@ def _place(order: Order, cache: NodeCache, work: Path) -> None:
 
 
 def _progress(bus: Bus) -> dict[str, Any] | None:
-    for _key, payload in bus.query(keys.SERVICE_STATUS_ALL, timeout_s=1.0):
+    for _key, payload in bus.query(keys.SERVICE_STATUS_ALL, timeout_s=1.0, max_bytes=ServiceStatus.MAX_BYTES):
         try:
             st = ServiceStatus.decode(payload)
         except ContractError:

@@ -21,7 +21,7 @@ def collect_status(bus: object, timeout_s: float) -> list[dict[str, object]]:
     rows: list[dict[str, object]] = []
     for token in bus.tokens(keys.HEALTH_ALL, timeout_s):
         name = keys.service_of_health_key(token)
-        replies = bus.query(keys.service_query(name, "status"), timeout_s=timeout_s)
+        replies = bus.query(keys.service_query(name, "status"), timeout_s=timeout_s, max_bytes=ServiceStatus.MAX_BYTES)
         row: dict[str, object] = {"service": name, "alive": True, "state": "unresponsive"}
         for _key, payload in replies[:1]:
             try:

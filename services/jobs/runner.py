@@ -25,7 +25,7 @@ class JobError(SplcError, RuntimeError):
 
 
 def service_status(bus: Bus, name: str) -> ServiceStatus | None:
-    for _k, payload in bus.query(keys.service_query(name, "status"), timeout_s=2.0):
+    for _k, payload in bus.query(keys.service_query(name, "status"), timeout_s=2.0, max_bytes=ServiceStatus.MAX_BYTES):
         try:
             return ServiceStatus.decode(payload)
         except ContractError:

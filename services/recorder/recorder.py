@@ -18,6 +18,7 @@ import zenoh
 
 from adapters.bus.stamps import GapCounter, parse_stamp
 from adapters.recording import McapFile
+from contracts import MAX_BYTES
 from services.runtime import ConfigError, Service, ServiceConfig, opt
 
 
@@ -41,6 +42,9 @@ class RecorderConfig(ServiceConfig):
     """Start a new file after this many seconds (0: never)."""
     max_pending: int = opt(200_000, ge=1000)
     """Messages buffered before the recorder applies back-pressure to the bus."""
+    max_message_bytes: int = opt(MAX_BYTES, ge=1024)
+    """A larger message is not recorded but counted (``oversize`` in the status and the report): a flood of huge
+    payloads must not fill the recorder's memory."""
 
     def validate(self) -> None:
         if not self.keys:
@@ -65,6 +69,7 @@ class RecorderService(Service[RecorderConfig]):
         self.gaps: dict[str, GapCounter] = defaultdict(GapCounter)
         self.files: list[str] = []
         self.written = 0
+        self.oversize = 0
         self.flushed = 0  # messages whose chunk has been handed to the OS
         self._file: McapFile | None = None
         self._file_started = 0.0
@@ -75,6 +80,11 @@ class RecorderService(Service[RecorderConfig]):
         self._writer_thread.start()
 
     def _on_sample(self, sample: zenoh.Sample) -> None:
+        if len(sample.payload) > self.config.max_message_bytes:  # before the copy out of Zenoh's buffer
+            self.oversize += 1
+            self.bus.ratelog.warning(f"oversize:{sample.key_expr}", "not recorded: a %d-byte message on %s (limit %d)",
+                                 len(sample.payload), sample.key_expr, self.config.max_message_bytes)
+            return
         att = sample.attachment
         item = (str(sample.key_expr), sample.payload.to_bytes(), att.to_bytes() if att is not None else None, time.time_ns())
         with self._cond:
@@ -139,12 +149,14 @@ class RecorderService(Service[RecorderConfig]):
     def detail(self) -> dict[str, float]:
         per_key = {f"count/{k}": float(n) for k, n in list(self.counts.items())}
         return {**per_key, "written": float(self.written), "flushed": float(self.flushed), "files": float(len(self.files)),
-                "gaps": float(sum(g.gaps for g in self.gaps.values())), "pending": float(len(self._pending))}
+                "gaps": float(sum(g.gaps for g in self.gaps.values())), "pending": float(len(self._pending)),
+                "oversize": float(self.oversize)}
 
     def report(self) -> dict[str, object]:
         per_key = {k: {"messages": n, "lost": self.gaps[k].gaps if k in self.gaps else 0,
                        "invalid_stamps": self.gaps[k].invalid if k in self.gaps else 0} for k, n in sorted(self.counts.items())}
-        return {"files": self.files, "messages": self.written, "lost": sum(v["lost"] for v in per_key.values()), "keys": per_key}
+        return {"files": self.files, "messages": self.written, "lost": sum(v["lost"] for v in per_key.values()),
+                "oversize": self.oversize, "keys": per_key}
 
     def teardown(self) -> None:
         for s in self._subs:

@@ -65,7 +65,8 @@ class ViewService(Service[ViewConfig]):
                                  (PolicyAction, PolicyAction.STREAM), (VelocityCommand, VelocityCommand.STREAM),
                                  (Pedestrians, "peds/truth"), (Pedestrians, "peds/tracked")):
             # raw, with the latest-only queue: a message is decoded only if it is to be shown (max_rate_hz)
-            self.bus.subscribe_raw(keys.stream(robot, stream), self._shower(contract), qos=Qos.LATEST, capacity=1)
+            self.bus.subscribe_raw(keys.stream(robot, stream), self._shower(contract), qos=Qos.LATEST, capacity=1,
+                                   max_bytes=contract.MAX_BYTES)
         self.alive: dict[str, bool] = {}
         self._tokens = self.bus.watch_tokens(keys.HEALTH_ALL, self._on_token)
 
