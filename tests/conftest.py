@@ -12,6 +12,12 @@ from typing import Callable, Iterator
 
 import pytest
 
+if os.environ.get("PYTEST_XDIST_WORKER") and not os.environ.get("OMP_NUM_THREADS"):
+    # Two test workers share the cores: a worker and everything it starts (trainers, simulators) take one
+    # thread each. Two 2-thread OpenMP pools on 2 cores spin against each other: a 20 s training test
+    # took 207 s beside the cluster tests. Set before torch is imported anywhere in this process.
+    os.environ["OMP_NUM_THREADS"] = "1"
+
 from adapters.bus import Bus, BusConfig
 
 REPO = Path(__file__).resolve().parents[1]

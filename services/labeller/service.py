@@ -133,7 +133,7 @@ class LabellerService(Service[LabellerConfig]):
 
     def run(self) -> None:
         cfg = self.config
-        if cfg.require_recorder and not self.pub.wait_for_subscribers(cfg.start_timeout_s):
+        if cfg.require_recorder and not self.pub.wait_for_subscribers(cfg.start_timeout_s, self.stopping):
             self.message = "no recorder subscribed"
             self.log.error("nobody subscribed to the query stream within %.0f s", cfg.start_timeout_s)
             self.stopping.wait()

@@ -69,7 +69,7 @@ class Service(Generic[Cfg]):
             uptime_s=time.monotonic() - self.started, received=c.received, published=c.published,
             dropped=c.dropped, lost=c.lost,
             detail={"skipped": float(c.skipped), "handler_errors": float(c.handler_errors),
-                    "invalid_stamps": float(c.invalid_stamps), **self.detail(),
+                    "invalid_stamps": float(c.invalid_stamps), "oversize": float(c.oversize), **self.detail(),
                     **{f"publishes/{k}": 1.0 for k in sorted(self.bus.published_keys)}},
             message=self.message,
         )
@@ -108,10 +108,22 @@ def build_parser(service_cls: type[Service]) -> argparse.ArgumentParser:  # type
     return parser
 
 
+STOP_GRACE_S = 15
+"""A service asked to stop is gone this many seconds later at the latest: the launcher's own stop timeout
+(``stop_timeout_s``), kept by the kernel too, for the service whose launcher is gone (``die_with_parent``)."""
+
+
 def install_signal_handlers(stop: threading.Event) -> None:
-    """SIGINT and SIGTERM request a clean stop (background shells ignore SIGINT: reset it)."""
+    """SIGINT and SIGTERM request a clean stop (background shells ignore SIGINT: reset it).
+
+    The first one also arms ``alarm(STOP_GRACE_S)`` with SIGALRM left at its default action: if the clean stop
+    hangs (a wait that does not look at ``stop``, a stuck teardown), the kernel ends the process, with no need
+    of the interpreter or of a launcher that may have been killed itself."""
 
     def handler(signum: int, _frame: object) -> None:
+        if not stop.is_set():
+            signal.signal(signal.SIGALRM, signal.SIG_DFL)
+            signal.alarm(STOP_GRACE_S)
         stop.set()
 
     signal.signal(signal.SIGINT, handler)

@@ -72,10 +72,12 @@ class SimService(Service[SimConfig]):
 
     def _wait_subscribers(self) -> bool:
         r, cfg = self.runner, self.config
-        if not r.state_pub.wait_for_subscribers(cfg.start_timeout_s):
+        if not r.state_pub.wait_for_subscribers(cfg.start_timeout_s, self.stopping):
+            if self.stopping.is_set():
+                return False
             self.log.error("nobody subscribed to %s within %.0f s", keys.stream(cfg.robot, WorldsState.STREAM), cfg.start_timeout_s)
             return False
-        if cfg.require_recorder and not r.trans_pub.wait_for_subscribers(cfg.start_timeout_s):
+        if cfg.require_recorder and not r.trans_pub.wait_for_subscribers(cfg.start_timeout_s, self.stopping):
             self.log.error("no recorder on %s within %.0f s", keys.stream(cfg.robot, TransitionBatch.STREAM), cfg.start_timeout_s)
             return False
         return True

@@ -2,7 +2,9 @@
 
 Its services run in sessions of their own (so a Ctrl-C meant for ``splc up`` reaches only the launcher, which
 stops them in order); the kernel's parent-death signal (``PR_SET_PDEATHSIG``, set before each service runs)
-ends them when the launcher is gone, ``kill -9`` included. The same holds for a Ray worker lost with its node.
+asks them to stop when the launcher is gone, ``kill -9`` included, and a service whose clean stop hangs (the
+simulator waiting for a subscriber that will never come, as this test first found) is ended by the kernel's
+alarm ``STOP_GRACE_S`` later. The same holds for a Ray worker lost with its node.
 """
 from __future__ import annotations
 
@@ -16,6 +18,7 @@ from pathlib import Path
 
 import pytest
 
+from services.runtime.service import STOP_GRACE_S
 from tests.conftest import REPO
 
 pytestmark = pytest.mark.reliability
@@ -58,7 +61,7 @@ def test_a_sigkilled_splc_up_leaves_no_service_running(tmp_path: Path) -> None:
         assert set(pids) == {"recorder", "sim"} and all(_alive(p) for p in pids.values())
         up.send_signal(signal.SIGKILL)
         up.wait(timeout=10)
-        deadline = time.monotonic() + 15
+        deadline = time.monotonic() + STOP_GRACE_S + 5
         while any(_alive(p) for p in pids.values()) and time.monotonic() < deadline:
             time.sleep(0.1)
         orphans = {name: pid for name, pid in pids.items() if _alive(pid)}
