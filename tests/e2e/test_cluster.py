@@ -129,29 +129,12 @@ def _files(out: Path) -> set[str]:
     return names
 
 
-def test_ray_compare_equals_local_and_runs_on_both_nodes(cluster: Cluster, local_run: Path, tmp_path: Path) -> None:
+def test_ray_compare_equals_local_on_both_nodes_and_a_killed_nodes_cell_resumes(cluster: Cluster, local_run: Path,
+                                                                               tmp_path: Path) -> None:
+    """The cells spread over both nodes; once a training on the second node has sent a resume point, that node is
+    killed (SIGKILL to its whole process group). The training goes on from the point on the head node, and the
+    run directory and its compare.json are the local run's, to the last digit."""
     out = tmp_path / "ray"
-    p = subprocess.run(_compare(out, "--executor", "ray", "--ray-address", cluster.address),
-                       capture_output=True, text=True, env=cluster.env, timeout=900)
-    assert p.returncode == 0, p.stdout[-3000:] + p.stderr[-3000:]
-    assert _results(out) == _results(local_run)
-    assert _files(out) == _files(local_run) | {"cluster.json"}
-    placed = json.loads((out / "cluster.json").read_text())
-    nodes = {a["node_name"].split("/")[0] for rec in placed.values() for a in rec["attempts"]}
-    assert nodes == {"head", "second"}, placed
-    trains = {k: rec["attempts"][-1]["node_name"].split("/")[0] for k, rec in placed.items() if k.startswith("train-")}
-    assert len(trains) == 4 and set(trains.values()) == {"head", "second"}, trains
-    # content moved by hash: every dataset blob reached each node once, not once per cell
-    fetched = sum(a.get("fetched_bytes", 0) for rec in placed.values() for a in rec["attempts"])
-    put = sum(a.get("put_bytes", 0) for rec in placed.values() for a in rec["attempts"])
-    assert 0 < fetched <= 2 * put
-    assert re.search(r"train-\S+ \| node (head|second)/\w+: step \d+/300, \d+ steps/s, ETA", p.stdout), p.stdout[-3000:]
-
-
-def test_a_cell_whose_node_dies_resumes_on_the_other(cluster: Cluster, local_run: Path, tmp_path: Path) -> None:
-    """The second node is killed (SIGKILL) once a training on it has sent a resume point; that training goes on
-    from the point on the head node, and the results equal the local run's to the last digit."""
-    out = tmp_path / "ray-kill"
     hub = f"tcp/127.0.0.1:{free_port()}"
     env = {**cluster.env, "SPLC_HUB": hub}
     proc = subprocess.Popen(_compare(out, "--executor", "ray", "--ray-address", cluster.address),
@@ -165,6 +148,7 @@ def test_a_cell_whose_node_dies_resumes_on_the_other(cluster: Cluster, local_run
             m = re.search(r"(train-\S+): resume point from node second/", line)
             if m and not victim:
                 victim = m.group(1)
+                # splc status on the driver's bus lists the cells under way, with their node
                 status = subprocess.run([sys.executable, "-m", "services.cli.main", "status", "--json"],
                                         capture_output=True, text=True, env=env, timeout=60)
                 rows = json.loads(status.stdout.strip().splitlines()[-1])["services"]
@@ -179,9 +163,21 @@ def test_a_cell_whose_node_dies_resumes_on_the_other(cluster: Cluster, local_run
     assert proc.returncode == 0 and victim, text[-4000:]
     assert re.search(rf"{victim}: lost node second/\w+ \(\w+\); again from its resume point", text), text[-4000:]
     assert re.search(rf"{victim}: on node head/\w+ \(attempt 2\)", text), text[-4000:]
+    assert re.search(r"train-\S+ \| node (head|second)/\w+: step \d+/300, \d+ steps/s, ETA", text), text[-4000:]
     steps = json.loads((out / "steps.json").read_text())
     assert steps[victim]["metrics"]["resumed_from_step"] >= 100
+
     assert _results(out) == _results(local_run)
+    assert _files(out) == _files(local_run) | {"cluster.json"}
+    placed = json.loads((out / "cluster.json").read_text())
+    nodes = {a["node_name"].split("/")[0] for rec in placed.values() for a in rec["attempts"]}
+    assert nodes == {"head", "second"}, placed
+    assert [a["node_name"].split("/")[0] for a in placed[victim]["attempts"]] == ["second", "head"]
+    assert len([k for k in placed if k.startswith("train-")]) == 4
+    # content moved by hash: every blob reached each node at most once, not once per cell
+    fetched = sum(a.get("fetched_bytes", 0) for rec in placed.values() for a in rec["attempts"])
+    put = sum(a.get("put_bytes", 0) for rec in placed.values() for a in rec["attempts"])
+    assert 0 < fetched <= 2 * put
 
 
 def test_a_cell_with_a_bad_config_fails_the_run_at_once_with_its_error(cluster: Cluster, tmp_path: Path) -> None:
