@@ -3,7 +3,6 @@ endpoints on free ports, multicast scouting off (the BusConfig default)."""
 from __future__ import annotations
 
 import os
-import socket
 import subprocess
 import sys
 import time
@@ -18,15 +17,15 @@ if os.environ.get("PYTEST_XDIST_WORKER") and not os.environ.get("OMP_NUM_THREADS
     # took 207 s beside the cluster tests. Set before torch is imported anywhere in this process.
     os.environ["OMP_NUM_THREADS"] = "1"
 
-from adapters.bus import Bus, BusConfig
+from adapters.bus import Bus, BusConfig, free_hub_port
 
 REPO = Path(__file__).resolve().parents[1]
 
 
 def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
+    """A free loopback port for an endpoint a test names (a hub, a ROS router, a web server), below the ephemeral
+    range (``free_hub_port``): with two test workers, the other's peers listen on ephemeral ports all the time."""
+    return free_hub_port()
 
 
 @pytest.fixture(autouse=True)
@@ -50,7 +49,7 @@ def private_hub() -> Iterator[str]:
     """Profiles the tests launch (``splc collect``, jobs, ``splc up``) meet on a hub of this session's own,
     not on the default tcp/127.0.0.1:7447, where a user's pipeline may be running: every ``splc`` and service
     process the tests start inherits ``SPLC_HUB``, which their entry points read."""
-    hub = f"tcp/127.0.0.1:{free_port()}"
+    hub = f"tcp/127.0.0.1:{free_hub_port()}"  # not an ephemeral port: another test's peers could take it between jobs
     previous = os.environ.get("SPLC_HUB")
     os.environ["SPLC_HUB"] = hub
     yield hub
@@ -63,7 +62,7 @@ def private_hub() -> Iterator[str]:
 @pytest.fixture
 def bus_config() -> BusConfig:
     """An embedded-mesh config with its own hub port, so tests never meet each other."""
-    return BusConfig(hub=f"tcp/127.0.0.1:{free_port()}")
+    return BusConfig(hub=f"tcp/127.0.0.1:{free_hub_port()}")
 
 
 @pytest.fixture

@@ -87,6 +87,33 @@ class BusConfig:
         return dataclasses.asdict(self)
 
 
+def free_hub_port(host: str = "127.0.0.1") -> int:
+    """A free port for a hub of the embedded mesh, below the kernel's ephemeral range.
+
+    Every other peer of a mesh listens on port 0, so it gets an ephemeral port; a hub port from that range can
+    be taken by a peer of another mesh while its own hub is down between jobs, and the next job's peers would
+    then join that other mesh. Below the range nothing takes a port by chance."""
+    import random
+    import socket
+
+    low = 32768
+    try:
+        with open("/proc/sys/net/ipv4/ip_local_port_range") as f:
+            low = int(f.read().split()[0])
+    except (OSError, ValueError, IndexError):
+        pass
+    rng = random.SystemRandom()
+    for _ in range(200):
+        port = rng.randrange(max(1024, low - 12000), low)
+        with socket.socket() as s:
+            try:
+                s.bind((host, port))
+            except OSError:
+                continue
+            return port
+    raise BusConfigError(f"no free port below {low} on {host} for a hub")
+
+
 def add_bus_arguments(parser: argparse.ArgumentParser) -> None:
     """The transport flags every program shares (as in the zenoh-python examples)."""
     g = parser.add_argument_group("bus (Zenoh)")

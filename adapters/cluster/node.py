@@ -17,14 +17,13 @@ import os
 import queue
 import re
 import shutil
-import socket
 import threading
 import time
 from collections.abc import Callable, Iterator, Mapping
 from pathlib import Path
 from typing import Any
 
-from adapters.bus import Bus, BusConfig
+from adapters.bus import Bus, BusConfig, free_hub_port
 from adapters.cluster.blobs import Entry, Hasher, NodeCache, directories
 from adapters.cluster.rebase import rebase
 from contracts import ContractError, ServiceStatus, keys
@@ -63,11 +62,8 @@ class Order:
 
 
 def loopback_bus() -> BusConfig:
-    """A bus of the cell's own: the embedded loopback mesh on a free port, so cells on one node never meet."""
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
-        s.bind(("127.0.0.1", 0))
-        port = s.getsockname()[1]
-    return BusConfig(hub=f"tcp/127.0.0.1:{port}")
+    """A bus of the cell's own: the embedded loopback mesh on a free hub port, so cells on one node never meet."""
+    return BusConfig(hub=f"tcp/127.0.0.1:{free_hub_port()}")
 
 
 def parse_progress(message: str) -> dict[str, float] | None:

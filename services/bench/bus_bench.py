@@ -16,17 +16,10 @@ from pathlib import Path
 
 import numpy as np
 
-from adapters.bus import Bus, BusConfig
+from adapters.bus import Bus, BusConfig, free_hub_port
 from contracts import Blob, Qos, ServiceStatus, keys
 from services.bench.keys import DONE, FLOOD, PING, PONG, RECORD
 
-
-def _free_port() -> int:
-    import socket
-
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
 
 
 def _spawn(args: list[str], hub: str) -> subprocess.Popen[bytes]:
@@ -99,7 +92,7 @@ def recorder_rate(bus: Bus, hub: str, count: int, out_dir: Path) -> dict[str, fl
 
 
 def run(quick: bool = False) -> dict[str, float]:
-    hub = f"tcp/127.0.0.1:{_free_port()}"
+    hub = f"tcp/127.0.0.1:{free_hub_port()}"
     scale = 0.2 if quick else 1.0
     bus = Bus.open(BusConfig(hub=hub))  # claims the hub: the children join it
     echo = _spawn(["services.bench.echo"], hub)

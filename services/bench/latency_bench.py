@@ -142,7 +142,7 @@ from typing import Any
 
 import numpy as np
 
-from adapters.bus import Bus, BusConfig, RawSample
+from adapters.bus import Bus, BusConfig, RawSample, free_hub_port
 from adapters.bus.stamps import parse_stamp
 from adapters.turtlebot.cdr import CMD_VEL_TYPES, LASER_SCAN, RosCodec
 from adapters.turtlebot.link import RosSubscriber
@@ -157,13 +157,6 @@ REPO = Path(__file__).resolve().parents[2]
 STAGES = ("scan_to_cmd", "processing", "scan_to_action", "actuation_hold", "action_to_cycle", "bridge_in", "tracker",
           "policy", "action_hop", "cmd_out", "emulator_scan")
 
-
-def _free_port() -> int:
-    import socket
-
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
 
 
 @dataclass
@@ -295,7 +288,7 @@ class _Up:
     """``splc up`` of the emulated profile on ports of its own; output drained and kept."""
 
     def __init__(self, run_dir: Path, mapping: str, cmd_vel_type: str, sets: tuple[str, ...]) -> None:
-        self.hub, self.ros = f"tcp/127.0.0.1:{_free_port()}", f"tcp/127.0.0.1:{_free_port()}"
+        self.hub, self.ros = f"tcp/127.0.0.1:{free_hub_port()}", f"tcp/127.0.0.1:{free_hub_port()}"
         profile = run_dir / "tb4-latency.toml"
         profile.write_text(f'extends = "turtlebot-emulated"\n[bus]\nhub = "{self.hub}"\n')
         args = [f'emulator.ros_listen=["{self.ros}"]', f'robot.ros_connect=["{self.ros}"]', "actuation.always_publish=true"]
@@ -337,7 +330,7 @@ class _View:
     def __init__(self, run_dir: Path, hub: str) -> None:
         from services.bench.foxglove_drain import FoxgloveDrain
 
-        self.port = _free_port()
+        self.port = free_hub_port()
         self.p = subprocess.Popen([sys.executable, "-m", "services.view", "--hub", hub, "--robot", ROBOT, "--port", str(self.port),
                                    "--robot-radius", "0.17"], cwd=run_dir, env={**os.environ, "PYTHONPATH": str(REPO)},
                                   stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)

@@ -42,7 +42,6 @@ taking ``base_stop_time_s``).
 from __future__ import annotations
 
 import math
-import socket
 import subprocess
 import sys
 import threading
@@ -54,7 +53,7 @@ from typing import Any, Iterable
 import msgpack
 import numpy as np
 
-from adapters.bus import Bus, BusConfig
+from adapters.bus import Bus, BusConfig, free_hub_port
 from contracts import Pedestrians, PolicyAction, Qos, ServiceStatus, VelocityCommand, keys
 
 ROBOT = "sim0"
@@ -207,11 +206,6 @@ def nan_policy_payload(value: float, kinematics: str = "holonomic") -> bytes:
 # The bench
 
 
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
-
 
 class _Proc:
     """A service process whose output is drained (a full pipe would block it) and kept for diagnosis."""
@@ -267,7 +261,7 @@ class _Trials:
 
 class WatchdogBench:
     def __init__(self, seed: int = 0, log: bool = False) -> None:
-        self.cfg = BusConfig(hub=f"tcp/127.0.0.1:{_free_port()}")
+        self.cfg = BusConfig(hub=f"tcp/127.0.0.1:{free_hub_port()}")
         self.bus = Bus.open(self.cfg)
         self.mon = Monitor(self.bus)
         self.rng = np.random.default_rng(seed)

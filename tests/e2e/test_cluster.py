@@ -25,6 +25,7 @@ from typing import Any
 
 import pytest
 
+from adapters.bus import free_hub_port
 from tests.conftest import REPO, free_port
 
 pytestmark = [pytest.mark.e2e, pytest.mark.cluster]
@@ -129,13 +130,14 @@ def _files(out: Path) -> set[str]:
     return names
 
 
+@pytest.mark.timeout(900)  # beside another test worker on 2 cores the run took over 300 s
 def test_ray_compare_equals_local_on_both_nodes_and_a_killed_nodes_cell_resumes(cluster: Cluster, local_run: Path,
                                                                                tmp_path: Path) -> None:
     """The cells spread over both nodes; once a training on the second node has sent a resume point, that node is
     killed (SIGKILL to its whole process group). The training goes on from the point on the head node, and the
     run directory and its compare.json are the local run's, to the last digit."""
     out = tmp_path / "ray"
-    hub = f"tcp/127.0.0.1:{free_port()}"
+    hub = f"tcp/127.0.0.1:{free_hub_port()}"
     env = {**cluster.env, "SPLC_HUB": hub}
     proc = subprocess.Popen(_compare(out, "--executor", "ray", "--ray-address", cluster.address),
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env)
