@@ -15,7 +15,7 @@ import os
 import shutil
 import threading
 import uuid
-from collections.abc import Iterable, Iterator
+from collections.abc import Iterator
 from pathlib import Path
 
 from adapters.artifacts import ArtifactError, sha256_file
@@ -146,8 +146,3 @@ def link_or_copy(src: Path, dest: Path) -> None:
     except OSError:
         shutil.copyfile(src, tmp)
     tmp.replace(dest)
-
-
-def unique_blobs(entries: Iterable[Entry]) -> dict[str, int]:
-    """sha256 -> size over ``entries``, each blob once."""
-    return {e.sha256: e.size for e in entries}

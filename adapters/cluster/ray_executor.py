@@ -23,7 +23,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from adapters.cluster.blobs import Entry, Hasher, directories, link_or_copy, place_file
+from adapters.cluster.blobs import Hasher, directories, link_or_copy, place_file
 from adapters.cluster.cell import Cell, CellError
 from adapters.cluster.node import Order, Tree, run_cell
 
@@ -67,7 +67,6 @@ class RayExecutor:
         self._lock = threading.Lock()
         self._running: dict[str, Any] = {}
         self._cancelled = threading.Event()
-        self._records: dict[str, dict[str, Any]] = {}
         self._nodes: dict[str, str] = {}
         self._task = ray.remote(run_cell)
 
@@ -228,7 +227,6 @@ class RayExecutor:
             return
         root = _common_root([Path(o) for o in cell.outputs])
         with self._lock:
-            self._records[cell.name] = record
             path = _run_root(root) / "cluster.json"
             old = json.loads(path.read_text()) if path.exists() else {}
             old[cell.name] = record
@@ -250,7 +248,6 @@ class _Landing:
         out = []
         for root, tree in self.listing.items():
             for e in tree["entries"]:
-                e = e if isinstance(e, Entry) else Entry(**e)
                 if e.sha256 == sha:
                     out.append(Path(root) / e.path if e.path else Path(root))
         return out
