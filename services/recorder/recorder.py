@@ -4,6 +4,12 @@ The Zenoh callback only appends to a pending list; one writer thread turns the
 list into MCAP records, so a slow disk slows publishers down (lossless keys
 block) instead of losing data. Per-key counts and sequence gaps are reported at
 stop and in the status reply.
+
+A stop first lets the messages in flight arrive (until the keys are quiet for
+``STOP_QUIET_S``, at most ``STOP_LINGER_S``), then completes the file and its
+report, and only then releases the Zenoh subscribers: a teardown of Zenoh that
+hangs costs time, never the file. What still arrives after the file is complete
+is counted (``after_stop``) and named in the log, not lost silently.
 """
 from __future__ import annotations
 
@@ -20,6 +26,11 @@ from adapters.bus.stamps import GapCounter, parse_stamp
 from adapters.recording import McapFile
 from contracts import MAX_BYTES
 from services.runtime import ConfigError, Service, ServiceConfig, opt
+
+STOP_QUIET_S = 0.1
+"""A stop waits until no message has arrived for this long (the ones in flight at the stop request)..."""
+STOP_LINGER_S = 1.0
+"""...but no longer than this on keys that never pause."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -71,6 +82,8 @@ class RecorderService(Service[RecorderConfig]):
         self.written = 0
         self.oversize = 0
         self.flushed = 0  # messages whose chunk has been handed to the OS
+        self.after_stop = 0  # arrived once the file was complete: counted, not recorded
+        self._last_arrival = time.monotonic()
         self._file: McapFile | None = None
         self._file_started = 0.0
         self._index = 0
@@ -85,11 +98,18 @@ class RecorderService(Service[RecorderConfig]):
             self.bus.ratelog.warning(f"oversize:{sample.key_expr}", "not recorded: a %d-byte message on %s (limit %d)",
                                  len(sample.payload), sample.key_expr, self.config.max_message_bytes)
             return
+        self._last_arrival = time.monotonic()
         att = sample.attachment
         item = (str(sample.key_expr), sample.payload.to_bytes(), att.to_bytes() if att is not None else None, time.time_ns())
         with self._cond:
+            if self._closing:
+                self.after_stop += 1
+                return
             while len(self._pending) >= self.config.max_pending and not self._closing:
                 self._cond.wait(0.05)  # back-pressure: lossless publishers block
+            if self._closing:  # the writer has gone while this one waited
+                self.after_stop += 1
+                return
             self._pending.append(item)
 
     def _open_file(self) -> McapFile:
@@ -156,28 +176,45 @@ class RecorderService(Service[RecorderConfig]):
         per_key = {k: {"messages": n, "lost": self.gaps[k].gaps if k in self.gaps else 0,
                        "invalid_stamps": self.gaps[k].invalid if k in self.gaps else 0} for k, n in sorted(self.counts.items())}
         return {"files": self.files, "messages": self.written, "lost": sum(v["lost"] for v in per_key.values()),
-                "oversize": self.oversize, "keys": per_key}
+                "oversize": self.oversize, "after_stop": self.after_stop, "keys": per_key}
+
+    def _linger(self) -> None:
+        """Let the messages in flight at the stop request arrive: until the keys pause, at most STOP_LINGER_S."""
+        deadline = time.monotonic() + STOP_LINGER_S
+        while time.monotonic() < deadline and time.monotonic() - self._last_arrival < STOP_QUIET_S:
+            time.sleep(0.01)
 
     def teardown(self) -> None:
-        for s in self._subs:
-            try:
-                s.undeclare()
-            except zenoh.ZError:
-                pass
+        self._linger()
         with self._cond:
             self._closing = True
             self._cond.notify_all()
         self._writer_thread.join(timeout=60)
         if self._file is not None:
             self._file.close()
+        self._write_report()
+        for s in self._subs:  # after the file is complete: if Zenoh's teardown hangs, the file is whole
+            try:
+                s.undeclare()
+            except zenoh.ZError:
+                pass
+        if self.after_stop:
+            self.log.warning("%d message(s) arrived after the file was complete: not recorded (after_stop in the report)",
+                             self.after_stop)
+            self._write_report(quiet=True)
+
+    def _write_report(self, quiet: bool = False) -> None:
         report = self.report()
         if not self.files:
-            self.log.info("stopped: nothing recorded")
-            return
-        first = Path(self.files[0]) if self.files else Path(self.config.out_dir) / f"{self.config.prefix}_empty.mcap"
-        out = first.with_suffix(".report.json")
+            if quiet:
+                return
+            self.log.info("stopped: nothing recorded%s", f" ({self.after_stop} after the stop)" if self.after_stop else "")
+            return None
+        out = Path(self.files[0]).with_suffix(".report.json")
         out.parent.mkdir(parents=True, exist_ok=True)
         out.write_text(json.dumps(report, indent=2))
+        if quiet:
+            return
         for key, v in report["keys"].items():  # type: ignore[union-attr]
             self.log.info("recorded %s: %d messages, %d lost", key, v["messages"], v["lost"])
         self.log.info("stopped: %d messages in %d file(s), %d lost; report %s", self.written, len(self.files), report["lost"], out)

@@ -8,6 +8,7 @@ implements ``setup`` (declare publishers and subscribers) and optionally ``run``
 from __future__ import annotations
 
 import argparse
+import faulthandler
 import logging
 import os
 import signal
@@ -118,12 +119,14 @@ def install_signal_handlers(stop: threading.Event) -> None:
 
     The first one also arms ``alarm(STOP_GRACE_S)`` with SIGALRM left at its default action: if the clean stop
     hangs (a wait that does not look at ``stop``, a stuck teardown), the kernel ends the process, with no need
-    of the interpreter or of a launcher that may have been killed itself."""
+    of the interpreter or of a launcher that may have been killed itself. A second before that, faulthandler
+    writes every thread's stack to stderr (the service's log), so that a hung stop says where it hung."""
 
     def handler(signum: int, _frame: object) -> None:
         if not stop.is_set():
             signal.signal(signal.SIGALRM, signal.SIG_DFL)
             signal.alarm(STOP_GRACE_S)
+            faulthandler.dump_traceback_later(STOP_GRACE_S - 1, exit=False)
         stop.set()
 
     signal.signal(signal.SIGINT, handler)
