@@ -57,6 +57,7 @@ __all__ = [
     "secure_router_config",
     "splc_service_grant",
     "write_credentials",
+    "write_private",
 ]
 
 # --------------------------------------------------------------------------------------
@@ -168,11 +169,14 @@ def _write_pem_key(path: Path, key: Any) -> None:
         serialization.PrivateFormat.PKCS8,
         serialization.NoEncryption(),
     )
-    _write_private(path, data)
+    write_private(path, data)
 
 
-def _write_private(path: Path, data: bytes) -> None:
-    """Write ``data`` to ``path`` readable by the owner only."""
+def write_private(path: str | os.PathLike[str], data: bytes) -> None:
+    """Write ``data`` to ``path`` readable by the owner only (keys, passwords, configs holding a password).
+
+    The file is created mode 0600, so the secret is never readable by others, not even between the write and a
+    chmod; an existing file is narrowed to 0600 too."""
     fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600)
     with os.fdopen(fd, "wb") as handle:
         handle.write(data)
@@ -302,7 +306,7 @@ def write_credentials(path: str | os.PathLike[str], users: Mapping[str, str]) ->
         lines.append(f"{user}:{password}\n")
     target = Path(path)
     target.parent.mkdir(parents=True, exist_ok=True)
-    _write_private(target, "".join(lines).encode())
+    write_private(target, "".join(lines).encode())
     return target
 
 

@@ -9,6 +9,13 @@ asked). A port whose readings arrive on their own (the TurtleBot: /scan and
 loop publishes that reading at once: polling a 5.5 Hz scan at 5.5 Hz would add
 up to a whole scan period (182 ms) of delay before the tracker saw it. A
 reading is never published twice (same stamp), whichever way it was found.
+
+The bridge is the last hop before the base, so it keeps two promises of its own,
+whatever happens upstream: when the velocity commands stop (a frozen or dead
+actuation service) for ``cmd_timeout_s``, it commands zero once; and a
+``StopCommand`` on ``splc/control/<robot>/stop`` zeroes the base and holds it
+(commands are ignored) until a release, exactly as the actuation service does.
+Neither waits for the base's own command timeout (0.5 s on a Create 3).
 """
 from __future__ import annotations
 
@@ -19,7 +26,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from adapters.bus import Bus, Received
-from contracts import LaserScan, NavGoal, Odometry, Pedestrians, VelocityCommand, keys
+from contracts import LaserScan, NavGoal, Odometry, Pedestrians, StopCommand, VelocityCommand, keys
 from splc_domain.robot_port import RobotPort, Twist2D
 
 
@@ -31,17 +38,29 @@ class BridgeRates:
     goal_hz: float = 1.0
 
 
+CMD_TIMEOUT_S = 0.3
+"""Zero the base when no velocity command came for this long: the actuation service sends one every control
+cycle (50 Hz), so 15 missed cycles mean it is frozen or gone."""
+
+
 class RobotBridge:
     def __init__(self, bus: Bus, port: RobotPort, robot: str, rates: BridgeRates = BridgeRates(),
-                 odom_frame: str = "odom", laser_frame: str = "laser") -> None:
-        self.bus, self.port, self.rates = bus, port, rates
+                 odom_frame: str = "odom", laser_frame: str = "laser", cmd_timeout_s: float = CMD_TIMEOUT_S) -> None:
+        self.bus, self.port, self.rates, self.cmd_timeout_s = bus, port, rates, cmd_timeout_s
         self.odom_frame, self.laser_frame = odom_frame, laser_frame
         self.odom_pub = bus.publisher(Odometry, keys.stream(robot, Odometry.STREAM))
         self.scan_pub = bus.publisher(LaserScan, keys.stream(robot, LaserScan.STREAM))
         self.peds_pub = bus.publisher(Pedestrians, keys.stream(robot, "peds/truth"))
         self.goal_pub = bus.publisher(NavGoal, keys.stream(robot, NavGoal.STREAM))
         bus.subscribe(VelocityCommand, keys.stream(robot, VelocityCommand.STREAM), self._on_cmd)
+        bus.subscribe(StopCommand, keys.stop(robot), self._on_stop)
         self.commands = 0
+        self.cmd_timeouts = 0  # times the commands stopped while the base was moving
+        self.ignored_while_stopped = 0
+        self._cmd_lock = threading.Lock()
+        self._last_cmd = time.monotonic()
+        self._moving = False  # the last command sent to the base was not zero
+        self._stop_latched = False
         self.published = {"odom": 0, "scan": 0, "peds": 0, "goal": 0}
         self._episode = 0
         self._last_stamp: dict[str, float] = {}  # a real robot's reading may not have changed since the last poll
@@ -51,8 +70,36 @@ class RobotBridge:
 
     def _on_cmd(self, r: Received[VelocityCommand]) -> None:
         c = r.msg
-        self.port.command(Twist2D(c.linear_x, c.linear_y, c.angular_z))
-        self.commands += 1
+        with self._cmd_lock:
+            self._last_cmd = time.monotonic()
+            if self._stop_latched:
+                self.ignored_while_stopped += 1
+                return
+            twist = Twist2D(c.linear_x, c.linear_y, c.angular_z)
+            self.port.command(twist)
+            self._moving = twist != Twist2D.zero()
+            self.commands += 1
+
+    def _on_stop(self, r: Received[StopCommand]) -> None:
+        with self._cmd_lock:
+            self._stop_latched = r.msg.stop
+            if r.msg.stop:
+                self.port.command(Twist2D.zero())
+                self._moving = False
+
+    def _watch_commands(self) -> None:
+        """Zero the base once when its commands have stopped coming while it moves."""
+        with self._cmd_lock:
+            if self._moving and time.monotonic() - self._last_cmd > self.cmd_timeout_s:
+                self.port.command(Twist2D.zero())
+                self._moving = False
+                self.cmd_timeouts += 1
+
+    def counters(self) -> dict[str, float]:
+        """For a status reply: commands passed to the base, deadlines missed, commands held back by a stop."""
+        return {"commands": float(self.commands), "cmd_timeouts": float(self.cmd_timeouts),
+                "ignored_while_stopped": float(self.ignored_while_stopped), "stop_latched": float(self._stop_latched),
+                **{f"published/{k}": float(v) for k, v in self.published.items()}}
 
     def notify(self, what: str) -> None:
         """A new ``odom`` or ``scan`` reading has arrived (any thread): the loop publishes it at once."""
@@ -116,6 +163,7 @@ class RobotBridge:
                 if now >= t:
                     self._publish(what)
                     due[what] = max(t + periods[what], now)  # never burst to catch up
-            # woken by notify() or the next poll; at least every 0.1 s to see ``stopping``
-            if self._wake.wait(min(0.1, max(0.0, min(due.values()) - time.monotonic()))):
+            self._watch_commands()
+            # woken by notify() or the next poll; at least every 50 ms, for ``stopping`` and the command deadline
+            if self._wake.wait(min(0.05, max(0.0, min(due.values()) - time.monotonic()))):
                 self._wake.clear()

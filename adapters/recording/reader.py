@@ -1,14 +1,27 @@
-"""Reading recordings: raw records or decoded contracts, from one or many files, in time order."""
+"""Reading recordings: raw records or decoded contracts, from one or many files, in time order.
+
+A file whose writer was killed has no summary and may end in a torn record. Every
+reader here then falls back to a scan of its complete chunks, in file order (as
+rosbag2's MCAP storage does with ``AllowFallbackScan``): what the recorder had
+flushed is read, the torn tail is skipped, and the file is named once in a
+warning (and in ``unfinished`` when the caller passes a list). A complete chunk
+that fails its CRC is still an error (:class:`RecordingDamaged`), and a file with
+no complete chunk at all is :class:`RecordingUnfinished`.
+"""
 from __future__ import annotations
 
 import heapq
+import logging
+import os
+import struct
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TypeVar
 
 import zstandard
-from mcap.reader import make_reader
+from mcap.exceptions import EndOfFile, McapError
+from mcap.reader import NonSeekingReader, make_reader
 
 from contracts import REGISTRY, Contract, ContractError
 from contracts.errors import SplcError
@@ -38,6 +51,29 @@ class RecordingDamaged(SplcError, ValueError):
     """A recording's chunk fails its CRC or does not decompress; the message names the file and the chunk's offset."""
 
 
+class RecordingUnfinished(SplcError, ValueError):
+    """A recording that was never closed holds not one complete chunk: there is nothing to read."""
+
+
+@dataclass(frozen=True)
+class Unfinished:
+    """A file read by the fallback scan: the ``messages`` of its complete chunks (before any key or contract
+    filter); its torn tail was skipped."""
+
+    path: Path
+    messages: int
+    size: int
+
+    def describe(self) -> str:
+        return (f"{self.path}: not closed (its recorder was killed?): read the {self.messages} messages of its "
+                f"complete chunks, skipped the torn tail; splc recover {self.path} writes a closed copy")
+
+
+log = logging.getLogger("splc.recording")
+_TORN_TAIL = (EndOfFile, struct.error)
+"""What the mcap reader raises where a record runs past the end of the file: the tail a killed writer leaves."""
+
+
 def damaged_chunk(path: Path) -> tuple[int, str] | None:
     """The offset of the first chunk of ``path`` that fails its CRC or its decompression, and why (None: all good).
     A diagnostic pass over the chunk index, run once reading has failed."""
@@ -60,7 +96,11 @@ def damaged_chunk(path: Path) -> tuple[int, str] | None:
     return None
 
 
-def _iter_file(path: Path, keys: set[str] | None, contract: str | None = None) -> Iterator[tuple[int, int, Record]]:
+def _iter_file(path: Path, keys: set[str] | None, contract: str | None = None,
+               unfinished: list[Unfinished] | None = None) -> Iterator[tuple[int, int, Record]]:
+    if not _has_summary(path):
+        yield from _scan_complete_chunks(path, keys, contract, unfinished)
+        return
     try:
         yield from _iter_file_unchecked(path, keys, contract)
     except (ValueError, OSError, zstandard.ZstdError) as exc:  # mcap's CRCValidationError is a ValueError
@@ -70,6 +110,44 @@ def _iter_file(path: Path, keys: set[str] | None, contract: str | None = None) -
         if bad is None:
             raise
         raise RecordingDamaged(f"{path}: the chunk at byte offset {bad[0]} is damaged ({bad[1]})") from None
+
+
+def _has_summary(path: Path) -> bool:
+    """Whether the file ends in a footer (its writer finished it). An unfinished file has none."""
+    try:
+        with open(path, "rb") as f:
+            make_reader(f).get_summary()
+        return True
+    except (McapError, struct.error, ValueError):
+        return False
+
+
+def _scan_complete_chunks(path: Path, keys: set[str] | None, contract: str | None,
+                          unfinished: list[Unfinished] | None) -> Iterator[tuple[int, int, Record]]:
+    """Every message of every complete chunk of an unfinished file, in file order; the torn tail ends the scan."""
+    n = total = 0
+    with open(path, "rb") as f:
+        size = os.fstat(f.fileno()).st_size
+        try:
+            for _schema, channel, message in NonSeekingReader(f, validate_crcs=True).iter_messages(log_time_order=False):
+                total += 1
+                if keys is not None and channel.topic not in keys:
+                    continue
+                if contract is not None and channel.metadata.get("contract") != contract:
+                    continue
+                n += 1
+                yield message.log_time, n, Record(channel.topic, message.log_time, message.publish_time, message.sequence,
+                                                  channel.metadata.get("publisher", ""), bytes(message.data))
+        except _TORN_TAIL:
+            pass
+        except (McapError, ValueError, zstandard.ZstdError) as exc:  # a complete chunk that fails its CRC, say
+            raise RecordingDamaged(f"{path}: damaged before byte {f.tell()} ({type(exc).__name__}: {exc})") from None
+    if total == 0:
+        raise RecordingUnfinished(f"{path}: not closed, and not one chunk of it is complete: nothing to read")
+    report = Unfinished(path, total, size)
+    log.warning("%s", report.describe())
+    if unfinished is not None:
+        unfinished.append(report)
 
 
 def _iter_file_unchecked(path: Path, keys: set[str] | None, contract: str | None) -> Iterator[tuple[int, int, Record]]:
@@ -92,25 +170,28 @@ def _iter_file_unchecked(path: Path, keys: set[str] | None, contract: str | None
             yield message.log_time, n, rec
 
 
-def iter_records(paths: Iterable[str | Path], keys: Iterable[str] | None = None, contract: str | None = None) -> Iterator[Record]:
+def iter_records(paths: Iterable[str | Path], keys: Iterable[str] | None = None, contract: str | None = None,
+                 unfinished: list[Unfinished] | None = None) -> Iterator[Record]:
     """Every message of every file, merged by log time (ties keep file order).
 
-    ``contract`` keeps only channels recorded with that contract name.
+    ``contract`` keeps only channels recorded with that contract name. Files that were never closed are read by
+    the fallback scan and appended to ``unfinished``.
     """
     wanted = set(keys) if keys is not None else None
     streams = [
-        ((t, i, n, r) for t, n, r in _iter_file(p, wanted, contract)) for i, p in enumerate(expand(paths))
+        ((t, i, n, r) for t, n, r in _iter_file(p, wanted, contract, unfinished)) for i, p in enumerate(expand(paths))
     ]
     for _t, _i, _n, rec in heapq.merge(*streams):
         yield rec
 
 
 def iter_contracts(paths: Iterable[str | Path], contract: type[C] | None = None,
-                   keys: Iterable[str] | None = None, errors: list[ContractError] | None = None) -> Iterator[tuple[Record, Contract]]:
+                   keys: Iterable[str] | None = None, errors: list[ContractError] | None = None,
+                   unfinished: list[Unfinished] | None = None) -> Iterator[tuple[Record, Contract]]:
     """Decoded messages; undecodable ones are skipped and appended to ``errors`` if given."""
     import msgpack
 
-    for rec in iter_records(paths, keys, contract.NAME if contract is not None else None):
+    for rec in iter_records(paths, keys, contract.NAME if contract is not None else None, unfinished):
         try:
             if contract is not None:
                 yield rec, contract.decode(rec.data)

@@ -22,11 +22,14 @@ import sys
 import threading
 import time
 from pathlib import Path
-from typing import Any, TextIO
+from typing import TYPE_CHECKING, Any, TextIO
 
 from adapters.bus import Bus, BusError
 from contracts import keys
 from services.launcher.profile import Profile, ServiceSpec
+
+if TYPE_CHECKING:
+    from services.launcher.security import SecuritySpec
 
 _PR_SET_PDEATHSIG = 1
 _libc = ctypes.CDLL(None, use_errno=True) if sys.platform.startswith("linux") else None
@@ -54,6 +57,14 @@ class Child:
     healthy: bool = False
     done: bool = False
     exit_code: int | None = None
+    token_lost_at: float | None = None  # its health token went while the process ran (monotonic time)
+
+
+FROZEN_GRACE_S = 0.5
+"""A process still running this long after its health token went (its session's lease ran out: frozen, or a
+deadlock that starved Zenoh's threads) is taken for frozen; a service stopping on its own exits well within it."""
+ROBOT_PATH = ("actuation", "policy", "leg_tracker", "robot", "sim")
+"""Modules whose freezing may leave a robot moving on stale commands: the launcher stops the robot first."""
 
 
 class Launcher:
@@ -68,6 +79,7 @@ class Launcher:
         self._health: dict[str, bool] = {}
         self.bus: Bus | None = None
         self.failure: str = ""
+        self._security: SecuritySpec | None = None  # a profile's [security], once its files are prepared
 
     # -- output ---------------------------------------------------------------------
     def say(self, text: str) -> None:
@@ -93,11 +105,19 @@ class Launcher:
         child = self.children.get(name)
         if child is not None:
             child.healthy = alive
-            if was and not alive and child.proc.poll() is None and not self.stop_requested.is_set():
-                self.say(f"{name}: health token lost while its process is running")
+            if alive:
+                child.token_lost_at = None
+            elif was and child.proc.poll() is None and not self.stop_requested.is_set():
+                child.token_lost_at = time.monotonic()  # acted on by check_children, on the launcher's thread
 
     def _config_file(self, spec: ServiceSpec) -> Path:
         cfg = {**spec.config, **self.overrides.get(spec.name, {}), "name": spec.name}
+        if self._security is not None and spec.module == "recorder":
+            from services.launcher.security import recorder_keys
+            from services.recorder.recorder import RecorderConfig
+
+            wanted = cfg.get("keys", list(RecorderConfig.keys))
+            cfg["keys"] = recorder_keys(wanted.split(",") if isinstance(wanted, str) else list(wanted), self._security)
         bus = dataclasses.asdict(self.profile.bus_for(spec))
         path = self.run_dir / "config" / f"{spec.name}.json"
         path.parent.mkdir(parents=True, exist_ok=True)
@@ -136,6 +156,7 @@ class Launcher:
         from services.launcher.security import SecuritySpec, prepare
 
         spec = SecuritySpec.from_table(self.profile.security, str(self.profile.path))
+        self._security = spec
         buses = prepare(spec, [s.name for s in self.profile.services])
         specs = tuple(dataclasses.replace(s, bus={**buses.get(s.name, {}), **s.bus}) for s in self.profile.services)
         self.profile = dataclasses.replace(self.profile, services=specs,
@@ -225,6 +246,7 @@ class Launcher:
         for name, child in self.children.items():
             if child.done:
                 continue
+            self._end_if_frozen(name, child)
             code = child.proc.poll()
             if code is None:
                 active += 1
@@ -249,6 +271,29 @@ class Launcher:
                 self.say(f"{name} is the profile's job: stopping the others")
                 return 0
         return 0 if active == 0 else None
+
+    def _end_if_frozen(self, name: str, child: Child) -> None:
+        """A running process without its token: stop its robot first (robot path), then kill it; the restart
+        policy then applies to it as to any failed service."""
+        lost = child.token_lost_at
+        if lost is None or self.stop_requested.is_set() or child.proc.poll() is not None:
+            return
+        if time.monotonic() - lost < FROZEN_GRACE_S:
+            return
+        child.token_lost_at = None
+        robot = child.spec.config.get("robot") if child.spec.module in ROBOT_PATH else None
+        if robot and self.bus is not None:
+            from contracts import StopCommand
+
+            self.bus.publisher(StopCommand, keys.stop(robot)).publish(
+                StopCommand(stamp_ns=time.time_ns(), stop=True, reason=f"launcher: {name} froze"))
+            self.say(f"{name}: health token lost while its process runs (frozen): robot {robot} stopped; the stop "
+                     f"holds until released (StopCommand stop=false on {keys.stop(robot)})")
+        else:
+            self.say(f"{name}: health token lost while its process runs (frozen)")
+        self.say(f"{name}: killing it (pid {child.proc.pid})")
+        child.proc.kill()
+        child.proc.wait()
 
     def stop_all(self) -> None:
         running = [c for c in self.children.values() if c.proc.poll() is None]

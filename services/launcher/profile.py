@@ -108,6 +108,9 @@ def _raw(path: Path, seen: tuple[Path, ...] = ()) -> dict[str, Any]:
     merged["launcher"] = {**base.get("launcher", {}), **data.get("launcher", {})}
     merged["launcher_bus"] = {**base.get("launcher_bus", {}), **data.get("launcher_bus", {})}
     merged["security"] = {**base.get("security", {}), **data.get("security", {})}
+    grants = {**base.get("security", {}).get("grants", {}), **data.get("security", {}).get("grants", {})}
+    if grants:  # per service: a profile that grants its own service keeps the grants of the one it extends
+        merged["security"]["grants"] = grants
     services = {s.get("name", s.get("module")): s for s in base.get("service", [])}
     for s in data.get("service", []):
         services[s.get("name", s.get("module"))] = s

@@ -106,6 +106,6 @@ class RobotService(Service[RobotConfig]):
     def detail(self) -> dict[str, float]:
         if not hasattr(self, "bridge"):
             return {}
-        return {**self.robot.counters(), "bridge_commands": float(self.bridge.commands),
-                **{f"published/{k}": float(v) for k, v in self.bridge.published.items()},
+        bridge = {f"bridge_{k}" if k == "commands" else k: v for k, v in self.bridge.counters().items()}
+        return {**self.robot.counters(), **bridge,
                 "odom_age_s": min(self.robot.age_s("odom"), 1e9), "scan_age_s": min(self.robot.age_s("scan"), 1e9)}

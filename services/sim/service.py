@@ -161,7 +161,7 @@ class SimService(Service[SimConfig]):
     def detail(self) -> dict[str, float]:
         if self.config.stepping == "realtime" and hasattr(self, "robot"):
             return {"steps": float(self.robot.steps), "episode": float(self.robot.episode),
-                    "commands": float(self.bridge.commands), **{f"published/{k}": float(v) for k, v in self.bridge.published.items()},
+                    **self.bridge.counters(),
                     **{f"outcome/{k}": float(v) for k, v in self.robot.outcomes.items()}}
         r = getattr(self, "runner", None)
         if r is None:

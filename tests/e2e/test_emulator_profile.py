@@ -58,11 +58,13 @@ def test_up_turtlebot_emulated_bridges_odom_scan_and_cmd_vel(tmp_path: Path, map
             time.sleep(0.05)
         moving = got["odom"][-1]
         assert 0.25 < moving.x < 0.306 * 1.5 and moving.vx == pytest.approx(0.306)  # type: ignore[attr-defined]
-        wait_for(lambda: got["odom"][-1].vx == 0.0, 3, "the cmd timeout to stop the robot")  # type: ignore[attr-defined]
+        # the robot bridge's command deadline (0.3 s) zeroes the base before the base's own timeout (0.5 s)
+        wait_for(lambda: got["odom"][-1].vx == 0.0, 3, "the command deadline to stop the robot")  # type: ignore[attr-defined]
         emu, robot = (ServiceStatus.decode(bus.query(keys.service_query(name, "status"), timeout_s=2.0)[0][1]).detail
                       for name in ("emulator", "robot"))
-        assert emu["cmd_received"] >= 20 and emu["cmd_rejected"] == 0 and emu["cmd_timeouts"] >= 1
+        assert emu["cmd_received"] >= 20 and emu["cmd_rejected"] == 0
         assert robot["commands"] >= 20 and robot["decode_errors/scan"] == 0 and robot["received/odom"] > 20
+        assert robot["cmd_timeouts"] == 1
     finally:
         bus.close()
         up.send_signal(signal.SIGINT)

@@ -85,6 +85,9 @@ def test_kill_9_then_recover_returns_every_flushed_message(open_bus: Callable[[]
     print(f"recovered/sent = {len(recovered)}/{sent}, flushed before the kill = {flushed}")
     assert len(recovered) >= flushed > 0
     assert recovered == list(range(len(recovered)))  # a clean prefix: no holes, no duplicates
+    unfinished: list = []  # every reader scans the killed file's complete chunks itself, as recover does
+    assert [m.index for _r, m in iter_contracts([damaged], Blob, unfinished=unfinished)] == recovered
+    assert [u.path for u in unfinished] == [damaged]
     with open(report["output"], "rb") as f:
         assert make_reader(f).get_summary() is not None  # the salvaged file is complete
 

@@ -74,3 +74,62 @@ def test_the_launcher_names_a_service_publishing_outside_its_grant(tmp_path: Pat
     finally:
         up.proc.send_signal(signal.SIGINT)
         assert up.proc.wait(timeout=60) == 0
+
+
+def _without_client_certificate(cfg: dict[str, object]) -> dict[str, object]:
+    tls = cfg["transport"]["link"]["tls"]  # type: ignore[index]
+    for k in ("enable_mtls", "connect_certificate", "connect_private_key"):
+        tls.pop(k, None)
+    return cfg
+
+
+def test_mutual_tls_private_files_and_the_recorder_under_the_acl(tmp_path: Path) -> None:
+    """Issue 15, point 8: clients need a certificate of the deployment's CA, secrets are 0600, and the profile's
+    recorder (subscribed to splc/**) records what a service is allowed to publish."""
+    import json
+    import stat
+
+    from adapters import zenoh_security as zs
+    from adapters.bus import BusError
+    from adapters.recording import iter_contracts
+
+    up = Up(secure_profile(tmp_path, TALKER), tmp_path)
+    secure = tmp_path / "secure"
+    try:
+        up.wait_line("all 3 services healthy")
+        secrets = [secure / "credentials.txt", *secure.glob("*.json5"), *(secure / "pki").glob("*.key")]
+        assert len(secrets) >= 8
+        modes = {p.name: stat.S_IMODE(p.stat().st_mode) for p in secrets}
+        assert set(modes.values()) == {0o600}, modes
+
+        talker_cfg = json.loads((secure / "talker.json5").read_text())
+        assert talker_cfg["transport"]["link"]["tls"]["enable_mtls"] is True
+        no_cert = tmp_path / "no-cert.json5"
+        no_cert.write_text(json.dumps(_without_client_certificate(json.loads(json.dumps(talker_cfg)))))
+        foreign_pki = zs.generate_pki(tmp_path / "foreign", clients=["talker"])
+        foreign = json.loads(json.dumps(talker_cfg))
+        foreign["transport"]["link"]["tls"]["connect_certificate"] = str(foreign_pki.client("talker").cert)
+        foreign["transport"]["link"]["tls"]["connect_private_key"] = str(foreign_pki.client("talker").key)
+        foreign_file = tmp_path / "foreign.json5"
+        foreign_file.write_text(json.dumps(foreign))
+        for bad in (no_cert, foreign_file):  # the right password, the wrong (or no) certificate
+            cfg = BusConfig(mode="client", config_file=str(bad), require_peers_s=3,
+                            overrides=("connect/timeout_ms:2000",))
+            with pytest.raises(BusError):
+                Bus.open(cfg).close()
+
+        talker = client(tmp_path, "talker")
+        try:
+            pub = talker.publisher(Blob, "splc/x/cmd_vel")
+            assert pub.wait_for_subscribers(10)  # the recorder on splc/** is visible to a granted publisher
+            for i in range(400):
+                pub.publish(Blob(index=i, stamp_ns=time.time_ns(), data=b"v"))
+            time.sleep(1.0)
+        finally:
+            talker.close()
+    finally:
+        up.proc.send_signal(signal.SIGINT)
+        assert up.proc.wait(timeout=60) == 0
+    recorded = [m.index for r, m in iter_contracts(sorted((tmp_path / "runs" / "recordings").glob("*.mcap")), Blob)
+                if r.key == "splc/x/cmd_vel"]
+    assert recorded == list(range(400))

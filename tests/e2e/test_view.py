@@ -124,9 +124,16 @@ def test_the_sim_live_recording_exports_to_foxglove(live: dict) -> None:
     assert all(schema.startswith("foxglove.") and enc == "protobuf" and n > 0 for schema, enc, n in channels.values()), channels
 
 
+def job_logs(run: Path, lines: int = 15) -> str:
+    """The last lines of every service log of a job's run directory: what a failed job assertion shows."""
+    return "\n".join(f"--- {log.name}\n" + "\n".join(log.read_text(errors="replace").splitlines()[-lines:])
+                     for log in sorted((run / "logs").glob("*.log")))
+
+
 def test_a_collect_recording_exports_one_scene_per_world_or_one_episode(tmp_path: Path) -> None:
-    assert splc("collect", "--transitions", "3000", "--worlds", "8", "--out", str(tmp_path / "c"), "--no-progress", "--json",
-                cwd=tmp_path).returncode == 0
+    res = splc("collect", "--transitions", "3000", "--worlds", "8", "--out", str(tmp_path / "c"), "--no-progress", "--json",
+               cwd=tmp_path)
+    assert res.returncode == 0, res.stdout + res.stderr + job_logs(tmp_path / "c" / "run")
     every = tmp_path / "worlds.mcap"
     assert splc("export", "foxglove", str(tmp_path / "c" / "recordings"), "-o", str(every), cwd=tmp_path).returncode == 0
     channels = foxglove_channels(every)

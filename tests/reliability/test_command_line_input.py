@@ -44,20 +44,33 @@ def files(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
         mcap.write(mcap.channel("splc/sim0/odom", "test", payload), i, i, i, payload)
     mcap.close()
     data = good.read_bytes()
-    (tmp / "cut.mcap").write_bytes(data[: len(data) // 2])
+    (tmp / "cut.mcap").write_bytes(data[: len(data) // 2])  # as a killed recorder leaves it: complete chunks, a torn one
+    (tmp / "short.mcap").write_bytes(data[:300])  # killed before its first chunk was complete
     (tmp / "empty.mcap").write_bytes(b"")
     (tmp / "random.mcap").write_bytes(np.random.default_rng(0).bytes(5000))
     (tmp / "precious.txt").write_text("keep me")
     return {p.stem: p for p in tmp.iterdir()}
 
 
-@pytest.mark.parametrize("name", ["missing", "empty", "random", "cut"])
+@pytest.mark.parametrize("name", ["missing", "empty", "random", "short"])
 def test_dataset_build_and_replay_refuse_a_bad_recording(files: dict[str, Path], name: str, tmp_path: Path) -> None:
     path = files.get(name, tmp_path / "missing.mcap")
     line = one_line_exit_2(splc("dataset", "build", str(path), "-o", str(tmp_path / "ds"), cwd=tmp_path))
     assert str(path.name) in line and not (tmp_path / "ds").exists()
     hub = {"SPLC_HUB": f"tcp/127.0.0.1:{free_port()}"}
     assert str(path.name) in one_line_exit_2(splc("replay", str(path), "--speed", "0", cwd=tmp_path, env=hub))
+
+
+def test_a_cut_recording_is_read_up_to_its_torn_tail(files: dict[str, Path], tmp_path: Path) -> None:
+    """Issue 15, point 6: a file its recorder never closed is read by a scan of its complete chunks, and named
+    in one warning line (it used to open only through splc recover)."""
+    hub = {"SPLC_HUB": f"tcp/127.0.0.1:{free_port()}"}
+    res = splc("replay", str(files["cut"]), "--speed", "0", "--wait-subscribers", "0", cwd=tmp_path, env=hub)
+    assert res.returncode == 0, res.stderr
+    (warning,) = res.stderr.strip().splitlines()
+    assert "cut.mcap: not closed" in warning and "splc recover" in warning
+    replayed = int(res.stdout.split()[1])
+    assert 0 < replayed < 2000
 
 
 def test_dataset_build_writes_over_nothing(files: dict[str, Path], tmp_path: Path) -> None:

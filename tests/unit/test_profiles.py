@@ -44,6 +44,16 @@ def test_extends_replaces_and_appends(tmp_path: Path) -> None:
     assert prof.bus_for(prof.services[-1]).mode == "router"
 
 
+def test_extends_keeps_the_parents_grants_of_other_services(tmp_path: Path) -> None:
+    """Issue 15, point 8: a profile granting its own service kept no grant of secure.toml's recorder, which then
+    subscribed to nothing under the ACL."""
+    p = tmp_path / "child.toml"
+    p.write_text('extends = "secure"\n[security]\nendpoint = "tls/127.0.0.1:7999"\n'
+                 '[security.grants.talker]\npublish = ["splc/x/**"]\n')
+    grants = load_profile(str(p)).security["grants"]
+    assert grants["recorder"] == {"subscribe": ["splc/**"]} and grants["talker"] == {"publish": ["splc/x/**"]}
+
+
 def test_instanced_profile_renames_every_service_and_its_overrides() -> None:
     """Concurrent runs of one job profile (splc compare --workers) must not share health tokens or status queries."""
     from services.jobs.runner import instanced
