@@ -82,4 +82,8 @@ def stop(robot: str) -> str:
     return f"{ROOT}/control/{_chunk(robot, 'robot')}/stop"
 
 
+STOP_ALL = f"{ROOT}/control/*/stop"
+"""Every robot's stop key (the launcher may stop any robot whose path froze)."""
+
+
 EVERYTHING = f"{ROOT}/**"

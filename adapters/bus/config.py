@@ -14,9 +14,12 @@ import os
 from collections.abc import Mapping
 from typing import Any
 
+from contracts import MAX_BYTES
 from contracts.errors import SplcError
 
 DEFAULT_HUB = "tcp/127.0.0.1:7447"
+RX_MAX_MESSAGE_BYTES = MAX_BYTES + 64 * 1024
+"""Zenoh's reassembly limit per message: the contracts' largest payload plus room for the key and attachment."""
 
 
 class BusConfigError(SplcError, ValueError):
@@ -78,6 +81,13 @@ class BusConfig:
             out.append(("listen/endpoints", json.dumps(listen)))
         if connect or not self.config_file:
             out.append(("connect/endpoints", json.dumps(connect)))
+        # No message of ours is larger than the contracts' limit: Zenoh drops a bigger one while reassembling it,
+        # instead of buffering up to its default 1 GiB per message (a 50 MB flood cost a subscriber 755 MB).
+        out.append(("transport/link/rx/max_message_size", str(RX_MAX_MESSAGE_BYTES)))
+        # Shared memory off: with it on (Zenoh 1.x's default), every new local peer that sent a few messages of
+        # 100 KB or more left about 19 MB in each subscriber, never returned (11 peers: +215 MB; off: +3.7 MB).
+        # Our payloads are at most 16 MiB and are copied over loopback TCP either way.
+        out.append(("transport/shared_memory/enabled", "false"))
         for item in self.overrides:
             key, value = item.split(":", 1)
             out.append((key, value))

@@ -48,6 +48,9 @@ class Counters:
     oversize: int = 0
     """Payloads over their key's size limit (the contract's ``MAX_BYTES``), dropped before they were copied or
     decoded; also counted in ``dropped``."""
+    superseded: int = 0
+    """Samples of a newest-only (LATEST) subscription replaced by a newer one before they were handled (a gap in a
+    publisher's sequence shows as ``skipped``; this counts them even without sequence stamps)."""
 
     def as_dict(self) -> dict[str, int]:
         return dict(self.__dict__)
@@ -135,6 +138,7 @@ class Subscription:
         self._capacity = 1 if qos is Qos.LATEST else capacity
         self._cond = threading.Condition()
         self._closed = False
+        bus.subscribed_keys.add(key)
         self._thread = threading.Thread(target=self._run, name=f"sub:{key}", daemon=True)
         self._thread.start()
         self._sub = bus.session.declare_subscriber(key, self._on_sample)
@@ -154,6 +158,8 @@ class Subscription:
             if self.qos is Qos.LOSSLESS:
                 while len(self._queue) >= self._capacity and not self._closed:
                     self._cond.wait(0.1)  # back-pressure onto the Zenoh transport
+            elif self._queue:  # the ring of one: the sample waiting is replaced, never handled
+                self._bus.counters.superseded += 1
             self._queue.append(raw)
             self._cond.notify_all()
 
@@ -216,6 +222,7 @@ class Bus:
         self._closeables: list[object] = []
         self._lock = threading.Lock()
         self.published_keys: set[str] = set()  # what this session declared publishers on (for ACL checks)
+        self.subscribed_keys: set[str] = set()  # what it subscribes to (in status replies: what a fuzzer may aim at)
 
     # -- lifecycle ------------------------------------------------------------------
     @classmethod

@@ -207,7 +207,7 @@ def nan_policy_payload(value: float, kinematics: str = "holonomic") -> bytes:
 
 
 
-class _Proc:
+class ServiceProcess:
     """A service process whose output is drained (a full pipe would block it) and kept for diagnosis."""
 
     def __init__(self, module: str, hub: str, *args: str) -> None:
@@ -266,7 +266,7 @@ class WatchdogBench:
         self.mon = Monitor(self.bus)
         self.rng = np.random.default_rng(seed)
         self.log = log
-        self.procs: dict[str, _Proc] = {}
+        self.procs: dict[str, ServiceProcess] = {}
 
     def say(self, text: str) -> None:
         if self.log:
@@ -276,7 +276,7 @@ class WatchdogBench:
         args = {"sim": ("--stepping", "realtime", "--kinematics", "unicycle", "--seed-plan", "test"),
                 "leg_tracker": (), "actuation": ("--perception", "tracker"),
                 "policy": ("--perception", "tracker")}[what]
-        self.procs[what] = _Proc(what, self.cfg.hub, *args)
+        self.procs[what] = ServiceProcess(what, self.cfg.hub, *args)
 
     def healthy(self, name: str, timeout_s: float) -> None:
         wait_until(lambda: keys.health(name) in self.bus.tokens(keys.HEALTH_ALL, 0.5), timeout_s, f"{name} health", 0.05)

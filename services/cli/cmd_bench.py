@@ -1,11 +1,11 @@
-"""``splc bench bus|sim|tracker|watchdog|latency|reward|train``."""
+"""``splc bench bus|sim|tracker|watchdog|latency|reward|train|faults``."""
 from __future__ import annotations
 
 import argparse
 
 from services.cli.common import add_json_flag, print_json
 
-TARGETS = ("bus", "sim", "tracker", "watchdog", "latency", "reward", "train")
+TARGETS = ("bus", "sim", "tracker", "watchdog", "latency", "reward", "train", "faults")
 
 
 def add_bench_arguments(p: argparse.ArgumentParser) -> None:
@@ -44,6 +44,10 @@ def run_bench(args: argparse.Namespace) -> int:
         from services.bench.tracker_bench import run as run_tracker
 
         result = run_tracker(quick=args.quick)
+    elif args.target == "faults":
+        from services.bench.faults_bench import run as run_faults
+
+        result = run_faults(quick=args.quick)
     elif args.target == "sim":
         from services.bench.sim_bench import run as run_sim
 

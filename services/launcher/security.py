@@ -77,7 +77,8 @@ def prepare(spec: SecuritySpec, services: list[str]) -> dict[str, dict[str, Any]
     }
     for name in clients:
         grants.setdefault(name, zs.splc_service_grant(name))
-    grants[LAUNCHER_USER] = zs.splc_service_grant(LAUNCHER_USER, subscribe=(keys.EVERYTHING,),
+    # the launcher stops a robot whose path froze (Launcher._end_if_frozen): it may publish on every stop key
+    grants[LAUNCHER_USER] = zs.splc_service_grant(LAUNCHER_USER, publish=(keys.STOP_ALL,), subscribe=(keys.EVERYTHING,),
                                                   query=(keys.EVERYTHING,), watch_health=True, serves=False)
     router_cfg = zs.secure_router_config([spec.endpoint], pki, cred_file, zs.acl_config(grants), mtls=True)
     out: dict[str, dict[str, Any]] = {}

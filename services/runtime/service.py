@@ -70,8 +70,10 @@ class Service(Generic[Cfg]):
             uptime_s=time.monotonic() - self.started, received=c.received, published=c.published,
             dropped=c.dropped, lost=c.lost,
             detail={"skipped": float(c.skipped), "handler_errors": float(c.handler_errors),
-                    "invalid_stamps": float(c.invalid_stamps), "oversize": float(c.oversize), **self.detail(),
-                    **{f"publishes/{k}": 1.0 for k in sorted(self.bus.published_keys)}},
+                    "invalid_stamps": float(c.invalid_stamps), "oversize": float(c.oversize),
+                    "superseded": float(c.superseded), **self.detail(),
+                    **{f"publishes/{k}": 1.0 for k in sorted(self.bus.published_keys)},
+                    **{f"subscribes/{k}": 1.0 for k in sorted(self.bus.subscribed_keys)}},
             message=self.message,
         )
 

@@ -50,7 +50,9 @@ def test_a_flood_of_oversize_stops_is_dropped_uncopied_and_the_next_stop_arrives
         sub_bus.subscribe(StopCommand, key, on_stop)
         raw = pub_bus.raw_publisher(key, StopCommand.QOS)
         assert raw.wait_for_subscribers(5.0)
-        flood = b"\x00" * (20 * 1024 * 1024)  # over the stop key's 4 KiB by 5,000 times
+        # over the stop key's 4 KiB by 2,500 times (a bigger one than the largest contract, Zenoh itself drops:
+        # test_zenoh_drops_a_message_beyond_the_largest_contract_while_reassembling)
+        flood = b"\x00" * (10 * 1024 * 1024)
         t0 = time.perf_counter()
         for _ in range(5):
             raw.put_bytes(flood)
@@ -60,7 +62,7 @@ def test_a_flood_of_oversize_stops_is_dropped_uncopied_and_the_next_stop_arrives
         c = sub_bus.counters
         assert [m.reason for m in handled] == ["after the flood"]
         assert (c.oversize, c.dropped, c.handler_errors, c.received) == (5, 5, 0, 1), c.as_dict()
-    print(f"5 x 20 MB on the stop key, then a stop: handled after {took * 1e3:.0f} ms (loopback transfer included)")
+    print(f"5 x 10 MB on the stop key, then a stop: handled after {took * 1e3:.0f} ms (loopback transfer included)")
 
 
 def test_an_oversize_status_reply_is_skipped_not_decoded(bus_config: BusConfig) -> None:
@@ -74,3 +76,26 @@ def test_an_oversize_status_reply_is_skipped_not_decoded(bus_config: BusConfig) 
         rows = collect_status(asker, 1.0)
         assert [(r["service"], r["state"]) for r in rows] == [("liar", "unresponsive")]
         assert asker.counters.oversize == 1
+
+
+def test_zenoh_drops_a_message_beyond_the_largest_contract_while_reassembling(bus_config: BusConfig) -> None:
+    """Past the contracts' limit Zenoh itself drops a message (``transport/link/rx/max_message_size`` in every
+    session the project opens), so a flood is not reassembled in the subscriber's memory first."""
+    from adapters.bus.config import RX_MAX_MESSAGE_BYTES
+
+    pub_bus, sub_bus = Bus.open(bus_config), Bus.open(bus_config)
+    try:
+        got: list[int] = []
+        sub_bus.subscribe_raw("splc/big/x", lambda raw: got.append(len(raw.payload)), max_bytes=1 << 31)
+        pub = pub_bus.raw_publisher("splc/big/x", StopCommand.QOS)
+        assert pub.wait_for_subscribers(10)
+        pub.put_bytes(b"a" * (RX_MAX_MESSAGE_BYTES + 1024 * 1024))
+        pub.put_bytes(b"b" * (2 * 1024 * 1024))
+        deadline = time.monotonic() + 10
+        while not got and time.monotonic() < deadline:
+            time.sleep(0.02)
+        time.sleep(0.5)
+        assert got == [2 * 1024 * 1024]
+    finally:
+        pub_bus.close()
+        sub_bus.close()
