@@ -400,7 +400,7 @@ class ActuationService(Service[ActuationConfig]):
             actions = (self.actions, self.actions_invalid, self.actions_repeated, self.actions_coalesced,
                        self.actions_rate_limited)
         lat = np.asarray(list(self.cycle_ms)[-1000:] or [0.0])
-        wait = np.asarray(list(self.action_wait_ms)[-1000:] or [math.nan])
+        wait = list(self.action_wait_ms)[-1000:]
         out = {k: float(v) for k, v in counts.items()}
         out.update({"published": float(self.published), "policy_out_of_range": float(self.out_of_range),
                     "stop_latched": float(latched), "stop_commands": float(self.stop_commands),
@@ -412,9 +412,9 @@ class ActuationService(Service[ActuationConfig]):
         out.update({"actions": float(actions[0]), "actions_invalid": float(actions[1]),
                     "actions_repeated": float(actions[2]), "actions_coalesced": float(actions[3]),
                     "actions_rate_limited": float(actions[4]),
-                    "max_command_rate_hz": self.config.max_command_rate_hz(),
-                    "action_wait_ms_p50": float(np.percentile(wait, 50)),
-                    "action_wait_ms_p99": float(np.percentile(wait, 99))})
+                    "max_command_rate_hz": self.config.max_command_rate_hz()})
+        if wait:  # no action yet: no figure (a NaN would make the whole status reply unencodable)
+            out.update({"action_wait_ms_p50": float(np.percentile(wait, 50)), "action_wait_ms_p99": float(np.percentile(wait, 99))})
         if last_stop is not None:
             out["last_stop_base_time_s"] = last_stop.base_stop_time_s
             out["last_stop_base_distance_m"] = last_stop.base_stop_distance_m

@@ -66,6 +66,26 @@ def _alive(pid: int) -> bool:
         return False
 
 
+def _cmdline(pid: int) -> str:
+    try:
+        cmd = Path(f"/proc/{pid}/cmdline").read_bytes().replace(b"\0", b" ").decode(errors="replace")
+        status = {k: v.strip() for k, v in (ln.split(":", 1) for ln in Path(f"/proc/{pid}/status").read_text().splitlines())}
+        return f"{cmd} (state {status.get('State')}, ppid {status.get('PPid')}, pending {status.get('ShdPnd')})"
+    except OSError:
+        return "?"
+
+
+def _stacks(pid: int) -> str:
+    """Every thread's Python stack of a process that did not stop (py-spy, where installed): where it hangs."""
+    import shutil
+
+    spy = shutil.which("py-spy") or str(Path(sys.executable).with_name("py-spy"))
+    try:
+        return subprocess.run([spy, "dump", "--pid", str(pid)], capture_output=True, text=True, timeout=30).stdout
+    except (OSError, subprocess.TimeoutExpired):
+        return "(no py-spy)"
+
+
 # ---------------------------------------------------------------------------------------------------------
 # Recorder
 
@@ -152,6 +172,7 @@ def launcher_kill_trials(trials: int, work: Path, say: Callable[[str], None]) ->
         left = [p for p in pids if _alive(p)]
         orphans += len(left)
         for p in left:
+            say(f"left running: pid {p}: {_cmdline(p)}\n{_stacks(p)}")
             os.kill(p, signal.SIGKILL)
         say(f"launcher kill {k + 1}/{trials}: {len(left)} of {len(pids)} services left running")
     return {"launcher_kill_trials": float(trials), "launcher_kill_orphans": float(orphans)}
@@ -170,9 +191,17 @@ class _Odometry:
         o = r.msg
         self.samples.append((time.monotonic(), math.hypot(o.vx, o.vy) + abs(o.wz) * 0.1))
 
-    def stopped_after(self, t: float, below: float = 0.02) -> float | None:
-        for when, speed in list(self.samples):
-            if when > t and speed < below:
+    def stopped_after(self, t: float, below: float = 0.02, hold_s: float = 0.75) -> float | None:
+        """The first receipt time after ``t`` from which the robot stays stopped for ``hold_s`` (a robot turning
+        slowly, or between episodes, is not stopped for good)."""
+        samples = [s for s in list(self.samples) if s[0] > t]
+        for i, (when, speed) in enumerate(samples):
+            if speed >= below:
+                continue
+            later = samples[i:]
+            if later[-1][0] - when < hold_s:
+                return None  # not decided yet
+            if all(v < below for w, v in later if w - when <= hold_s):
                 return when
         return None
 
@@ -186,7 +215,7 @@ def frozen_trials(bench: WatchdogBench, odo: _Odometry, trials: int, say: Callab
             pid = bench.procs[victim].p.pid
             frozen = time.monotonic()
             os.kill(pid, signal.SIGSTOP)
-            wait_until(lambda: odo.stopped_after(frozen) is not None, 10, "the robot to stop")
+            wait_until(lambda: odo.stopped_after(frozen) is not None, 15, "the robot to stop")
             t = odo.stopped_after(frozen)
             assert t is not None
             times.append((t - frozen) * 1e3)
@@ -254,26 +283,50 @@ def _accounted(st: ServiceStatus) -> float:
     return st.received + st.dropped + st.detail.get("superseded", 0.0)
 
 
-def fuzz(bench: WatchdogBench, rng: np.random.Generator, per_key: int, say: Callable[[str], None]) -> dict[str, float]:
+def _settle(pids: dict[str, int], tolerance_mb: float = 0.5, timeout_s: float = 30.0) -> None:
+    """Wait until no process's RSS moved more than ``tolerance_mb`` over two seconds."""
+    deadline = time.monotonic() + timeout_s
+    last = {n: rss_mb(p) for n, p in pids.items()}
+    while time.monotonic() < deadline:
+        time.sleep(2.0)
+        now = {n: rss_mb(p) for n, p in pids.items()}
+        if all(abs(now[n] - last[n]) <= tolerance_mb for n in pids):
+            return
+        last = now
+
+
+def fuzz(bench: WatchdogBench, rng: np.random.Generator, per_key: int, say: Callable[[str], None],
+         peers: int = 3) -> dict[str, float]:
     names = ["leg_tracker", "actuation", "policy"]
-    rss0 = {n: rss_mb(bench.procs[n].p.pid) for n in names}
+    pids = {n: bench.procs[n].p.pid for n in names}
+    _settle(pids)  # a service still warming up (first scans, first actions) is not growing because of the fuzzer
+    control0 = {n: rss_mb(pid) for n, pid in pids.items()}
+    time.sleep(3.0 * peers)  # as long as the fuzzing takes, without it: what normal traffic alone adds
+    control = {n: rss_mb(pid) - control0[n] for n, pid in pids.items()}
+    rss0 = {n: rss_mb(pid) for n, pid in pids.items()}
     sent = {n: 0 for n in names}
     before = {n: _status(bench.bus, n) for n in names}
-    for peer in range(3):  # each a new Zenoh session: a new peer of the mesh
+    after_peer: dict[str, list[float]] = {n: [] for n in names}
+    for peer in range(peers):  # each a new Zenoh session: a new peer of the mesh
         with Bus.open(bench.cfg) as fuzzer:
+            wait_until(lambda: all(keys.health(n) in fuzzer.tokens(keys.HEALTH_ALL, 0.5) for n in names), 20,
+                       "the fuzzer to see every service", 0.05)
             for n in names:
-                st = _status(fuzzer, n)
+                st = _status(fuzzer, n) or _status(fuzzer, n)
                 if st is None:
-                    continue
+                    raise RuntimeError(f"{n} answers no status query: its subscribed keys are unknown")
                 for key in [k[len("subscribes/"):] for k in st.detail if k.startswith("subscribes/")]:
                     pub = fuzzer.raw_publisher(key, Blob.QOS)
                     for payload in _fuzz_payloads(rng, per_key):
                         pub.put_bytes(payload)
                     sent[n] += per_key
             time.sleep(1.0)
-        say(f"fuzzing peer {peer + 1}/3 done")
+        for n in names:
+            if bench.procs[n].p.poll() is None:
+                after_peer[n].append(rss_mb(bench.procs[n].p.pid) - rss0[n])
+        say(f"fuzzing peer {peer + 1}/{peers} done: RSS growth " + ", ".join(f"{n} {v[-1]:.1f} MB" for n, v in after_peer.items() if v))
     time.sleep(1.0)
-    out: dict[str, float] = {"fuzz_peers": 3.0, "fuzz_sent": float(sum(sent.values()))}
+    out: dict[str, float] = {"fuzz_peers": float(peers), "fuzz_sent": float(sum(sent.values()))}
     crashes = uncounted = 0.0
     growth = []
     for n in names:
@@ -291,6 +344,7 @@ def fuzz(bench: WatchdogBench, rng: np.random.Generator, per_key: int, say: Call
         g = rss_mb(bench.procs[n].p.pid) - rss0[n]
         growth.append(g)
         out[f"fuzz_rss_growth_mb/{n}"] = g
+    out["fuzz_control_rss_growth_mb"] = float(max(control.values()))
     out.update({"fuzz_crashes": crashes, "fuzz_uncounted": uncounted,
                 "fuzz_rss_growth_mb": float(max(growth)) if growth else math.nan})
     say(f"fuzz: {crashes:.0f} crashes, {uncounted:.0f} uncounted, RSS growth max {out['fuzz_rss_growth_mb']:.1f} MB")

@@ -42,6 +42,7 @@ taking ``base_stop_time_s``).
 from __future__ import annotations
 
 import math
+import os
 import subprocess
 import sys
 import threading
@@ -55,6 +56,7 @@ import numpy as np
 
 from adapters.bus import Bus, BusConfig, free_hub_port
 from contracts import Pedestrians, PolicyAction, Qos, ServiceStatus, VelocityCommand, keys
+from services.runtime.memory import service_environment
 
 ROBOT = "sim0"
 LIMIT_MS = 300.0
@@ -214,7 +216,8 @@ class ServiceProcess:
         self.module = module
         # The bus as flags (the service's entry point reads them); -u: its lines reach the drain as written.
         self.p = subprocess.Popen([sys.executable, "-u", "-m", f"services.{module}", "--hub", hub, *args], cwd=REPO,
-                                  stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
+                                  stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                                  env=service_environment(module, os.environ))  # as the launcher starts it
         self.lines: list[str] = []
         threading.Thread(target=self._drain, daemon=True).start()
 

@@ -16,6 +16,7 @@ from __future__ import annotations
 import ctypes
 import dataclasses
 import json
+import os
 import signal
 import subprocess
 import sys
@@ -27,6 +28,7 @@ from typing import TYPE_CHECKING, Any, TextIO
 from adapters.bus import Bus, BusError
 from contracts import keys
 from services.launcher.profile import Profile, ServiceSpec
+from services.runtime.memory import service_environment
 
 if TYPE_CHECKING:
     from services.launcher.security import SecuritySpec
@@ -129,6 +131,7 @@ class Launcher:
         # -u: unbuffered output, so that each log line reaches the pump (and a crash's last words the log) at once
         cmd = [sys.executable, "-u", "-m", f"services.{spec.module}", "--config", str(cfg), *spec.args]
         proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                                env=service_environment(spec.module, os.environ),
                                 start_new_session=True,  # our own signals only; Ctrl-C reaches us
                                 preexec_fn=die_with_parent)
         logdir = self.run_dir / "logs"

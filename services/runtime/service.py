@@ -10,6 +10,7 @@ from __future__ import annotations
 import argparse
 import faulthandler
 import logging
+import math
 import os
 import signal
 import sys
@@ -29,6 +30,45 @@ EXIT_CONFIG = 2
 EXIT_BUS = 3
 
 
+SIGNAL_POLL_S = 0.2
+"""Longest time a stop signal may wait for its handler (``StopRequest``)."""
+
+
+class StopRequest(threading.Event):
+    """The stop flag: set from a signal handler without a lock, and waited on in slices of ``SIGNAL_POLL_S``.
+
+    Two ways a service ignored SIGTERM for good, both found by ``splc bench faults`` (2 services in 32 launcher
+    kills still running 5 s later, their stacks read with py-spy):
+
+    * CPython runs a signal handler in the main thread only, between bytecodes. When the kernel delivers the
+      signal to another thread (one of Zenoh's), a main thread blocked in an untimed ``Event.wait`` never wakes
+      to run it. So every wait here is a timed one.
+    * A handler that calls ``Event.set`` takes the event's lock; when the signal lands while the main thread
+      holds that lock (inside ``wait`` or ``set``), the handler waits for itself. So the handler only writes a
+      plain attribute (``request``), which ``is_set`` and ``wait`` read.
+    """
+
+    def __init__(self) -> None:
+        super().__init__()
+        self._requested = False
+
+    def request(self) -> None:
+        """From a signal handler: a plain write, no lock (the handler may have interrupted this flag's own)."""
+        self._requested = True
+
+    def is_set(self) -> bool:
+        return self._requested or super().is_set()
+
+    def wait(self, timeout: float | None = None) -> bool:
+        deadline = None if timeout is None else time.monotonic() + timeout
+        while not self.is_set():
+            left = SIGNAL_POLL_S if deadline is None else min(SIGNAL_POLL_S, deadline - time.monotonic())
+            if left <= 0:
+                return False
+            super().wait(left)
+        return True
+
+
 class Service(Generic[Cfg]):
     kind: ClassVar[str] = "service"
     Config: ClassVar[type[ServiceConfig]] = ServiceConfig
@@ -39,7 +79,7 @@ class Service(Generic[Cfg]):
         self.bus = bus
         self.name = config.name or self.kind
         self.log = logging.getLogger(f"splc.{self.name}")
-        self.stopping = threading.Event()
+        self.stopping = StopRequest()
         self.state = "starting"
         self.message = ""
         self.started = time.monotonic()
@@ -65,13 +105,16 @@ class Service(Generic[Cfg]):
 
     def status(self) -> ServiceStatus:
         c = self.bus.counters
+        # a figure that is not finite (a percentile of nothing) is left out: the contract refuses NaN, and one bad
+        # figure must not make the whole reply unencodable (the service would look unresponsive)
+        detail = {k: v for k, v in self.detail().items() if math.isfinite(v)}
         return ServiceStatus(
             service=self.name, kind=self.kind, state=self.state, pid=os.getpid(),
             uptime_s=time.monotonic() - self.started, received=c.received, published=c.published,
             dropped=c.dropped, lost=c.lost,
             detail={"skipped": float(c.skipped), "handler_errors": float(c.handler_errors),
                     "invalid_stamps": float(c.invalid_stamps), "oversize": float(c.oversize),
-                    "superseded": float(c.superseded), **self.detail(),
+                    "superseded": float(c.superseded), **detail,
                     **{f"publishes/{k}": 1.0 for k in sorted(self.bus.published_keys)},
                     **{f"subscribes/{k}": 1.0 for k in sorted(self.bus.subscribed_keys)}},
             message=self.message,
@@ -116,20 +159,22 @@ STOP_GRACE_S = 15
 (``stop_timeout_s``), kept by the kernel too, for the service whose launcher is gone (``die_with_parent``)."""
 
 
-def install_signal_handlers(stop: threading.Event) -> None:
+def install_signal_handlers(stop: StopRequest) -> None:
     """SIGINT and SIGTERM request a clean stop (background shells ignore SIGINT: reset it).
 
     The first one also arms ``alarm(STOP_GRACE_S)`` with SIGALRM left at its default action: if the clean stop
     hangs (a wait that does not look at ``stop``, a stuck teardown), the kernel ends the process, with no need
     of the interpreter or of a launcher that may have been killed itself. A second before that, faulthandler
-    writes every thread's stack to stderr (the service's log), so that a hung stop says where it hung."""
+    writes every thread's stack to stderr (the service's log), so that a hung stop says where it hung. The
+    handler takes no lock (``StopRequest``); a second signal while it runs only writes the flag again."""
 
     def handler(signum: int, _frame: object) -> None:
-        if not stop.is_set():
+        first = not stop.is_set()
+        stop.request()
+        if first:
             signal.signal(signal.SIGALRM, signal.SIG_DFL)
             signal.alarm(STOP_GRACE_S)
             faulthandler.dump_traceback_later(STOP_GRACE_S - 1, exit=False)
-        stop.set()
 
     signal.signal(signal.SIGINT, handler)
     signal.signal(signal.SIGTERM, handler)

@@ -98,3 +98,12 @@ def test_a_switch_needs_a_false_default() -> None:
     parser = argparse.ArgumentParser()
     add_config_arguments(parser, OnConfig)  # a service's flag takes true/false
     assert config_from_args(OnConfig, parser.parse_args(["--on", "false"])).on is False
+
+
+def test_the_robot_path_services_start_with_the_fixed_mmap_threshold() -> None:
+    from services.runtime.memory import MMAP_THRESHOLD_BYTES, service_environment
+
+    assert service_environment("actuation", {})["MALLOC_MMAP_THRESHOLD_"] == str(MMAP_THRESHOLD_BYTES)
+    assert "MALLOC_MMAP_THRESHOLD_" not in service_environment("sim", {})  # steps allocate large arrays: default
+    assert "MALLOC_MMAP_THRESHOLD_" not in service_environment("trainer", {})
+    assert service_environment("recorder", {"MALLOC_MMAP_THRESHOLD_": "65536"})["MALLOC_MMAP_THRESHOLD_"] == "65536"

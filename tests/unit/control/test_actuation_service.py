@@ -292,3 +292,15 @@ def test_a_stop_command_still_wins_over_action_cycles() -> None:
         fresh(bus, action((0.0, 1.0)))
         svc.cycle(ACTION)
     assert all(c.linear_x == 0.0 and c.source == "actuation:stop_command" for c in sent(bus)[-4:])
+
+
+def test_the_status_reply_encodes_before_the_first_action() -> None:
+    """Found by the fault bench: with no action yet, a NaN percentile made the reply unencodable, so the service
+    answered no status query at all (shown unresponsive)."""
+    from contracts import ServiceStatus
+
+    svc, bus = service()
+    bus.published_keys, bus.subscribed_keys = set(), set()
+    status = svc.status()
+    assert ServiceStatus.decode(status.encode()).service == "actuation"
+    assert all(math.isfinite(v) for v in status.detail.values())
