@@ -62,11 +62,13 @@ class Child:
     token_lost_at: float | None = None  # its health token went while the process ran (monotonic time)
 
 
+ROBOT_PATH = ("actuation", "policy", "leg_tracker", "robot")
+"""Modules whose freezing may leave a robot moving on stale commands: the launcher stops the robot first. They
+run until stopped, never end on their own, so a token lost while one runs means it froze."""
 FROZEN_GRACE_S = 0.5
-"""A process still running this long after its health token went (its session's lease ran out: frozen, or a
-deadlock that starved Zenoh's threads) is taken for frozen; a service stopping on its own exits well within it."""
-ROBOT_PATH = ("actuation", "policy", "leg_tracker", "robot", "sim")
-"""Modules whose freezing may leave a robot moving on stale commands: the launcher stops the robot first."""
+"""A robot-path process still running this long after its health token went (its session's lease ran out:
+frozen, or a deadlock that starved Zenoh's threads) is taken for frozen. Any other service, which may be ending its
+job (its bus closed, the interpreter still tearing down torch), gets the launcher's stop timeout instead."""
 
 
 class Launcher:
@@ -281,7 +283,8 @@ class Launcher:
         lost = child.token_lost_at
         if lost is None or self.stop_requested.is_set() or child.proc.poll() is not None:
             return
-        if time.monotonic() - lost < FROZEN_GRACE_S:
+        grace = FROZEN_GRACE_S if child.spec.module in ROBOT_PATH else self.profile.policy.stop_timeout_s
+        if time.monotonic() - lost < grace:
             return
         child.token_lost_at = None
         robot = child.spec.config.get("robot") if child.spec.module in ROBOT_PATH else None
