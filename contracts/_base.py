@@ -102,8 +102,11 @@ class Contract:
         """Decode and validate ``data``; any defect raises :class:`ContractError`."""
         if len(data) > MAX_PAYLOAD_BYTES:
             raise ContractError(cls.NAME, "<payload>", f"{len(data)} bytes exceeds the limit")
+        if not data or data[0] not in _MAP_HEADERS:  # refused before anything is unpacked: junk costs no objects
+            raise ContractError(cls.NAME, "<payload>", "not a msgpack map")
         try:
-            raw = msgpack.unpackb(bytes(data), raw=False, strict_map_key=True, use_list=True)
+            raw = msgpack.unpackb(bytes(data), raw=False, strict_map_key=True, use_list=True,
+                                  max_array_len=MAX_WIRE_ARRAY_LEN, max_map_len=MAX_WIRE_MAP_LEN)
         except Exception as exc:  # msgpack raises several unrelated types
             raise ContractError(cls.NAME, "<payload>", f"not a msgpack message ({type(exc).__name__}: {exc})") from None
         try:
@@ -396,6 +399,14 @@ def _array_from_wire(contract: str, name: str, spec: Arr, raw: Any) -> np.ndarra
 
 REGISTRY: dict[str, type[Contract]] = {}
 
+
+_MAP_HEADERS = frozenset([*range(0x80, 0x90), 0xDE, 0xDF])
+"""The first byte of a msgpack map (fixmap, map 16, map 32): every message is one."""
+MAX_WIRE_ARRAY_LEN = 4096
+"""Longest list a message holds on the wire (arrays travel as bytes; lists are shapes): junk that claims a longer
+one is refused before a million Python objects are made of it (and kept in the heap's high-water mark)."""
+MAX_WIRE_MAP_LEN = 65536
+"""Most entries of a map on the wire (a status reply's detail is the largest: a few thousand keys)."""
 
 MAX_BYTES = 16 * 1024 * 1024
 """A message's encoded size limit unless its contract sets a smaller one (the largest, a TransitionBatch of

@@ -1,4 +1,4 @@
-"""The C allocator's setting for the long-running services that receive bursts of large payloads.
+"""The C allocator's settings for the long-running services that receive bursts of large payloads.
 
 glibc raises its mmap threshold to the largest block freed so far; after that, freed 1 MB buffers (a Zenoh
 reassembly, a copied scan, a fuzzer's flood) stay in the heap for good. Fixed at its initial 128 KiB, such a
@@ -13,6 +13,10 @@ from __future__ import annotations
 from collections.abc import Mapping
 
 MMAP_THRESHOLD_BYTES = 128 * 1024
+ARENAS = 2
+"""glibc's arenas for such a process: by default one per thread up to 8 per core, each keeping its own high-water
+mark of Zenoh's receive buffers. Three more runs of the same fuzzing, the leg tracker (the service whose handler
+holds the interpreter longest): 9.7, 18.9, 18.7 MB with the threshold alone, 6.2, 6.5, 9.8 MB with 2 arenas."""
 RETURNS_LARGE_BUFFERS = frozenset({"actuation", "policy", "leg_tracker", "robot", "recorder"})
 """Service modules started with the fixed threshold."""
 
@@ -22,4 +26,5 @@ def service_environment(module: str, environ: Mapping[str, str]) -> dict[str, st
     env = dict(environ)
     if module in RETURNS_LARGE_BUFFERS:
         env.setdefault("MALLOC_MMAP_THRESHOLD_", str(MMAP_THRESHOLD_BYTES))
+        env.setdefault("MALLOC_ARENA_MAX", str(ARENAS))
     return env

@@ -104,6 +104,7 @@ def test_the_robot_path_services_start_with_the_fixed_mmap_threshold() -> None:
     from services.runtime.memory import MMAP_THRESHOLD_BYTES, service_environment
 
     assert service_environment("actuation", {})["MALLOC_MMAP_THRESHOLD_"] == str(MMAP_THRESHOLD_BYTES)
+    assert service_environment("leg_tracker", {})["MALLOC_ARENA_MAX"] == "2"
     assert "MALLOC_MMAP_THRESHOLD_" not in service_environment("sim", {})  # steps allocate large arrays: default
     assert "MALLOC_MMAP_THRESHOLD_" not in service_environment("trainer", {})
     assert service_environment("recorder", {"MALLOC_MMAP_THRESHOLD_": "65536"})["MALLOC_MMAP_THRESHOLD_"] == "65536"
