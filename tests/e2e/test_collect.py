@@ -71,3 +71,24 @@ def test_dataset_build_and_stats_commands(two_collections: tuple[Path, Path, dic
     # terminals mark every episode end, timeouts only the time limit (the reference's convention)
     assert np.array_equal(arrays["terminals"], arrays["outcome"] != 0)
     assert np.array_equal(arrays["timeouts"], arrays["outcome"] == 3)
+
+
+def test_a_dataset_builds_from_a_recording_its_recorder_never_closed(two_collections: tuple[Path, Path, dict[str, object]],
+                                                                      tmp_path: Path) -> None:
+    """Issue 15, point 6: ``splc dataset build`` reads a killed recorder's file up to its torn tail (it used to
+    fail, and the file opened only through ``splc recover``), and says so in one line."""
+    a, _b, _stats = two_collections
+    (full,) = sorted((a / "recordings").glob("*.mcap"))
+    data = full.read_bytes()
+    cut = tmp_path / "killed.mcap"
+    cut.write_bytes(data[: int(len(data) * 0.6)])  # what a kill -9 leaves: complete chunks, a torn one, no summary
+    res = subprocess.run([sys.executable, "-m", "services.cli.main", "dataset", "build", str(cut), "-o", str(tmp_path / "d"),
+                          "--json"], capture_output=True, text=True, cwd=tmp_path, timeout=300,
+                         env={**__import__("os").environ, "PYTHONPATH": str(REPO)})
+    assert res.returncode == 0, res.stderr
+    (warning,) = res.stderr.strip().splitlines()
+    assert "killed.mcap: not closed" in warning
+    built = load(tmp_path / "d")
+    n = built.arrays["observations"].shape[0]
+    print(f"{n} of 3000 transitions from the first 60% of the file; {warning}")
+    assert 0 < n < 3000 and built.meta["recorded_transitions"] == n
