@@ -21,7 +21,8 @@ from typing import TypeVar
 
 import zstandard
 from mcap.exceptions import EndOfFile, McapError
-from mcap.reader import NonSeekingReader, make_reader
+from mcap.reader import McapReader, NonSeekingReader, make_reader
+from mcap.summary import Summary
 
 from contracts import REGISTRY, Contract, ContractError
 from contracts.errors import SplcError
@@ -98,28 +99,25 @@ def damaged_chunk(path: Path) -> tuple[int, str] | None:
 
 def _iter_file(path: Path, keys: set[str] | None, contract: str | None = None,
                unfinished: list[Unfinished] | None = None) -> Iterator[tuple[int, int, Record]]:
-    if not _has_summary(path):
-        yield from _scan_complete_chunks(path, keys, contract, unfinished)
-        return
-    try:
-        yield from _iter_file_unchecked(path, keys, contract)
-    except (ValueError, OSError, zstandard.ZstdError) as exc:  # mcap's CRCValidationError is a ValueError
-        if isinstance(exc, SplcError):
-            raise
-        bad = damaged_chunk(path)
-        if bad is None:
-            raise
-        raise RecordingDamaged(f"{path}: the chunk at byte offset {bad[0]} is damaged ({bad[1]})") from None
-
-
-def _has_summary(path: Path) -> bool:
-    """Whether the file ends in a footer (its writer finished it). An unfinished file has none."""
-    try:
-        with open(path, "rb") as f:
-            make_reader(f).get_summary()
-        return True
-    except (McapError, struct.error, ValueError):
-        return False
+    with open(path, "rb") as f:
+        reader = make_reader(f, validate_crcs=True)  # a flipped byte is an error, never a wrong value
+        try:
+            summary = reader.get_summary()  # kept by the reader: iter_messages does not read it again
+            finished = True
+        except (McapError, struct.error, ValueError):  # no footer: its writer never finished the file
+            summary, finished = None, False
+        if finished:
+            try:
+                yield from _iter_finished(reader, summary, keys, contract)
+            except (ValueError, OSError, zstandard.ZstdError) as exc:  # mcap's CRCValidationError is a ValueError
+                if isinstance(exc, SplcError):
+                    raise
+                bad = damaged_chunk(path)
+                if bad is None:
+                    raise
+                raise RecordingDamaged(f"{path}: the chunk at byte offset {bad[0]} is damaged ({bad[1]})") from None
+            return
+    yield from _scan_complete_chunks(path, keys, contract, unfinished)
 
 
 def _scan_complete_chunks(path: Path, keys: set[str] | None, contract: str | None,
@@ -150,24 +148,21 @@ def _scan_complete_chunks(path: Path, keys: set[str] | None, contract: str | Non
         unfinished.append(report)
 
 
-def _iter_file_unchecked(path: Path, keys: set[str] | None, contract: str | None) -> Iterator[tuple[int, int, Record]]:
-    with open(path, "rb") as f:
-        reader = make_reader(f, validate_crcs=True)  # a flipped byte is an error, never a wrong value
-        topics = None
-        if contract is not None:  # read only the chunks of channels that carry this contract
-            summary = reader.get_summary()
-            if summary is not None:
-                topics = sorted({c.topic for c in summary.channels.values() if c.metadata.get("contract") == contract})
-                if not topics:
-                    return
-        for n, (_schema, channel, message) in enumerate(reader.iter_messages(topics=topics, log_time_order=True)):
-            if keys is not None and channel.topic not in keys:
-                continue
-            if contract is not None and channel.metadata.get("contract") != contract:
-                continue
-            rec = Record(channel.topic, message.log_time, message.publish_time, message.sequence,
-                         channel.metadata.get("publisher", ""), bytes(message.data))
-            yield message.log_time, n, rec
+def _iter_finished(reader: McapReader, summary: Summary | None, keys: set[str] | None,
+                   contract: str | None) -> Iterator[tuple[int, int, Record]]:
+    topics = None
+    if contract is not None and summary is not None:  # read only the chunks of channels that carry this contract
+        topics = sorted({c.topic for c in summary.channels.values() if c.metadata.get("contract") == contract})
+        if not topics:
+            return
+    for n, (_schema, channel, message) in enumerate(reader.iter_messages(topics=topics, log_time_order=True)):
+        if keys is not None and channel.topic not in keys:
+            continue
+        if contract is not None and channel.metadata.get("contract") != contract:
+            continue
+        rec = Record(channel.topic, message.log_time, message.publish_time, message.sequence,
+                     channel.metadata.get("publisher", ""), bytes(message.data))
+        yield message.log_time, n, rec
 
 
 def iter_records(paths: Iterable[str | Path], keys: Iterable[str] | None = None, contract: str | None = None,

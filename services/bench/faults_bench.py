@@ -41,10 +41,12 @@ import numpy as np
 
 from adapters.bus import Bus, BusConfig, free_hub_port
 from adapters.recording import iter_contracts
-from contracts import Blob, Odometry, ServiceStatus, keys
-from services.bench.watchdog_bench import ROBOT, ServiceProcess, WatchdogBench, wait_until
+from contracts import Blob, Odometry, keys
+from services.bench.watchdog_bench import REPO, ROBOT, ServiceProcess, WatchdogBench, wait_until
+from services.jobs.runner import service_status
 
-REPO = Path(__file__).resolve().parents[2]
+STATUS_TIMEOUT_S = 3.0
+"""A status query's wait: the services answer while they are being fuzzed."""
 KILL_WINDOW_S = (0.5, 1.5)
 """A trial's signal lands at a random moment this long after the publisher started."""
 
@@ -58,7 +60,8 @@ def rss_mb(pid: int) -> float:
     return math.nan
 
 
-def _alive(pid: int) -> bool:
+def alive(pid: int) -> bool:
+    """Whether a process runs (a zombie waiting for its gone parent to reap it does not)."""
     try:
         with open(f"/proc/{pid}/stat") as f:
             return f.read().rsplit(")", 1)[1].split()[0] != "Z"
@@ -169,7 +172,7 @@ def launcher_kill_trials(trials: int, work: Path, say: Callable[[str], None]) ->
         up.kill()
         up.wait()
         time.sleep(5.0)
-        left = [p for p in pids if _alive(p)]
+        left = [p for p in pids if alive(p)]
         orphans += len(left)
         for p in left:
             say(f"left running: pid {p}: {_cmdline(p)}\n{_stacks(p)}")
@@ -270,19 +273,6 @@ def _fuzz_payloads(rng: np.random.Generator, n: int) -> list[bytes]:
     return [kinds[i % len(kinds)]() for i in range(n)]
 
 
-def _status(bus: Bus, name: str) -> ServiceStatus | None:
-    for _k, payload in bus.query(keys.service_query(name, "status"), timeout_s=3.0, max_bytes=ServiceStatus.MAX_BYTES):
-        try:
-            return ServiceStatus.decode(payload)
-        except Exception:
-            return None
-    return None
-
-
-def _accounted(st: ServiceStatus) -> float:
-    return st.received + st.dropped + st.detail.get("superseded", 0.0)
-
-
 def _settle(pids: dict[str, int], tolerance_mb: float = 0.5, timeout_s: float = 30.0) -> None:
     """Wait until no process's RSS moved more than ``tolerance_mb`` over two seconds."""
     deadline = time.monotonic() + timeout_s
@@ -305,14 +295,14 @@ def fuzz(bench: WatchdogBench, rng: np.random.Generator, per_key: int, say: Call
     control = {n: rss_mb(pid) - control0[n] for n, pid in pids.items()}
     rss0 = {n: rss_mb(pid) for n, pid in pids.items()}
     sent = {n: 0 for n in names}
-    before = {n: _status(bench.bus, n) for n in names}
+    before = {n: service_status(bench.bus, n, STATUS_TIMEOUT_S) for n in names}
     after_peer: dict[str, list[float]] = {n: [] for n in names}
     for peer in range(peers):  # each a new Zenoh session: a new peer of the mesh
         with Bus.open(bench.cfg) as fuzzer:
             wait_until(lambda: all(keys.health(n) in fuzzer.tokens(keys.HEALTH_ALL, 0.5) for n in names), 20,
                        "the fuzzer to see every service", 0.05)
             for n in names:
-                st = _status(fuzzer, n) or _status(fuzzer, n)
+                st = service_status(fuzzer, n, STATUS_TIMEOUT_S) or service_status(fuzzer, n, STATUS_TIMEOUT_S)
                 if st is None:
                     raise RuntimeError(f"{n} answers no status query: its subscribed keys are unknown")
                 for key in [k[len("subscribes/"):] for k in st.detail if k.startswith("subscribes/")]:
@@ -333,7 +323,7 @@ def fuzz(bench: WatchdogBench, rng: np.random.Generator, per_key: int, say: Call
         if bench.procs[n].p.poll() is not None:
             crashes += 1
             continue
-        st, st0 = _status(bench.bus, n), before[n]
+        st, st0 = service_status(bench.bus, n, STATUS_TIMEOUT_S), before[n]
         if st is None or st0 is None:
             crashes += 1
             continue

@@ -24,8 +24,8 @@ class JobError(SplcError, RuntimeError):
     pass
 
 
-def service_status(bus: Bus, name: str) -> ServiceStatus | None:
-    for _k, payload in bus.query(keys.service_query(name, "status"), timeout_s=2.0, max_bytes=ServiceStatus.MAX_BYTES):
+def service_status(bus: Bus, name: str, timeout_s: float = 2.0) -> ServiceStatus | None:
+    for _k, payload in bus.query(keys.service_query(name, "status"), timeout_s=timeout_s, max_bytes=ServiceStatus.MAX_BYTES):
         try:
             return ServiceStatus.decode(payload)
         except ContractError:

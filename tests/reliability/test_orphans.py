@@ -18,21 +18,11 @@ from pathlib import Path
 
 import pytest
 
+from services.bench.faults_bench import alive
 from services.runtime.service import STOP_GRACE_S
 from tests.conftest import REPO
 
 pytestmark = pytest.mark.reliability
-
-
-def _alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    try:  # a zombie waiting for its (gone) parent to reap it is not running
-        return Path(f"/proc/{pid}/stat").read_text().split(")")[-1].split()[0] != "Z"
-    except FileNotFoundError:
-        return False
 
 
 def test_a_sigkilled_splc_up_leaves_no_service_running(tmp_path: Path) -> None:
@@ -58,16 +48,16 @@ def test_a_sigkilled_splc_up_leaves_no_service_running(tmp_path: Path) -> None:
             if len(pids) == 2 and ready >= set(pids.values()):
                 break
             assert time.monotonic() < deadline, "splc up did not come up"
-        assert set(pids) == {"recorder", "sim"} and all(_alive(p) for p in pids.values())
+        assert set(pids) == {"recorder", "sim"} and all(alive(p) for p in pids.values())
         up.send_signal(signal.SIGKILL)
         up.wait(timeout=10)
         deadline = time.monotonic() + STOP_GRACE_S + 5
-        while any(_alive(p) for p in pids.values()) and time.monotonic() < deadline:
+        while any(alive(p) for p in pids.values()) and time.monotonic() < deadline:
             time.sleep(0.1)
-        orphans = {name: pid for name, pid in pids.items() if _alive(pid)}
+        orphans = {name: pid for name, pid in pids.items() if alive(pid)}
     finally:
         for pid in pids.values():
-            if _alive(pid):
+            if alive(pid):
                 os.kill(pid, signal.SIGKILL)
         if up.poll() is None:
             up.kill()
