@@ -83,6 +83,7 @@ from splc_domain.control import (
     nearest_clearance,
 )
 from splc_domain.robot_port import Twist2D
+from splc_domain import turtlebot4 as tb4
 
 PERCEPTION_STREAMS = {"truth": "peds/truth", "tracker": "peds/tracked"}
 TICK, ACTION, STOP = "tick", "action", "stop"
@@ -102,20 +103,18 @@ class ActuationConfig(ServiceConfig):
     """Also run a cycle at once on each new, valid policy action (rate-limited), instead of only at the next tick."""
     action_min_interval_s: float = opt(0.01, ge=0.002, le=1.0)
     """Rate limit of the action-triggered cycles: at most one per this many s (the base then gets at most control_hz + 1/this commands per second)."""
-    max_linear: float = opt(0.306, gt=0, le=1.0)
-    """Top speed, m/s (TurtleBot 4 / Create 3 without safety_override: 0.306); the policy's 1 m/s maps to it."""
+    max_linear: float = opt(tb4.MAX_LINEAR, gt=0, le=1.0)
+    """Top speed, m/s (TurtleBot 4 / Create 3 without safety_override: 0.306); the policy's top speed maps to it."""
     max_reverse: float = opt(0.0, ge=0, le=1.0)
     """Top reverse speed of a differential drive, m/s (0: never back up)."""
-    max_angular: float = opt(1.9, gt=0, le=10)
+    max_angular: float = opt(tb4.MAX_ANGULAR, gt=0, le=10)
     """Top yaw rate, rad/s."""
-    max_linear_accel: float = opt(0.9, gt=0)
+    max_linear_accel: float = opt(tb4.MAX_LINEAR_ACCEL, gt=0)
     """Linear acceleration limit, m/s^2 (Create 3 wheel_accel_limit: 0.9); safety stops are immediate."""
     max_angular_accel: float = opt(3.2, gt=0)
     """Yaw acceleration limit, rad/s^2 (Nav2 velocity smoother default)."""
-    policy_max_speed: float = opt(1.0, gt=0)
-    """Policy speed (m/s, policy units) that maps to max_linear: speeds are scaled by max_linear / policy_max_speed."""
     angular_scale: float = opt(1.0, gt=0)
-    """Factor on the policy's omega (1: rad/s as the policy commands; max_linear/policy_max_speed keeps the path curvature)."""
+    """Factor on the policy's omega (1: rad/s as the policy commands; max_linear / the policy's top speed keeps the path curvature)."""
     heading_gain: float = opt(2.0, gt=0)
     """Heading controller gain for holonomic actions on a differential drive, rad/s per rad of heading error."""
     policy_timeout_s: float = opt(0.2, gt=0)
@@ -251,7 +250,7 @@ class ActuationService(Service[ActuationConfig]):
                     self.actions_rate_limited += 1
         if wake:
             self._wake.set()
-        if clip_to_policy_box(msg.action, msg.kinematics)[2]:
+        if clip_to_policy_box(msg.action, msg.kinematics, (float(msg.action_high[0]), float(msg.action_high[1])))[2]:
             self.out_of_range += 1  # counted per message; the conversion clips it into the policy's box
 
     def _on_odom(self, r: Received[Odometry]) -> None:
@@ -306,9 +305,12 @@ class ActuationService(Service[ActuationConfig]):
         if action is None:
             return None
         yaw = odom.yaw if odom is not None else 0.0  # without odometry the governor stops anyway
+        # The policy's top speed (its training world's: 1 m/s in the reference world, the base's own in the
+        # TurtleBot 4 world) becomes the base's.
+        high = (float(action.action_high[0]), float(action.action_high[1]))
         return action_to_twist(action.action, action.kinematics, yaw, base=cfg.base,
-                               speed_scale=cfg.max_linear / cfg.policy_max_speed, angular_scale=cfg.angular_scale,
-                               heading_gain=cfg.heading_gain, max_angular=cfg.max_angular)
+                               speed_scale=cfg.max_linear / high[0], angular_scale=cfg.angular_scale,
+                               heading_gain=cfg.heading_gain, max_angular=cfg.max_angular, high=high)
 
     def cycle(self, trigger: str = TICK) -> tuple[Twist2D, str]:
         """One governor step on the newest inputs, published by the rules above; ``trigger``: what started it."""

@@ -57,6 +57,7 @@ import numpy as np
 from adapters.bus import Bus, BusConfig, free_hub_port
 from contracts import Pedestrians, PolicyAction, Qos, ServiceStatus, VelocityCommand, keys
 from services.runtime.memory import service_environment
+from splc_domain.control.twist import standard_action_high
 
 ROBOT = "sim0"
 LIMIT_MS = 300.0
@@ -197,8 +198,8 @@ def wait_until(predicate: Any, timeout_s: float, what: str, poll_s: float = 0.00
 
 def nan_policy_payload(value: float, kinematics: str = "holonomic") -> bytes:
     """A PolicyAction whose action holds ``value`` (NaN, Inf): the contract forbids it, so built by hand."""
-    msg = PolicyAction(stamp_ns=time.time_ns(), kinematics=kinematics, action=np.zeros(2), perception_stamp_ns=0,
-                       policy="inject")
+    msg = PolicyAction(stamp_ns=time.time_ns(), kinematics=kinematics, action=np.zeros(2),
+                       action_high=np.array(standard_action_high(kinematics)), perception_stamp_ns=0, policy="inject")
     wire = msg.to_wire()
     wire["action"]["data"] = np.array([value, -value], dtype="<f8").tobytes()
     return msgpack.packb(wire, use_bin_type=True)
@@ -333,7 +334,8 @@ class WatchdogBench:
                     a = (1.0, 1.0) if i % 2 else (-1.0, -1.0)
                     counts["injected_in_range"] += 1
                 pub.publish(PolicyAction(stamp_ns=time.time_ns(), kinematics=kin, action=np.array(a, dtype=np.float64),
-                                         perception_stamp_ns=0, policy="inject"))
+                                         action_high=np.array(standard_action_high(kin)), perception_stamp_ns=0,
+                                         policy="inject"))
             time.sleep(0.02)
         return {k: float(v) for k, v in counts.items()}
 

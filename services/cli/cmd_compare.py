@@ -5,7 +5,7 @@ import argparse
 import dataclasses
 from pathlib import Path
 
-from services.cli.common import InputError, add_json_flag, print_json
+from services.cli.common import WORLDS, InputError, add_json_flag, print_json
 from services.cli.executor_flags import add_executor_arguments, make_executor
 
 
@@ -29,7 +29,7 @@ def add_compare_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--eval-every", type=int,
                    help="override: periodic evaluation (validation seeds) every N RL steps; with keep-best sizes the best is kept (0: none, the last state)")
     p.add_argument("--resume-every", type=int, help="override: RL steps between a trainer's resume points")
-    p.add_argument("--world", choices=("reference", "paper"), default="reference", help="world profile")
+    p.add_argument("--world", choices=WORLDS, default="reference", help="world profile")
     p.add_argument("--device", default="cpu", help="torch device of the reward models and the policies (cpu, cuda)")
     p.add_argument("--workers", type=int, default=1, help="cells trained at once (each its own processes on the bus)")
     p.add_argument("--threads", type=int, default=0, help="torch threads per trainer (0: 1 with several workers)")

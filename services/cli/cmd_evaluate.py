@@ -4,13 +4,13 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from services.cli.common import add_json_flag, add_old_spelling, print_json
+from services.cli.common import WORLDS, add_json_flag, add_old_spelling, print_json
 
 
 def add_evaluate_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("policy", help="policy checkpoint (.pt), or behaviour (the dataset's noisy ORCA) or orca")
     p.add_argument("--episodes", type=int, default=500, help="test episodes, seeds 1000+k (the paper: 500)")
-    world = p.add_argument("--world", choices=("reference", "paper"), default="reference", help="world profile")
+    world = p.add_argument("--world", choices=WORLDS, default="reference", help="world profile")
     add_old_spelling(p, "--profile", world)  # deprecated: PROFILE names deploy profiles (splc up)
     p.add_argument("--worlds", type=int, default=500, help="worlds stepped in parallel")
     p.add_argument("--label", default="", help="method name in the results")

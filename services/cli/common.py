@@ -9,9 +9,13 @@ from pathlib import Path
 from typing import Any
 
 from contracts.errors import SplcError
+from splc_domain.crowd.config import PROFILES
 
 
 MCAP_MAGIC = b"\x89MCAP0\r\n"
+
+WORLDS = tuple(PROFILES)
+"""The world profiles a command's ``--world`` takes."""
 
 
 class InputError(SplcError, ValueError):

@@ -24,6 +24,9 @@ CollectError = JobError
 BEHAVIOUR_PRESETS: dict[str, dict[str, float]] = {
     "reference": {"noise_std": 0.1, "safety_space": 0.05},
     "paper": {"noise_std": 0.1, "safety_space": 0.2},
+    # The TurtleBot 4's pedestrians see it and make room, so the same noise leaves it far better than the
+    # paper's dataset; 0.17 gives Table I's quality (1,024 episodes: 77.1% success, 22.6% collision).
+    "turtlebot4": {"noise_std": 0.17, "safety_space": 0.05},
 }
 
 

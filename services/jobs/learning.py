@@ -17,11 +17,12 @@ from services.reward_learner.service import RewardLearnerConfig
 from services.runtime.config import config_to_dict
 from services.runtime.job_service import JobConfig
 from services.trainer.service import TrainerConfig
+from splc_domain.crowd import get_profile
 
 
 def trainer_world(world: str) -> dict[str, str]:
     """The trainer's settings that follow from the world profile: its evaluations' world and its robot's actions."""
-    return {"eval_profile": world, "kinematics": "unicycle" if world == "paper" else "holonomic"}
+    return {"eval_profile": world, "kinematics": get_profile(world).kinematics}
 
 
 def _absolute(path: str) -> str:

@@ -53,7 +53,7 @@ import numpy as np
 from adapters.bus import Received
 from contracts import NavGoal, Odometry, Pedestrians, PolicyAction, keys
 from services.runtime import ConfigError, Service, ServiceConfig, opt
-from services.policy.policies import live_input, load_checkpoint_policy, parse_spec
+from services.policy.policies import live_input, load_checkpoint_policy, observation_world, parse_spec
 from splc_domain.control import HOLONOMIC, KINEMATICS, GoalPolicy, Policy, rotate_xy, training_frame_rotation
 from splc_domain.control.observation import PAD_DISTANCE_M
 
@@ -78,12 +78,6 @@ class PolicyConfig(ServiceConfig):
     """odom: odom is the training world's frame (simulator); goal_anchored: rotate so each new goal lies along +y as in training."""
     max_input_age_s: float = opt(0.5, gt=0)
     """Publish nothing when odometry or pedestrians were received longer ago than this, s."""
-    robot_radius: float = opt(0.3, gt=0)
-    """Robot radius in the observation, m (the training world's: 0.3, whatever the real robot's)."""
-    ped_radius: float = opt(0.3, gt=0)
-    """Pedestrian radius in the observation, m (the training world's: 0.3)."""
-    v_pref: float = opt(1.0, gt=0)
-    """Robot preferred speed in the observation, m/s (the training world's: 1)."""
     pad_distance_m: float = opt(PAD_DISTANCE_M, gt=0)
     """Missing pedestrians become stationary dummies this far behind the robot, m."""
     device: str = "cpu"
@@ -114,6 +108,9 @@ class PolicyService(Service[PolicyConfig]):
     def setup(self) -> None:
         cfg = self.config
         self.policy: Policy = self._load_policy()
+        # The observation's constants (radii, preferred speed) are the training world's, whatever the real robot's.
+        self.world = observation_world(self.policy)
+        self.action_high = np.asarray(self.policy.action_high, dtype=np.float64)
         self._lock = threading.Lock()
         self._odom: tuple[Odometry, float] | None = None
         self._goal: NavGoal | None = None
@@ -219,7 +216,8 @@ class PolicyService(Service[PolicyConfig]):
             t0 = time.perf_counter()
             x = live_input(self.policy, rotate_xy(robot_xy, rot), rotate_xy(vel_world, rot), o.yaw + rot, rotate_xy(goal_xy, rot),
                            rotate_xy(p.position.reshape(-1, 2), rot), rotate_xy(p.velocity.reshape(-1, 2), rot),
-                           robot_radius=cfg.robot_radius, ped_radius=cfg.ped_radius, v_pref=cfg.v_pref,
+                           robot_radius=self.world.robot_radius, ped_radius=self.world.ped_radius,
+                           v_pref=self.world.robot_v_pref,
                            pad_distance=cfg.pad_distance_m)
             action = np.asarray(self.policy.act(x), dtype=np.float64).reshape(2)
             self.infer_ms.append((time.perf_counter() - t0) * 1e3)
@@ -232,7 +230,7 @@ class PolicyService(Service[PolicyConfig]):
             if self.policy.kinematics == HOLONOMIC and rot != 0.0:
                 action = rotate_xy(action, -rot)
         msg = PolicyAction(stamp_ns=time.time_ns(), kinematics=self.policy.kinematics, action=action,
-                           perception_stamp_ns=p.stamp_ns, policy=self.policy.name)
+                           action_high=self.action_high, perception_stamp_ns=p.stamp_ns, policy=self.policy.name)
         self.pub.publish(msg)
         self.published += 1
         return msg

@@ -22,7 +22,7 @@ from adapters.bus import Bus
 from adapters.sim.lidar import LidarConfig
 from adapters.sim.world_scans import WorldScanner
 from contracts import ActionBatch, EpisodeEvent, RunFinished, TransitionBatch, WorldsState, keys
-from splc_domain.crowd import HOLONOMIC_MAX, UNICYCLE_OMEGA_MAX, UNICYCLE_V_MAX, CrowdBatch, CrowdConfig, Outcome
+from splc_domain.crowd import CrowdBatch, CrowdConfig, Outcome
 from splc_domain.episodes import EpisodeMetrics, EpisodeScheduler
 from services.sim.world_options import config_id
 
@@ -30,9 +30,7 @@ OUTCOME_NAMES = {int(Outcome.SUCCESS): "success", int(Outcome.COLLISION): "colli
 
 
 def action_bounds(cfg: CrowdConfig) -> tuple[np.ndarray, np.ndarray]:
-    if cfg.kinematics == "unicycle":
-        return np.array([0.0, -UNICYCLE_OMEGA_MAX]), np.array([UNICYCLE_V_MAX, UNICYCLE_OMEGA_MAX])
-    return np.full(2, -HOLONOMIC_MAX), np.full(2, HOLONOMIC_MAX)
+    return np.array(cfg.action_low), np.array(cfg.action_high)
 
 
 class LockstepStreams:

@@ -5,13 +5,14 @@ import dataclasses
 import hashlib
 
 from services.runtime import ConfigError, ServiceConfig, opt
-from splc_domain.crowd import CrowdConfig, get_profile
+from splc_domain.crowd import PROFILES, CrowdConfig, get_profile
 
 
 @dataclasses.dataclass(frozen=True)
 class WorldOptions(ServiceConfig):
-    profile: str = opt("reference", choices=("reference", "paper"))
-    """Named world profile: reference (holonomic robot, static goals, as the reference code) or paper (unicycle, dynamic goals)."""
+    profile: str = opt("reference", choices=tuple(PROFILES))
+    """Named world profile: reference (holonomic robot, static goals, as the reference code), paper (unicycle, dynamic
+    goals) or turtlebot4 (a TurtleBot 4 among five people who see it; docs/robot.md)."""
     num_peds: int | None = None
     """Number of pedestrians (default: the profile's, 6)."""
     circle_radius: float | None = None

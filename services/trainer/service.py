@@ -31,7 +31,7 @@ from services.runtime import ConfigError, opt
 from services.sim.client import EpisodePlan, SimClient
 from splc_domain.control import Policy
 from splc_domain.control.action_frame import ACTION_FRAMES
-from splc_domain.crowd import TRAIN_EVAL_SEED_OFFSET, CrowdConfig, get_profile
+from splc_domain.crowd import PROFILES, TRAIN_EVAL_SEED_OFFSET, CrowdConfig, get_profile
 
 if TYPE_CHECKING:  # torch is imported by the job, not by the config
     from adapters.learning.offline_rl.config import OfflineRLConfig
@@ -75,7 +75,7 @@ class TrainerConfig(JobConfig):
     keep_best: bool = False
     """Keep the checkpoint of the best periodic evaluation as policy.pt (the last as policy_last.pt);
     the evaluations then replay the same validation seeds so that they compare. Needs eval_every > 0."""
-    eval_profile: str = opt("reference", choices=("reference", "paper"))
+    eval_profile: str = opt("reference", choices=tuple(PROFILES))
     """World profile of the periodic evaluations."""
     threads: int = opt(0, ge=0)
     """CPU threads for torch (0: torch's default, all cores); ``splc compare`` with several workers sets 1 each."""
@@ -93,9 +93,11 @@ class TrainerConfig(JobConfig):
         """The algorithm's config of this job (the one place a trainer setting becomes a library setting)."""
         from adapters.learning.offline_rl.registry import make_config
 
+        world = get_profile(self.eval_profile)  # the dataset's world: its robot's actions and its crowd's size
         return make_config(self.algo, encoder=self.encoder, batch_size=self.batch_size, seed=self.seed, device=self.device,
                            kinematics=self.kinematics, max_steps=self.steps, action_frame=self.action_frame,
-                           reward_scale=self.reward_scale, perception=self.perception)
+                           reward_scale=self.reward_scale, perception=self.perception, world_profile=self.eval_profile,
+                           obs_dim=world.obs_dim, num_peds=world.num_peds)
 
 
 class PeriodicEvaluator:

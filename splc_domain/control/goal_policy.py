@@ -6,7 +6,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from splc_domain.control.policy import PolicyInput
-from splc_domain.control.twist import HOLONOMIC, goal_action
+from splc_domain.control.twist import HOLONOMIC, goal_action, standard_action_high
 
 
 @dataclass
@@ -17,6 +17,10 @@ class GoalPolicy:
     speed: float = 1.0
     name: str = "goal"
     obs_dim: int = field(default=0, init=False)  # steers on the pose, reads no observation
+
+    @property
+    def action_high(self) -> tuple[float, float]:
+        return standard_action_high(self.kinematics)
 
     def act(self, x: PolicyInput) -> np.ndarray:
         out = np.zeros((len(x), 2))

@@ -54,6 +54,7 @@ from dataclasses import dataclass
 from typing import Final
 
 from splc_domain.robot_port import Twist2D
+from splc_domain import turtlebot4 as tb4
 
 Twist = Twist2D
 
@@ -82,13 +83,13 @@ NOT_CHECKED: Final = _NotChecked()
 class GovernorConfig:
     """Limits and timeouts; defaults are the TurtleBot 4 / Create 3 numbers (shared reliability notes §4)."""
 
-    max_linear: float = 0.306
+    max_linear: float = tb4.MAX_LINEAR
     """Top forward speed, m/s (Create 3 without safety_override)."""
     max_reverse: float = 0.0
     """Top reverse speed on a differential-drive base, m/s (0: never back up; the Create 3 backup limit)."""
-    max_angular: float = 1.9
+    max_angular: float = tb4.MAX_ANGULAR
     """Top yaw rate, rad/s."""
-    max_linear_accel: float = 0.9
+    max_linear_accel: float = tb4.MAX_LINEAR_ACCEL
     """Linear acceleration limit, m/s^2 (Create 3 wheel_accel_limit 900 mm/s^2)."""
     max_angular_accel: float = 3.2
     """Yaw acceleration limit, rad/s^2 (Nav2 velocity smoother default)."""

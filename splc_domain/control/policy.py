@@ -88,6 +88,13 @@ class Policy(Protocol):
         """Features of the observation it reads (13 per pedestrian); 0: it reads the state instead."""
         ...
 
+    @property
+    def action_high(self) -> tuple[float, float]:
+        """The largest action per component, policy units: holonomic (vx, vy) m/s, unicycle (top speed m/s,
+        top turn rate rad/s); the smallest is its negative, or 0 for a unicycle's speed. It is the training
+        world's (``CrowdConfig.action_high``): what the robot path scales to the real base."""
+        ...
+
     def act(self, x: PolicyInput) -> np.ndarray:
         """(B, 2) float64 actions in policy units: holonomic world-frame (vx, vy) m/s or unicycle (v m/s, omega rad/s)."""
         ...

@@ -3,12 +3,15 @@
 Policy actions are in the training world's units and bounds (the simulator's,
 ``splc_domain.crowd.config``): holonomic ``(vx, vy)`` world-frame m/s, each
 component in [-1, 1]; unicycle ``(v, omega)`` with v in [0, 1] m/s and omega in
-[-1, 1] rad/s. :func:`action_to_twist` first clips the action into that box,
+[-1, 1] rad/s in the reference and paper worlds, v in [0, 0.306] and omega in
+[-1.9, 1.9] in the TurtleBot 4's (``high``: the policy's box, carried by each
+PolicyAction). :func:`action_to_twist` first clips the action into that box,
 as the simulator does before applying it, then:
 
-* **speed scaling**: linear speeds are multiplied by ``speed_scale``, by
-  default ``max_linear / policy_max_speed`` = 0.306 / 1.0, so the policy's
-  preferred speed of 1 m/s becomes the TurtleBot 4's top speed. A holonomic
+* **speed scaling**: linear speeds are multiplied by ``speed_scale``, which
+  the actuation service sets to ``max_linear / high[0]``: 0.306 / 1.0 for a
+  reference-world policy, so its preferred speed of 1 m/s becomes the
+  TurtleBot 4's top speed, and 1 for a TurtleBot 4 policy. A holonomic
   diagonal (up to sqrt(2) m/s) exceeds it; the governor clamps the norm.
   **omega is not scaled** (``angular_scale`` 1.0 by default): the policy is
   a closed-loop law queried many times a second, pedestrians keep their real
@@ -61,17 +64,27 @@ def wrap_angle(a: float) -> float:
     return a - 2.0 * math.pi * math.floor((a + math.pi) / (2.0 * math.pi))
 
 
-def clip_to_policy_box(action: np.ndarray | tuple[float, float], kinematics: str) -> tuple[float, float, bool]:
-    """(a0, a1, was_outside): the action clipped to the simulator's bounds for ``kinematics``."""
-    a0, a1 = float(action[0]), float(action[1])
+def standard_action_high(kinematics: str) -> tuple[float, float]:
+    """The reference and paper worlds' largest action per component (a TurtleBot 4 world has its own)."""
     if kinematics == HOLONOMIC:
-        c0 = min(max(a0, -HOLONOMIC_MAX), HOLONOMIC_MAX)
-        c1 = min(max(a1, -HOLONOMIC_MAX), HOLONOMIC_MAX)
-    elif kinematics == UNICYCLE:
-        c0 = min(max(a0, 0.0), UNICYCLE_V_MAX)
-        c1 = min(max(a1, -UNICYCLE_OMEGA_MAX), UNICYCLE_OMEGA_MAX)
+        return (HOLONOMIC_MAX, HOLONOMIC_MAX)
+    if kinematics == UNICYCLE:
+        return (UNICYCLE_V_MAX, UNICYCLE_OMEGA_MAX)
+    raise ValueError(f"kinematics must be one of {KINEMATICS}, got {kinematics!r}")
+
+
+def clip_to_policy_box(action: np.ndarray | tuple[float, float], kinematics: str,
+                       high: tuple[float, float] | None = None) -> tuple[float, float, bool]:
+    """(a0, a1, was_outside): the action clipped to its policy's box (``high``: the largest action per
+    component; None: :func:`standard_action_high`), as the simulator clips it."""
+    a0, a1 = float(action[0]), float(action[1])
+    h0, h1 = standard_action_high(kinematics) if high is None else (float(high[0]), float(high[1]))
+    if kinematics == HOLONOMIC:
+        c0 = min(max(a0, -h0), h0)
+        c1 = min(max(a1, -h1), h1)
     else:
-        raise ValueError(f"kinematics must be one of {KINEMATICS}, got {kinematics!r}")
+        c0 = min(max(a0, 0.0), h0)
+        c1 = min(max(a1, -h1), h1)
     return c0, c1, (c0 != a0 or c1 != a1)
 
 
@@ -86,6 +99,7 @@ def action_to_twist(
     heading_gain: float = 2.0,
     max_angular: float = 1.9,
     min_speed: float = 1e-3,
+    high: tuple[float, float] | None = None,
 ) -> Twist2D:
     """The base-frame twist for a policy action (see the module docstring for every rule)."""
     if base not in BASES:
@@ -94,7 +108,7 @@ def action_to_twist(
         raise ValueError(f"action must have 2 components, got {len(action)}")
     if not (math.isfinite(float(action[0])) and math.isfinite(float(action[1])) and math.isfinite(float(yaw))):
         return NAN_TWIST
-    a0, a1, _ = clip_to_policy_box(action, kinematics)
+    a0, a1, _ = clip_to_policy_box(action, kinematics, high)
     if kinematics == UNICYCLE:
         return Twist2D(a0 * speed_scale, 0.0, a1 * angular_scale)
     speed = math.hypot(a0, a1)

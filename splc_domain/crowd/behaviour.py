@@ -9,9 +9,9 @@ from numba import njit
 
 from . import kernels
 from .batch import CrowdBatch
-from .config import HOLONOMIC_MAX, UNICYCLE_OMEGA_MAX, UNICYCLE_V_MAX, CrowdConfig
-from .kernels import (P_DT, P_F32, P_MARGIN, P_MAX_NB, P_PED_R, P_ROBOT_R, P_ROBOT_VPREF,
-                      P_UNICYCLE, _clip, _orca_consts, wrap_pi)
+from .config import HOLONOMIC_MAX, CrowdConfig
+from .kernels import (P_DT, P_F32, P_MARGIN, P_MAX_NB, P_OMEGA_MAX, P_PED_R, P_ROBOT_R, P_ROBOT_VPREF,
+                      P_UNICYCLE, _clip, _orca_consts, unicycle_command, wrap_pi)
 from .orca import agent_new_velocity
 from .scenario import episode_rng
 
@@ -89,15 +89,17 @@ def behaviour_actions(prm, safety_space, robot_pos, robot_vel, robot_theta, robo
 
     Holonomic: out = clip(v_orca + noise, +-1) per axis (mechanism.py).
     Unicycle: the ORCA velocity becomes (v, omega) by a heading rule:
-    err = wrap(angle(v_orca) - theta), omega = clip(err / dt, +-1) and
+    err = wrap(angle(v_orca) - theta), omega = clip(err / dt, +-robot_omega_max) and
     v = |v_orca| * max(cos(err - omega*dt), 0) (the speed along the heading
-    after this step's turn); then noise is added and both are clamped.
+    after this step's turn); then noise is added and both are clamped as the
+    world clamps them (:func:`kernels.unicycle_command`).
     """
     n_worlds = ped_pos.shape[0]
     dt = prm[P_DT]
     vel = np.empty((n_worlds, 2))
     robot_orca_velocities(prm, safety_space, robot_pos, robot_vel, robot_goal, ped_pos, ped_vel, vel)
     unicycle = prm[P_UNICYCLE] != 0.0
+    w_max = prm[P_OMEGA_MAX]
     for b in range(n_worlds):
         vx = vel[b, 0]
         vy = vel[b, 1]
@@ -105,13 +107,15 @@ def behaviour_actions(prm, safety_space, robot_pos, robot_vel, robot_theta, robo
             speed = math.sqrt(vx * vx + vy * vy)
             if speed > 1e-9:
                 err = wrap_pi(math.atan2(vy, vx) - robot_theta[b])
-                w = _clip(err / dt, -UNICYCLE_OMEGA_MAX, UNICYCLE_OMEGA_MAX)
+                w = _clip(err / dt, -w_max, w_max)
                 v = speed * max(math.cos(err - w * dt), 0.0)
             else:
                 w = 0.0
                 v = 0.0
-            out[b, 0] = _clip(v + noise[b, 0], 0.0, UNICYCLE_V_MAX)
-            out[b, 1] = _clip(w + noise[b, 1], -UNICYCLE_OMEGA_MAX, UNICYCLE_OMEGA_MAX)
+            # The world's own bounds (speed, turn rate, acceleration from the current speed), so that the
+            # dataset's action is the one the robot executed.
+            speed = math.sqrt(robot_vel[b, 0] * robot_vel[b, 0] + robot_vel[b, 1] * robot_vel[b, 1])
+            out[b, 0], out[b, 1] = unicycle_command(prm, v + noise[b, 0], w + noise[b, 1], speed)
         else:
             out[b, 0] = _clip(vx + noise[b, 0], -HOLONOMIC_MAX, HOLONOMIC_MAX)
             out[b, 1] = _clip(vy + noise[b, 1], -HOLONOMIC_MAX, HOLONOMIC_MAX)

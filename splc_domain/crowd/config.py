@@ -6,13 +6,16 @@ import math
 from dataclasses import dataclass, replace
 from typing import Any
 
+from splc_domain import turtlebot4 as tb4
+
 from .orca import PRECISIONS, OrcaParams
 
 GOAL_MODES = ("static", "dynamic")
 KINEMATICS = ("holonomic", "unicycle")
 
-# Action bounds. Holonomic (vx, vy) are clamped per axis, so the speed can
-# reach sqrt(2) as in the reference; unicycle (v, omega) follows the paper.
+# Action bounds of the reference and paper worlds. Holonomic (vx, vy) are clamped per axis, so the speed can
+# reach sqrt(2) as in the reference; unicycle (v, omega) follows the paper. A unicycle world's own bounds are
+# CrowdConfig.action_low / action_high: v up to robot_v_pref, omega up to robot_omega_max (these by default).
 HOLONOMIC_MAX = 1.0
 UNICYCLE_V_MAX = 1.0
 UNICYCLE_OMEGA_MAX = 1.0
@@ -49,6 +52,12 @@ class CrowdConfig:
     None mean (0, -circle_radius) / (0, circle_radius) as in CrowdNav.
     ``orca_precision`` "float32" runs ORCA in single precision like
     Python-RVO2 (the reference's pedestrians); "float64" is more accurate.
+
+    A unicycle robot's forward speed is bounded by ``robot_v_pref`` (its top
+    speed, as in CrowdNav), its turn rate by ``robot_omega_max`` and, when
+    ``robot_accel_max`` is set, the change of its forward speed in one step by
+    ``robot_accel_max * dt`` (a base's acceleration limit; None: none, as in
+    the reference and the paper).
     """
 
     num_peds: int = 6
@@ -74,13 +83,17 @@ class CrowdConfig:
     robot_start: tuple[float, float] | None = None
     robot_goal: tuple[float, float] | None = None
     robot_heading: float = math.pi / 2
+    robot_omega_max: float = UNICYCLE_OMEGA_MAX
+    robot_accel_max: float | None = None
 
     def __post_init__(self) -> None:
         if isinstance(self.num_peds, bool) or not isinstance(self.num_peds, int) or self.num_peds < 1:
             raise ValueError(f"num_peds must be an int >= 1, got {self.num_peds!r}")
         for name in ("circle_radius", "ped_radius", "robot_radius", "ped_v_pref",
-                     "robot_v_pref", "dt", "time_limit", "orca_time_horizon"):
+                     "robot_v_pref", "dt", "time_limit", "orca_time_horizon", "robot_omega_max"):
             _positive(name, getattr(self, name))
+        if self.robot_accel_max is not None:
+            _positive("robot_accel_max", self.robot_accel_max)
         for name in ("discomfort_dist", "discomfort_factor", "orca_neighbor_dist",
                      "orca_radius_margin"):
             _non_negative(name, getattr(self, name))
@@ -124,6 +137,20 @@ class CrowdConfig:
         return (float(self.robot_goal[0]), float(self.robot_goal[1]))
 
     @property
+    def action_low(self) -> tuple[float, float]:
+        """Lower action bound per component: holonomic (vx, vy) m/s, unicycle (v m/s, omega rad/s)."""
+        if self.kinematics == "unicycle":
+            return (0.0, -float(self.robot_omega_max))
+        return (-HOLONOMIC_MAX, -HOLONOMIC_MAX)
+
+    @property
+    def action_high(self) -> tuple[float, float]:
+        """Upper action bound per component (see :attr:`action_low`)."""
+        if self.kinematics == "unicycle":
+            return (float(self.robot_v_pref), float(self.robot_omega_max))
+        return (HOLONOMIC_MAX, HOLONOMIC_MAX)
+
+    @property
     def orca_params(self) -> OrcaParams:
         """ORCA settings of the pedestrians (and of the behaviour policy)."""
         return OrcaParams(
@@ -158,6 +185,14 @@ PROFILES: dict[str, CrowdConfig] = {
     "paper": CrowdConfig(kinematics="unicycle", goal_mode="dynamic"),
     # What the reference code actually runs: holonomic robot, antipodal fixed goals.
     "reference": CrowdConfig(kinematics="holonomic", goal_mode="static"),
+    # The robot the paper's real-world run drove (docs/robot.md, "The TurtleBot 4 world"): a 0.306 m/s
+    # differential drive among five people who see it and walk at 1 m/s, a step per LiDAR scan, a
+    # 6 m crossing (20 s at top speed) with twice that as the time limit, goals renewed on arrival so
+    # that people keep crossing the robot's path during its slow crossing.
+    "turtlebot4": CrowdConfig(
+        kinematics="unicycle", goal_mode="dynamic", robot_visible=True, num_peds=5, circle_radius=3.0,
+        robot_radius=tb4.FOOTPRINT_RADIUS, robot_v_pref=tb4.MAX_LINEAR, robot_omega_max=tb4.MAX_ANGULAR,
+        robot_accel_max=tb4.MAX_LINEAR_ACCEL, dt=1.0 / tb4.LIDAR_HZ, time_limit=41.0),
 }
 
 

@@ -13,7 +13,7 @@ import math
 import numpy as np
 from numba import njit
 
-from .config import HOLONOMIC_MAX, UNICYCLE_OMEGA_MAX, UNICYCLE_V_MAX, CrowdConfig
+from .config import HOLONOMIC_MAX, CrowdConfig
 from .orca import RVO_EPSILON, agent_new_velocity
 
 # Outcome codes (mirrored by batch.Outcome).
@@ -24,8 +24,8 @@ TIMEOUT = 3
 
 (P_PED_R, P_ROBOT_R, P_PED_VPREF, P_ROBOT_VPREF, P_DT, P_TIME_LIMIT, P_DISCOMFORT,
  P_SUCCESS, P_COLLISION, P_DFACTOR, P_NB_DIST, P_MAX_NB, P_TAU, P_MARGIN,
- P_UNICYCLE, P_VISIBLE, P_DYNAMIC, P_F32) = range(18)
-N_PARAMS = 18
+ P_UNICYCLE, P_VISIBLE, P_DYNAMIC, P_F32, P_OMEGA_MAX, P_ACCEL_MAX) = range(20)
+N_PARAMS = 20
 
 TWO_PI = 2.0 * math.pi
 
@@ -51,7 +51,26 @@ def pack_params(cfg: CrowdConfig) -> np.ndarray:
     p[P_VISIBLE] = 1.0 if cfg.robot_visible else 0.0
     p[P_DYNAMIC] = 1.0 if cfg.goal_mode == "dynamic" else 0.0
     p[P_F32] = 1.0 if cfg.orca_precision == "float32" else 0.0
+    p[P_OMEGA_MAX] = cfg.robot_omega_max
+    p[P_ACCEL_MAX] = 0.0 if cfg.robot_accel_max is None else cfg.robot_accel_max  # 0: no limit
     return p
+
+
+@njit(cache=True, inline="always")
+def unicycle_command(prm, a0, a1, speed):
+    """(v, omega) a unicycle robot moving at ``speed`` executes for the action (a0, a1).
+
+    v within [0, robot_v_pref] and, with an acceleration limit, within
+    ``speed +- accel * dt``; omega within +-robot_omega_max. The behaviour
+    policy's and the world's bounds are this one function.
+    """
+    v = min(max(a0, 0.0), prm[P_ROBOT_VPREF])
+    accel = prm[P_ACCEL_MAX]
+    if accel > 0.0:
+        room = accel * prm[P_DT]
+        v = min(max(v, speed - room), speed + room)
+    w = min(max(a1, -prm[P_OMEGA_MAX]), prm[P_OMEGA_MAX])
+    return v, w
 
 
 @njit(cache=True, inline="always")
@@ -190,8 +209,8 @@ def step_worlds(prm, actions, robot_pos, robot_vel, robot_theta, robot_goal,
         # 2. Robot velocity over this step.
         v = 0.0
         if unicycle:
-            v = _clip(actions[b, 0], 0.0, UNICYCLE_V_MAX)
-            w = _clip(actions[b, 1], -UNICYCLE_OMEGA_MAX, UNICYCLE_OMEGA_MAX)
+            speed = math.sqrt(robot_vel[b, 0] * robot_vel[b, 0] + robot_vel[b, 1] * robot_vel[b, 1])
+            v, w = unicycle_command(prm, actions[b, 0], actions[b, 1], speed)
             heading = robot_theta[b] + w * dt
             rvx = math.cos(heading) * v
             rvy = math.sin(heading) * v

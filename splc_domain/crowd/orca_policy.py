@@ -35,6 +35,10 @@ class OrcaPolicy:
     def kinematics(self) -> str:
         return self.world.kinematics
 
+    @property
+    def action_high(self) -> tuple[float, float]:
+        return self.world.action_high
+
     def act(self, x: PolicyInput) -> np.ndarray:
         e = x.episodes
         if e is None:

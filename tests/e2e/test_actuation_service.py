@@ -180,7 +180,8 @@ def test_a_flood_of_actions_gets_the_base_a_bounded_command_rate(rig: Rig) -> No
     while time.monotonic() - t0 < 1.0:  # a hostile publisher as fast as this thread goes (~1 kHz), sign flips
         n += 1
         pub.publish(PolicyAction(stamp_ns=time.time_ns(), kinematics="unicycle",
-                                 action=np.array((1.0, 1.0) if n % 2 else (0.0, -1.0)), perception_stamp_ns=0,
+                                 action=np.array((1.0, 1.0) if n % 2 else (0.0, -1.0)), action_high=np.array([1.0, 1.0]),
+                                 perception_stamp_ns=0,
                                  policy="flood"))
         time.sleep(0.001)
     t1 = time.monotonic()

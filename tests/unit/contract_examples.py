@@ -68,6 +68,7 @@ EXAMPLES["splc.LabelSetFinished"] = lambda: c.LabelSetFinished(
     label_set="splc-abc", method="splc", dataset="d0", queries=2000, stats={"branch/collision": 634.0})
 EXAMPLES["splc.EvaluationFinished"] = lambda: c.EvaluationFinished(stamp_ns=22, run_id="eval-1", method="SPLC-IQL", metrics={"success": 0.946})
 EXAMPLES["splc.PolicyAction"] = lambda: c.PolicyAction(
-    stamp_ns=23, kinematics="holonomic", action=np.array([0.25, -1.0]), perception_stamp_ns=22, policy="goal")
+    stamp_ns=23, kinematics="holonomic", action=np.array([0.25, -1.0]), action_high=np.array([1.0, 1.0]),
+    perception_stamp_ns=22, policy="goal")
 EXAMPLES["splc.JobFinished"] = lambda: c.JobFinished(job="reward", kind="reward_model", ok=True, outputs={"model": "m.pt"},
                                                   metrics={"heldout_accuracy": 0.95}, message="done")

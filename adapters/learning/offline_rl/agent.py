@@ -41,8 +41,9 @@ class ActionSpace:
     lies inside it.
     """
 
-    def __init__(self, kinematics: Kinematics, device: torch.device | str = "cpu", goal_frame: bool = False) -> None:
-        low, high = action_bounds(kinematics)
+    def __init__(self, kinematics: Kinematics, device: torch.device | str = "cpu", goal_frame: bool = False,
+                 world_profile: str = "reference") -> None:
+        low, high = action_bounds(kinematics, world_profile)
         if goal_frame and kinematics == "holonomic":
             low, high = (low * GOAL_FRAME_HALF_RANGE).astype(np.float32), (high * GOAL_FRAME_HALF_RANGE).astype(np.float32)
         self.kinematics = kinematics
@@ -142,7 +143,7 @@ class OfflineAgent:
             raise TypeError(f"{type(self).__name__} needs a {self.config_cls.__name__}, got {type(cfg).__name__}")
         self.cfg = cfg
         self.device = torch.device(cfg.device)
-        self.space = ActionSpace(cfg.kinematics, self.device, cfg.goal_frame)
+        self.space = ActionSpace(cfg.kinematics, self.device, cfg.goal_frame, cfg.world_profile)
         self.normalizer = ObsNormalizer(cfg.obs_dim, cfg.normalize_obs).to(self.device)
         self.generator = torch.Generator(device=self.device).manual_seed(int(cfg.seed) + 1)
         self.total_it = 0
@@ -203,7 +204,7 @@ class OfflineAgent:
             if bearing is None:
                 raise ValueError("this policy acts in the goal frame: act() needs the goal's bearing "
                                  "(splc_domain.control.action_frame.goal_bearing(robot_xy, goal_xy))")
-            low, high = action_bounds(self.cfg.kinematics)
+            low, high = action_bounds(self.cfg.kinematics, self.cfg.world_profile)
             out = np.clip(goal_to_world(out, bearing), low, high).astype(np.float32)
         return out[0] if single else out
 

@@ -9,6 +9,7 @@ import numpy as np
 
 from adapters.learning.offline_rl.encoders import ENCODERS
 from splc_domain.control.action_frame import ACTION_FRAMES
+from splc_domain.crowd.config import PROFILES, get_profile
 
 Kinematics = Literal["holonomic", "unicycle"]
 
@@ -21,6 +22,9 @@ class OfflineRLConfig:
     obs_dim: int = 78                      # 6 pedestrians x 13 features
     action_dim: int = 2
     kinematics: Kinematics = "holonomic"   # holonomic (vx, vy) in [-1,1]^2; unicycle v in [0,1], omega in [-1,1]
+    world_profile: str = "reference"       # the training world (splc_domain.crowd.PROFILES): its robot's action box
+    #                                        when it has these kinematics (a TurtleBot 4's 0.306 m/s, 1.9 rad/s), and
+    #                                        the radii and speed the robot path puts in the policy's observation
     action_frame: Literal["world", "goal"] = "goal"  # holonomic: learn (vx, vy) in the observation's goal frame
     #                                        (rotated back on acting; splc_domain.control.action_frame) or, as the
     #                                        reference, in the world frame. Unicycle (v, omega) is frame-free.
@@ -68,6 +72,8 @@ class OfflineRLConfig:
             raise ValueError(f"perception must be truth or tracker, got {self.perception!r}")
         if self.action_dim != 2:
             raise ValueError("both kinematics have 2-dimensional actions")
+        if self.world_profile not in PROFILES:
+            raise ValueError(f"world_profile must be one of {sorted(PROFILES)}, got {self.world_profile!r}")
 
     @property
     def goal_frame(self) -> bool:
@@ -141,10 +147,12 @@ class TD3BCConfig(OfflineRLConfig):
 CONFIGS: dict[str, type[OfflineRLConfig]] = {"iql": IQLConfig, "cql": CQLConfig, "td3bc": TD3BCConfig}
 
 
-def action_bounds(kinematics: Kinematics) -> tuple[np.ndarray, np.ndarray]:
-    """(low, high) per action dimension for the robot's kinematics."""
-    if kinematics == "holonomic":
-        return np.array([-1.0, -1.0], np.float32), np.array([1.0, 1.0], np.float32)
-    if kinematics == "unicycle":
-        return np.array([0.0, -1.0], np.float32), np.array([1.0, 1.0], np.float32)
-    raise ValueError(f"unknown kinematics {kinematics!r}")
+def action_bounds(kinematics: Kinematics, world_profile: str = "reference") -> tuple[np.ndarray, np.ndarray]:
+    """(low, high) per action dimension: the world profile's own robot box when its robot has ``kinematics``,
+    else the reference and paper worlds' box for them."""
+    if kinematics not in ("holonomic", "unicycle"):
+        raise ValueError(f"unknown kinematics {kinematics!r}")
+    world = get_profile(world_profile)
+    if world.kinematics != kinematics:
+        world = get_profile("reference" if kinematics == "holonomic" else "paper")
+    return np.array(world.action_low, np.float32), np.array(world.action_high, np.float32)

@@ -12,6 +12,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from adapters.learning.offline_rl.config import action_bounds
 from splc_domain.control import FEATURES, PolicyInput
 
 if TYPE_CHECKING:
@@ -27,6 +28,9 @@ class AgentPolicy:
         self.obs_dim: int = int(agent.cfg.obs_dim)
         if self.obs_dim % FEATURES:
             raise ValueError(f"{name}: obs_dim {self.obs_dim} is not {FEATURES} features per pedestrian")
+        self.world_profile: str = agent.cfg.world_profile
+        high = action_bounds(agent.cfg.kinematics, agent.cfg.world_profile)[1]  # the world's box (acting clips to it)
+        self.action_high: tuple[float, float] = (float(high[0]), float(high[1]))
 
     @property
     def num_peds(self) -> int:

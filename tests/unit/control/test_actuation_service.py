@@ -12,6 +12,7 @@ import pytest
 from contracts import PolicyAction, StopCommand, VelocityCommand, keys
 from services.actuation.service import ActuationConfig, ActuationService
 from services.runtime import build_config
+from splc_domain.control.twist import standard_action_high
 from tests.unit.control.test_policy_service import FakeBus, odom, peds
 
 pytestmark = pytest.mark.unit
@@ -25,9 +26,9 @@ def service(**cfg: Any) -> tuple[ActuationService, FakeBus]:
     return svc, bus
 
 
-def action(a: tuple[float, float], kinematics: str = "holonomic") -> PolicyAction:
-    return PolicyAction(stamp_ns=time.time_ns(), kinematics=kinematics, action=np.array(a), perception_stamp_ns=0,
-                        policy="test")
+def action(a: tuple[float, float], kinematics: str = "holonomic", high: tuple[float, float] | None = None) -> PolicyAction:
+    return PolicyAction(stamp_ns=time.time_ns(), kinematics=kinematics, action=np.array(a),
+                        action_high=np.array(high or standard_action_high(kinematics)), perception_stamp_ns=0, policy="test")
 
 
 def fresh(bus: FakeBus, a: PolicyAction, far: bool = True, perception: str = "peds/truth") -> None:
@@ -54,6 +55,18 @@ def test_moves_within_limits_and_names_the_reason() -> None:
     cmds = sent(bus)
     assert cmds[-1].linear_x == pytest.approx(0.306) and cmds[-1].source == "actuation:ok"
     assert all(c.linear_x <= 0.306 and abs(c.angular_z) <= 1.9 and c.linear_y == 0.0 for c in cmds)
+
+
+def test_the_policys_own_box_sets_the_scale() -> None:
+    # A reference-world policy's 1 m/s and a TurtleBot 4 policy's 0.306 m/s both mean the base's top speed;
+    # half of either is half of it. The TurtleBot 4 policy's 1.9 rad/s turn reaches the base unscaled.
+    for high, v in (((1.0, 1.0), 0.5), ((0.306, 1.9), 0.153)):
+        svc, bus = service()
+        run_cycles(svc, bus, 120, action((v, 0.0), "unicycle", high))
+        assert sent(bus)[-1].linear_x == pytest.approx(0.153, abs=1e-6)
+    svc, _ = service()
+    assert svc.proposal(action((0.306, 1.9), "unicycle", (0.306, 1.9)), None).angular_z == pytest.approx(1.9)
+    assert svc.proposal(action((0.306, 1.9), "unicycle"), None).angular_z == pytest.approx(1.0)  # the paper's box
 
 
 def test_stale_policy_stops_and_the_zeros_go_quiet_after_the_stop_pub_timeout() -> None:

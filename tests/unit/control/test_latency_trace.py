@@ -8,7 +8,7 @@ from adapters.bus import RawSample
 from adapters.bus.stamps import Stamp, pack_stamp
 from adapters.turtlebot.cdr import TWIST, RosCodec
 from contracts import LaserScan, Pedestrians, PolicyAction, VelocityCommand
-from services.bench.latency_bench import _Log, trace
+from services.bench.latency_bench import TraceLog, trace
 from splc_domain.robot_port import ScanReading, Twist2D
 
 pytestmark = pytest.mark.unit
@@ -22,9 +22,9 @@ def _raw(payload: bytes, rx: int, stamp: Stamp | None = None) -> RawSample:
     return RawSample("k", payload, pack_stamp(stamp) if stamp else None, rx)
 
 
-def _traffic(skip_expected_cmd: bool = False) -> tuple[_Log, int]:
+def _traffic(skip_expected_cmd: bool = False) -> tuple[TraceLog, int]:
     """One scan: ROS arrival t0, tracks at +3 ms, action at +5 ms; 50 Hz cycles at t0 + 2 + 20 k ms."""
-    log = _Log()
+    log = TraceLog()
     t0 = BASE + 100 * MS
     scan = ScanReading((t0 - 1 * MS) / 1e9, -3.14, 0.0175, 0.15, 12.0, 0.18, np.full(360, np.inf, dtype=np.float32))
     payload = CODEC.encode_scan(scan)
@@ -41,7 +41,7 @@ def _traffic(skip_expected_cmd: bool = False) -> tuple[_Log, int]:
                                     Stamp(PUB, 0, t0 + 28 * MS // 10)))
     for pstamp, rx in ((header - 50 * MS, t0 - 40 * MS), (header, t0 + 5 * MS), (header, t0 + 60 * MS)):
         log.splc["action"].append(_raw(PolicyAction(stamp_ns=rx, kinematics="unicycle", action=np.array([1.0, 0.0]),
-                                                    perception_stamp_ns=pstamp, policy="goal").encode(), rx,
+                                                    action_high=np.array([1.0, 1.0]), perception_stamp_ns=pstamp, policy="goal").encode(), rx,
                                        Stamp(PUB, 0, rx - 2 * MS // 10)))
     for seq in range(8):  # cycle starts t0 + 2, 22, 42, ... ms; published 0.5 ms later; forwarded 1 ms after that
         cycle = t0 + (2 + 20 * seq) * MS

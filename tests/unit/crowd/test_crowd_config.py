@@ -29,7 +29,7 @@ def test_defaults_are_the_reference_settings() -> None:
 
 
 def test_profiles() -> None:
-    assert set(PROFILES) == {"paper", "reference"}
+    assert set(PROFILES) == {"paper", "reference", "turtlebot4"}
     assert (PROFILES["paper"].kinematics, PROFILES["paper"].goal_mode) == ("unicycle", "dynamic")
     assert (PROFILES["reference"].kinematics, PROFILES["reference"].goal_mode) == ("holonomic", "static")
     assert not PROFILES["paper"].robot_visible and not PROFILES["reference"].robot_visible
@@ -38,9 +38,22 @@ def test_profiles() -> None:
         get_profile("nope")
 
 
+def test_the_turtlebot4_world_is_the_robots() -> None:
+    from splc_domain import turtlebot4 as tb4
+    cfg = PROFILES["turtlebot4"]
+    assert (cfg.kinematics, cfg.goal_mode, cfg.robot_visible, cfg.num_peds) == ("unicycle", "dynamic", True, 5)
+    assert cfg.action_low == (0.0, -tb4.MAX_ANGULAR) and cfg.action_high == (tb4.MAX_LINEAR, tb4.MAX_ANGULAR)
+    assert (cfg.robot_accel_max, cfg.robot_radius) == (tb4.MAX_LINEAR_ACCEL, tb4.FOOTPRINT_RADIUS)
+    assert cfg.dt == pytest.approx(1.0 / tb4.LIDAR_HZ)
+    # The time limit leaves room for twice the straight crossing at top speed.
+    assert cfg.time_limit - 1.0 >= 2.0 * (2.0 * cfg.circle_radius) / tb4.MAX_LINEAR
+    assert PROFILES["reference"].action_high == (1.0, 1.0) and PROFILES["paper"].action_low == (0.0, -1.0)
+
+
 @pytest.mark.parametrize(("field", "value"), [
     ("goal_mode", "wander"), ("kinematics", "diff"), ("num_peds", 0), ("num_peds", 2.5),
     ("dt", 0.0), ("ped_radius", -0.3), ("time_limit", 1.0), ("discomfort_dist", float("nan")),
+    ("robot_omega_max", 0.0), ("robot_accel_max", -0.9), ("robot_accel_max", float("inf")),
     ("robot_visible", 1), ("orca_max_neighbors", -1), ("orca_precision", "half"),
     ("robot_goal", (0.0,)), ("circle_radius", float("inf")),
 ])
