@@ -160,8 +160,9 @@ STAGES = ("scan_to_cmd", "processing", "scan_to_action", "actuation_hold", "acti
 
 
 @dataclass
-class _Log:
-    """Everything the bench saw, raw, with receipt times (decoded after the run)."""
+class TraceLog:
+    """Everything the bench saw, raw, with receipt times (decoded after the run by :func:`trace`); fed by
+    :func:`listen_ros` and :func:`listen_splc` while ``recording`` (``splc trial`` measures the same way)."""
 
     lock: threading.Lock = field(default_factory=threading.Lock)
     ros_scans: list[tuple[int, bytes]] = field(default_factory=list)
@@ -184,7 +185,22 @@ class _Log:
         return handler
 
 
-def _pct(xs: list[float]) -> dict[str, float]:
+def listen_ros(log: TraceLog, ros: Bus, rmap: RosMapping, cmd_vel_type: str) -> None:
+    """Record ``/scan`` and ``/cmd_vel`` as the robot's own ROS nodes see them: ``ros`` is a client of the robot's
+    (the emulator's) zenoh router. Subscribe before :func:`listen_splc`, so that every command seen on the SPLC side
+    is also seen forwarded."""
+    RosSubscriber(ros.session, rmap, "/scan", LASER_SCAN, log.ros(log.ros_scans))
+    RosSubscriber(ros.session, rmap, "/cmd_vel", CMD_VEL_TYPES[cmd_vel_type], log.ros(log.ros_cmds))
+
+
+def listen_splc(log: TraceLog, splc: Bus, robot: str = ROBOT) -> None:
+    """Record the robot path's SPLC streams that :func:`trace` follows a scan along."""
+    for name, stream in (("scan", "scan"), ("tracked", "peds/tracked"), ("action", "policy/action"), ("cmd", "cmd_vel")):
+        splc.subscribe_raw(keys.stream(robot, stream), log.raw(name), qos=Qos.LOSSLESS)
+
+
+def percentiles(xs: list[float]) -> dict[str, float]:
+    """p50, p99 and max (NaN for none)."""
     a = np.asarray(xs if xs else [math.nan], dtype=np.float64)
     return {"p50": float(np.percentile(a, 50)), "p99": float(np.percentile(a, 99)), "max": float(a.max())}
 
@@ -194,7 +210,7 @@ def _published(raw: RawSample) -> int:
     return st.stamp_ns if st is not None else raw.received_ns
 
 
-def trace(log: _Log, distro: str, cmd_vel_type: str, window: tuple[int, int]) -> tuple[dict[str, list[float]], dict[str, int]]:
+def trace(log: TraceLog, distro: str, cmd_vel_type: str, window: tuple[int, int]) -> tuple[dict[str, list[float]], dict[str, int]]:
     """Per-scan stage times (ms) of the scans that arrived within ``window`` (ns), and the counts; see the module docstring."""
     codec = RosCodec(distro)
     msgtype = CMD_VEL_TYPES[cmd_vel_type]
@@ -361,7 +377,7 @@ def measure(mapping: str, duration_s: float, warmup_s: float = 2.0, sets: tuple[
     viewed = 0.0
     with tempfile.TemporaryDirectory(prefix="splc-latency-") as tmp:
         up = _Up(Path(tmp), mapping, cmd_vel_type, sets)
-        rec = _Log()
+        rec = TraceLog()
         splc = ros = None
         status: dict[str, dict[str, float]] = {}
         try:
@@ -370,13 +386,10 @@ def measure(mapping: str, duration_s: float, warmup_s: float = 2.0, sets: tuple[
                 viewer = _View(Path(tmp), up.hub)
             # the ROS side first, so that every command the bench sees on the SPLC side is also seen forwarded
             ros = Bus.open(BusConfig(mode="client", connect=(up.ros,), require_peers_s=10.0))
-            rmap = RosMapping(mapping, 0, "", distro)
-            RosSubscriber(ros.session, rmap, "/scan", LASER_SCAN, rec.ros(rec.ros_scans))
-            RosSubscriber(ros.session, rmap, "/cmd_vel", CMD_VEL_TYPES[cmd_vel_type], rec.ros(rec.ros_cmds))
+            listen_ros(rec, ros, RosMapping(mapping, 0, "", distro), cmd_vel_type)
             time.sleep(0.5)
             splc = Bus.open(BusConfig(hub=up.hub))
-            for name, stream in (("scan", "scan"), ("tracked", "peds/tracked"), ("action", "policy/action"), ("cmd", "cmd_vel")):
-                splc.subscribe_raw(keys.stream(ROBOT, stream), rec.raw(name), qos=Qos.LOSSLESS)
+            listen_splc(rec, splc)
             time.sleep(0.5)
             rec.recording = True
             t_start = time.time_ns()
@@ -403,7 +416,7 @@ def measure(mapping: str, duration_s: float, warmup_s: float = 2.0, sets: tuple[
         stages, counts = trace(rec, distro, cmd_vel_type, window)
     out: dict[str, float] = {f"{prefix}_foxglove_messages": viewed} if view else {}
     for stage, xs in stages.items():
-        for k, v in _pct(xs).items():
+        for k, v in percentiles(xs).items():
             out[f"{prefix}_{stage}_ms_{k}"] = v
     out[f"{prefix}_scan_to_cmd_count"] = float(counts["traced"])
     out[f"{prefix}_scans"] = float(counts["scans"])

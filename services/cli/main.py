@@ -31,6 +31,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "reward": ("services.cli.cmd_reward", "train a reward model from preferences, or relabel a dataset with it"),
     "train": ("services.cli.cmd_train", "offline RL (IQL, CQL, TD3+BC) on a reward column of a dataset"),
     "evaluate": ("services.cli.cmd_evaluate", "run a policy on the fixed test cases through the simulator and report Table III metrics"),
+    "trial": ("services.cli.cmd_trial", "closed-loop episodes of a policy on the emulated robot (turtlebot-emulated), judged by its ground truth"),
     "dataset": ("services.cli.cmd_dataset", "build an offline dataset from recordings, or print its statistics"),
     "bench": ("services.cli.cmd_bench", "benchmarks that print figures (bus, sim, ...)"),
     "view": ("services.cli.cmd_view", "a live Foxglove view of one robot's streams (Foxglove WebSocket on 127.0.0.1:8765)"),

@@ -57,6 +57,11 @@ class DiffDrive:
     def w(self) -> float:
         return (self.right - self.left) / self.limits.wheel_separation
 
+    def reset(self) -> None:
+        """Back at the odom origin, standing still (a new episode)."""
+        self.x = self.y = self.yaw = 0.0
+        self.left = self.right = 0.0
+
     def step(self, target_v: float, target_w: float, dt: float) -> None:
         lim = self.limits
         if not (math.isfinite(target_v) and math.isfinite(target_w)):
@@ -79,3 +84,45 @@ class DiffDrive:
         self.x += vv * math.cos(mid) * dt
         self.y += vv * math.sin(mid) * dt
         self.yaw = math.atan2(math.sin(self.yaw + ww * dt), math.cos(self.yaw + ww * dt))
+
+
+ACCEL_SLACK_S = 0.02
+"""Receipt-time jitter :class:`CommandAudit` forgives: commands travel two loopback hops and a Python callback
+between the actuation's clock and ours, so two of its cycles 20 ms apart may arrive 19 ms apart."""
+
+
+class CommandAudit:
+    """Counts received commands that exceed the base's limits: |linear| > max_linear, |angular| > max_angular,
+    or a linear change faster than wheel_accel since the previous command by their receipt times
+    (:data:`ACCEL_SLACK_S` of slack). The base would clamp them; a governor upstream should never send them."""
+
+    def __init__(self, limits: BaseLimits, tol: float = 1e-6) -> None:
+        self.limits, self.tol = limits, tol
+        self.over_limits = 0
+        """Commands that broke at least one rule (each counted once)."""
+        self.over_speed = self.over_angular = self.over_accel = 0
+        self.stepped_to_zero = 0
+        """Of ``over_accel``: a step straight to (0, 0), the governor's immediate safety stop (the base brakes at its limit)."""
+        self._prev: tuple[float, float] | None = None  # (linear, receipt time s)
+
+    def check(self, linear: float, angular: float, received_s: float) -> bool:
+        """Count one command (a non-finite one is over every limit); True when it broke a rule."""
+        lim, tol = self.limits, self.tol
+        if not (math.isfinite(linear) and math.isfinite(angular)):
+            self.over_speed += 1
+            self.over_limits += 1
+            self._prev = None
+            return True
+        speed = abs(linear) > lim.max_linear + tol
+        turn = abs(angular) > lim.max_angular + tol
+        accel = False
+        if self._prev is not None:
+            v0, t0 = self._prev
+            accel = abs(linear - v0) > lim.wheel_accel * (max(received_s - t0, 0.0) + ACCEL_SLACK_S) + tol
+        self._prev = (linear, received_s)
+        self.over_speed += speed
+        self.over_angular += turn
+        self.over_accel += accel
+        self.stepped_to_zero += accel and linear == 0.0 and angular == 0.0
+        self.over_limits += speed or turn or accel
+        return speed or turn or accel

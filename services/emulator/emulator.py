@@ -12,10 +12,21 @@ What it does, on one thread:
   published at ``odom_hz``; the odometry is exact (no drift).
 * **Crowd**: a :class:`~splc_domain.crowd.CrowdWorld` (ORCA pedestrians) is
   stepped at its own ``dt`` in real time and restarted with the next seed when
-  its episode times out. The emulator moves the robot itself, so the crowd
-  world's robot must be invisible to pedestrians (``robot_visible = False``):
-  it stays parked at its start, its outcomes are ignored, and for rendering its
-  pose is replaced by the emulated robot's.
+  its episode times out. Without ``episode_mode`` the crowd world's robot must
+  be invisible to pedestrians (``robot_visible = False``): it stays parked at
+  its start, its outcomes are ignored, and for rendering its pose is replaced
+  by the emulated robot's.
+* **Episodes** (``episode_mode``): the crowd world's robot follows the base
+  (:meth:`~splc_domain.crowd.CrowdWorld.follow`: its pose and velocity each
+  world step), so pedestrians that see it react to where it really is. A run
+  (:meth:`TurtleBotEmulator.request_run`) plays its episodes one after the
+  other, each ended by the world's own rules on that ground truth (collision,
+  success, timeout); at an end the base goes back to its start (odometry back
+  to the origin) and the crowd restarts with the next seed. Between runs
+  there is no goal, so the robot path keeps the robot still.
+* **Goal**: the world's robot goal seen from the start pose, in the odom frame
+  (:attr:`EmulatorSettings.goal_odom`), handed to ``on_goal`` at 1 Hz and at
+  each episode's start.
 * **/scan** (sensor_msgs/LaserScan, RPLIDAR A1-like: 360 beams at 5.5 Hz,
   0.15-12 m, +inf for no return) is rendered at the robot's current pose, each
   pedestrian as two swinging legs (:mod:`adapters.sim.gait`,
@@ -44,11 +55,19 @@ from adapters.sim.lidar import LidarConfig, render_scan
 from adapters.turtlebot.cdr import CMD_VEL_TYPES, LASER_SCAN, ODOMETRY, RosCodec, ns_of_seconds
 from adapters.turtlebot.link import RosPublisher, RosSubscriber
 from adapters.turtlebot.ros_keys import RmwAttachment, RosMapping
-from services.emulator.drive import BaseLimits, DiffDrive
-from splc_domain.crowd import CrowdConfig, CrowdWorld, Outcome, get_profile
+from services.emulator.drive import BaseLimits, CommandAudit, DiffDrive
+from services.emulator.episodes import EpisodeRecord, EpisodeTally, GoalRecord, RunPlan
+from splc_domain.crowd import CrowdConfig, CrowdWorld, Outcome, WorldStep, get_profile
 from splc_domain.robot_port import OdometryReading, PedestrianReading, ScanReading, Twist2D
 
 TruthCallback = Callable[[PedestrianReading], None]
+EpisodeCallback = Callable[[EpisodeRecord], None]
+RunCallback = Callable[[RunPlan, int], None]
+GoalCallback = Callable[[GoalRecord], None]
+
+
+GOAL_PERIOD_S = 1.0
+"""The goal is repeated this often, so that a late joiner (a restarted policy) gets it."""
 
 
 def _default_world() -> CrowdConfig:
@@ -76,12 +95,13 @@ class EmulatorSettings:
     truth_hz: float = 10.0
     noise_seed: int = 0
     gait: GaitConfig = DEFAULT_GAIT
+    episode_mode: bool = False
 
     def __post_init__(self) -> None:
         if self.cmd_vel_type not in CMD_VEL_TYPES:
             raise ValueError(f"cmd_vel_type: {self.cmd_vel_type!r} is not one of {list(CMD_VEL_TYPES)}")
-        if self.world.robot_visible:
-            raise ValueError("robot_visible: the emulator moves the robot itself; the crowd world's robot must be invisible")
+        if self.world.robot_visible and not self.episode_mode:
+            raise ValueError("robot_visible: without episode_mode the crowd world's robot stays parked; it must be invisible")
         if not 1.0 <= self.odom_hz <= 100.0:
             raise ValueError(f"odom_hz: must be within 1..100, got {self.odom_hz!r}")
         if not 0.1 <= self.truth_hz <= 100.0:
@@ -94,6 +114,26 @@ class EmulatorSettings:
         sx, sy = self.world.robot_start_xy
         return sx, sy, float(self.world.robot_heading)
 
+    @property
+    def goal_odom(self) -> tuple[float, float]:
+        """The crowd world's robot goal in the odom frame (seen from the start pose)."""
+        ox, oy, oyaw = self.origin_pose
+        gx, gy = self.world.robot_goal_xy
+        c, s = math.cos(oyaw), math.sin(oyaw)
+        dx, dy = gx - ox, gy - oy
+        return _snap(c * dx + s * dy), _snap(-s * dx + c * dy)
+
+    @property
+    def goal_tolerance(self) -> float:
+        """The NavGoal's tolerance: half the world's success radius (its robot radius), because the policy service
+        stops the robot within the tolerance and the world must still see it arrive."""
+        return self.world.robot_radius / 2.0
+
+
+def _snap(v: float) -> float:
+    """Round off the float dust of a quarter-turn (cos(pi/2) = 6e-17), so a goal 8 m ahead reads (8.0, 0.0)."""
+    return round(v, 9) + 0.0
+
 
 @dataclass
 class EmulatorCounters:
@@ -104,18 +144,30 @@ class EmulatorCounters:
     truth_published: int = 0
     world_steps: int = 0
     episodes: int = 1
+    runs: int = 0
+    runs_refused: int = 0
+    episodes_ended: int = 0
 
 
 class TurtleBotEmulator:
     """See the module docstring. ``start()`` declares the topics and starts the thread; ``stop()`` ends both."""
 
     def __init__(self, session: zenoh.Session, settings: EmulatorSettings = EmulatorSettings(),
-                 on_truth: TruthCallback | None = None, log: logging.Logger | None = None) -> None:
+                 on_truth: TruthCallback | None = None, log: logging.Logger | None = None, *,
+                 on_episode: EpisodeCallback | None = None, on_run_finished: RunCallback | None = None,
+                 on_goal: GoalCallback | None = None) -> None:
         self.session, self.settings, self.on_truth = session, settings, on_truth
+        self.on_episode, self.on_run_finished, self.on_goal = on_episode, on_run_finished, on_goal
         self.log = log or logging.getLogger("splc.emulator")
         self.codec = RosCodec(settings.mapping.distro)
         self.drive = DiffDrive(settings.limits)
+        self.audit = CommandAudit(settings.limits)
         self.counters = EmulatorCounters()
+        self._pending: RunPlan | None = None  # a requested run, taken up at the next world step
+        self._plan: RunPlan | None = None  # the run under way
+        self._tally: EpisodeTally | None = None  # its episode under way
+        self.goal_episode = 0
+        self._goal_since_s = 0.0
         self.episode = 0
         self.world = CrowdWorld(settings.world, settings.seed_start)
         scratch = CrowdWorld(settings.world, settings.seed_start)  # compile the kernels now, not in the first tick
@@ -172,7 +224,27 @@ class TurtleBotEmulator:
         twist = self.codec.decode_twist(payload, CMD_VEL_TYPES[self.settings.cmd_vel_type])
         with self._lock:
             self._cmd, self._cmd_time = twist, time.monotonic()
-        self.counters.cmd_received += 1
+            self.audit.check(twist.linear_x, twist.angular_z, self._cmd_time)
+            self.counters.cmd_received += 1
+
+    # -- runs (episode mode) ----------------------------------------------------------
+    def request_run(self, plan: RunPlan) -> bool:
+        """Play ``plan`` from the next world step; False (refused) while another run is requested or under way."""
+        if not self.settings.episode_mode:
+            raise RuntimeError("request_run needs episode_mode")
+        with self._lock:
+            if self._pending is not None or self._plan is not None:
+                self.counters.runs_refused += 1
+                return False
+            self._pending = plan
+        return True
+
+    def goal(self) -> GoalRecord | None:
+        """The goal of the episode under way (None in episode mode between runs: nothing to drive to)."""
+        if self.settings.episode_mode and self._tally is None:
+            return None
+        gx, gy = self.settings.goal_odom
+        return GoalRecord(gx, gy, self.settings.goal_tolerance, self.goal_episode, self._goal_since_s)
 
     def _target(self, now: float) -> Twist2D:
         with self._lock:
@@ -221,21 +293,84 @@ class TurtleBotEmulator:
                                  np.full(n, self.settings.world.ped_radius, dtype=np.float32))
 
     # -- loop -----------------------------------------------------------------------
-    def _step_world(self) -> None:
-        result = self.world.step((0.0, 0.0))  # the parked, invisible world robot
+    def _step_world(self, now: float | None = None) -> None:
+        now = time.monotonic() if now is None else now
+        if self.settings.episode_mode:
+            result = self._step_following(now)
+        else:
+            result = self.world.step((0.0, 0.0))  # the parked, invisible world robot
+            self._walk()
+        if self._tally is not None:
+            self._tally.add_step(result)
+            if result.done:
+                self._end_episode(result, now)
+        elif result.done and result.outcome == Outcome.TIMEOUT:  # no run: the crowd plays on, the robot's outcomes ignored
+            self.episode += 1
+            self._restart_crowd(self.settings.seed_start + self.episode)
+
+    def _walk(self) -> None:
+        """Count the world step and move the legs along it."""
         self.counters.world_steps += 1
         self._phase = advance_phase(self._phase, self.world.ped_velocities, self.settings.world.dt, self.settings.gait)
         self._heading = walking_heading(self.world.ped_velocities, self._heading, self.settings.gait)
-        if result.done and result.outcome == Outcome.TIMEOUT:
-            self.episode += 1
-            self.counters.episodes += 1
-            self.world.reset(self.settings.seed_start + self.episode)
-            self._phase = initial_phase(self.settings.world.num_peds, self._rng)
-            self._heading = walking_heading(self.world.ped_velocities)
+
+    def _restart_crowd(self, seed: int) -> None:
+        self.counters.episodes += 1
+        self.world.reset(seed)
+        self._phase = initial_phase(self.settings.world.num_peds, self._rng)
+        self._heading = walking_heading(self.world.ped_velocities)
+
+    def _step_following(self, now: float) -> WorldStep:
+        with self._lock:
+            plan, self._pending = self._pending, None
+            if plan is not None:
+                self._plan = plan
+        if plan is not None:
+            self.counters.runs += 1
+            self._begin_episode(0, now)
+        pose, d = self.world_pose(), self.drive
+        result = self.world.follow(pose[:2], (d.v * math.cos(pose[2]), d.v * math.sin(pose[2])), float(pose[2]), d.w)
+        self._walk()
+        return result
+
+    def _begin_episode(self, k: int, now: float) -> None:
+        assert self._plan is not None
+        self._restart_crowd(self._plan.seed(k))
+        self.drive.reset()  # back at the start: odometry at the origin
+        with self._lock:
+            commands, over, to_zero = self.counters.cmd_received, self.audit.over_limits, self.audit.stepped_to_zero
+        self._tally = EpisodeTally(k, self._plan.seed(k), commands, over, to_zero)
+        self.goal_episode += 1
+        self._goal_since_s = now + self._offset
+        if self.on_episode is not None:
+            self.on_episode(self._tally.start())
+        self._do("goal", now)
+
+    def _end_episode(self, result: WorldStep, now: float) -> None:
+        tally, plan = self._tally, self._plan
+        assert tally is not None and plan is not None
+        pose = self.world_pose()
+        gx, gy = self.world.robot_goal
+        with self._lock:
+            commands, over, to_zero = self.counters.cmd_received, self.audit.over_limits, self.audit.stepped_to_zero
+        record = tally.end(result, self.world.step_index, self.world.global_time, math.hypot(pose[0] - gx, pose[1] - gy),
+                           commands, over, to_zero)
+        self.counters.episodes_ended += 1
+        if self.on_episode is not None:
+            self.on_episode(record)
+        if tally.episode + 1 < plan.episodes:
+            self._begin_episode(tally.episode + 1, now)
+            return
+        self._tally = None
+        with self._lock:
+            self._plan = None
+        if self.on_run_finished is not None:
+            self.on_run_finished(plan, tally.episode + 1)
 
     def _run(self) -> None:
         s = self.settings
-        periods = {"odom": 1.0 / s.odom_hz, "world": s.world.dt, "scan": s.lidar.scan_time, "truth": 1.0 / s.truth_hz}
+        periods = {"world": s.world.dt, "odom": 1.0 / s.odom_hz, "scan": s.lidar.scan_time, "truth": 1.0 / s.truth_hz,
+                   "goal": GOAL_PERIOD_S}
         start = time.monotonic()
         due = {k: start for k in periods}
         due["world"] = start + s.world.dt
@@ -243,9 +378,12 @@ class TurtleBotEmulator:
         while not self._stop.is_set():
             now = time.monotonic()
             target = self._target(now)
+            x0, y0 = self.drive.x, self.drive.y
             self.drive.step(target.linear_x, target.angular_z, min(now - last, 0.25))
+            if self._tally is not None:
+                self._tally.add_path(math.hypot(self.drive.x - x0, self.drive.y - y0))
             last = now
-            for what in ("world", "odom", "scan", "truth"):
+            for what in periods:  # the world first: an odometry due with a reset goes out from the origin
                 if now < due[what]:
                     continue
                 try:
@@ -264,7 +402,7 @@ class TurtleBotEmulator:
     def _do(self, what: str, now: float) -> None:
         s = self.settings
         if what == "world":
-            self._step_world()
+            self._step_world(now)
             self._world_time = now
         elif what == "odom":
             stamp = now + self._offset
@@ -279,3 +417,7 @@ class TurtleBotEmulator:
         elif what == "truth" and self.on_truth is not None:
             self.on_truth(self.truth(now))
             self.counters.truth_published += 1
+        elif what == "goal" and self.on_goal is not None:
+            goal = self.goal()
+            if goal is not None:
+                self.on_goal(goal)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -63,6 +64,32 @@ class CrowdWorld:
     def set_state(self, **state: object) -> None:
         """Hand-built state; keywords as :meth:`CrowdBatch.set_world_state`."""
         self._batch.set_world_state(0, **state)  # type: ignore[arg-type]
+
+    def place_robot(self, position: Sequence[float] | np.ndarray, velocity: Sequence[float] | np.ndarray,
+                    theta: float) -> None:
+        """Put the robot where something outside the world moved it (an emulated or a real base): position (m),
+        world-frame velocity (m/s) and heading (rad). Pedestrians, goal, time and step count are kept."""
+        unicycle = self.config.kinematics == "unicycle"
+        self._batch.set_world_state(
+            0, robot_pos=position, robot_goal=self.robot_goal.copy(), ped_pos=self.ped_positions.copy(),
+            ped_goal=self.ped_goals.copy(), robot_vel=velocity, ped_vel=self.ped_velocities.copy(),
+            robot_theta=float(theta) % (2 * math.pi) if unicycle else float(theta),  # the world's unicycle wraps to [0, 2pi)
+            global_time=self.global_time, step_index=self.step_index)
+
+    def follow(self, position: Sequence[float] | np.ndarray, velocity: Sequence[float] | np.ndarray, theta: float,
+               yaw_rate: float = 0.0) -> WorldStep:
+        """One step of the world with its robot driven from outside: the robot is placed at ``position`` with
+        ``velocity`` and ``theta`` (see :meth:`place_robot`), then stepped along that velocity, so pedestrians
+        that see the robot react to where it really is, and the step's outcome is the world's own judgement
+        (collision swept over the step, the goal test where the robot will be, the time limit).
+
+        The action is the velocity in the world's kinematics: (vx, vy) holonomic, (forward speed, ``yaw_rate``)
+        unicycle. Between calls the world's robot is an estimate; the next call replaces it with the truth."""
+        self.place_robot(position, velocity, theta)
+        vx, vy = float(velocity[0]), float(velocity[1])
+        if self.config.kinematics == "unicycle":
+            return self.step((vx * math.cos(theta) + vy * math.sin(theta), yaw_rate))
+        return self.step((vx, vy))
 
     @property
     def robot_position(self) -> np.ndarray:

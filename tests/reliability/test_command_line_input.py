@@ -113,3 +113,10 @@ def test_flags_that_cannot_be_meant(tmp_path: Path) -> None:
     assert "SPLC_HUB" in one_line_exit_2(splc("status", cwd=tmp_path, env={"SPLC_HUB": "not-an-endpoint"}))
     assert not (tmp_path / "c").exists() and not (tmp_path / "runs").exists()
 
+
+
+@pytest.mark.parametrize("policy", ["missing.pt", "artifact:xyz"])
+def test_trial_refuses_a_policy_it_cannot_load_before_starting_anything(tmp_path: Path, policy: str) -> None:
+    line = one_line_exit_2(splc("trial", "turtlebot-emulated", "--policy", policy, "--episodes", "1", "--out",
+                                str(tmp_path / "t"), cwd=tmp_path))
+    assert policy in line and not (tmp_path / "t").exists()
