@@ -13,7 +13,7 @@ from adapters.bus import BusConfig
 from adapters.cluster import Executor, LocalExecutor
 from services.jobs import cells
 from services.jobs.run_dir import Run, manifest, run_config
-from services.jobs.sizes import METHOD_LABELS, SIZES, PipelineSizes, relabel_config
+from services.jobs.sizes import METHOD_LABELS, PipelineSizes, relabel_config, sizes_for
 from services.report import PAPER_TABLE_III, paper_row, results_markdown
 from services.trainer.service import TrainerConfig
 
@@ -86,7 +86,7 @@ def pipeline(size: str, out: Path, world: str = "reference", algo: str = "iql", 
     (``TrainerConfig.perception``) and is tested on ground truth and on the tracker (``tracker_success``).
     ``executor``: where the steps run (default: here, on ``bus_config``)."""
     ex = executor or LocalExecutor(bus_config)
-    sizes = SIZES[size]
+    sizes = sizes_for(size, world)
     run = Run(out, resume, say, run_config(sizes, world, seed))
     out = run.root
     t0 = time.perf_counter()

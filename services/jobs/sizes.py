@@ -103,6 +103,19 @@ SIZES = {
                            reward_validation=0.1, reward_patience=20),
 }
 
+WORLD_TRANSITION_FACTOR = {"turtlebot4": 3}
+"""How many times a size's transitions a world needs for the same number of episodes. The TurtleBot 4's
+episodes are about three times longer in steps (the behaviour policy's, 512 episodes: 130 steps of 0.18 s against the
+reference world's 40 of 0.25 s), and the labeller's reference scheme draws 5 episodes per query: at 200k
+transitions the quick size's 800 queries found only 306 pairs."""
+
+
+def sizes_for(size: str, world: str) -> PipelineSizes:
+    """The sizes of ``size`` in ``world``: its transitions scaled by :data:`WORLD_TRANSITION_FACTOR`."""
+    base = SIZES[size]
+    return dataclasses.replace(base, transitions=base.transitions * WORLD_TRANSITION_FACTOR.get(world, 1))
+
+
 REWARD_NORMALISATION = "zscore"
 LEARNED_REWARD_SCALE = 0.1
 """The z-scored learned rewards enter the RL update at std 0.1: at std 1, IQL's advantage weights

@@ -92,6 +92,17 @@ def test_each_training_gets_the_sizes_settings(tmp_path: Path) -> None:
     assert robust.rl_config().perception == "tracker" and cfg.rl_config().perception == "truth"
 
 
+def test_a_turtlebot4_policy_learns_in_its_robots_box_and_crowd(tmp_path: Path) -> None:
+    from services.jobs.sizes import sizes_for
+
+    (tmp_path / "meta.json").write_text("{}")
+    rl = SIZES["quick"].trainer_config(tmp_path, "splc", "iql", 0, "turtlebot4").rl_config()
+    assert (rl.kinematics, rl.world_profile, rl.obs_dim, rl.num_peds) == ("unicycle", "turtlebot4", 65, 5)
+    # Its episodes are three times longer in steps: three times the transitions for the same episodes.
+    assert sizes_for("quick", "turtlebot4").transitions == 3 * SIZES["quick"].transitions
+    assert sizes_for("paper", "reference") == SIZES["paper"]
+
+
 def test_a_cells_library_config_is_the_trainer_jobs(tmp_path: Path) -> None:
     (tmp_path / "meta.json").write_text("{}")
     paper = SIZES["paper"]
