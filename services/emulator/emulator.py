@@ -12,13 +12,11 @@ What it does, on one thread:
   published at ``odom_hz``; the odometry is exact (no drift).
 * **Crowd**: a :class:`~splc_domain.crowd.CrowdWorld` (ORCA pedestrians) is
   stepped at its own ``dt`` in real time and restarted with the next seed when
-  its episode times out. Without ``episode_mode`` the crowd world's robot must
-  be invisible to pedestrians (``robot_visible = False``): it stays parked at
-  its start, its outcomes are ignored, and for rendering its pose is replaced
-  by the emulated robot's.
-* **Episodes** (``episode_mode``): the crowd world's robot follows the base
+  its episode times out. The crowd world's robot follows the base
   (:meth:`~splc_domain.crowd.CrowdWorld.follow`: its pose and velocity each
-  world step), so pedestrians that see it react to where it really is. A run
+  world step), so pedestrians that see it (``robot_visible``) react to where
+  it really is; outside a run its outcomes are ignored.
+* **Episodes** (``episode_mode``): a run
   (:meth:`TurtleBotEmulator.request_run`) plays its episodes one after the
   other, each ended by the world's own rules on that ground truth (collision,
   success, timeout); at an end the base goes back to its start (odometry back
@@ -100,8 +98,6 @@ class EmulatorSettings:
     def __post_init__(self) -> None:
         if self.cmd_vel_type not in CMD_VEL_TYPES:
             raise ValueError(f"cmd_vel_type: {self.cmd_vel_type!r} is not one of {list(CMD_VEL_TYPES)}")
-        if self.world.robot_visible and not self.episode_mode:
-            raise ValueError("robot_visible: without episode_mode the crowd world's robot stays parked; it must be invisible")
         if not 1.0 <= self.odom_hz <= 100.0:
             raise ValueError(f"odom_hz: must be within 1..100, got {self.odom_hz!r}")
         if not 0.1 <= self.truth_hz <= 100.0:
@@ -295,11 +291,7 @@ class TurtleBotEmulator:
     # -- loop -----------------------------------------------------------------------
     def _step_world(self, now: float | None = None) -> None:
         now = time.monotonic() if now is None else now
-        if self.settings.episode_mode:
-            result = self._step_following(now)
-        else:
-            result = self.world.step((0.0, 0.0))  # the parked, invisible world robot
-            self._walk()
+        result = self._step_following(now)
         if self._tally is not None:
             self._tally.add_step(result)
             if result.done:

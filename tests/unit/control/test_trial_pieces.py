@@ -43,9 +43,6 @@ def test_the_goal_is_the_worlds_robot_goal_seen_from_the_start() -> None:
     assert s.goal_odom == (3.0, 0.0)
     s = EmulatorSettings(origin=(1.0, 0.0, 0.0))  # facing +x from (1, 0): the goal (0, 4) is behind and to the left
     assert s.goal_odom == (-1.0, 4.0)
-    with pytest.raises(ValueError, match="robot_visible"):
-        EmulatorSettings(world=get_profile("reference", robot_visible=True))
-    assert EmulatorSettings(world=get_profile("reference", robot_visible=True), episode_mode=True).episode_mode
 
 
 def _end(k: int, outcome: str, time_s: float, sep: float, over: int = 0) -> EpisodeEvent:
