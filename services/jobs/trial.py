@@ -84,8 +84,8 @@ def _plan(spec: TrialSpec, profile: Profile) -> _Plan:
 class _Watch:
     """The trial's side of the run: the request, the episode events, the latency log (fed from bus threads)."""
 
-    def __init__(self, spec: TrialSpec, plan: _Plan, bus_config: BusConfig) -> None:
-        self.spec, self.plan, self.bus_config = spec, plan, bus_config
+    def __init__(self, spec: TrialSpec, plan: _Plan) -> None:
+        self.spec, self.plan = spec, plan
         self.run_id = f"trial-{uuid.uuid4().hex[:8]}"
         self.ends: queue.SimpleQueue[EpisodeEvent] = queue.SimpleQueue()
         self.started = threading.Event()
@@ -129,7 +129,7 @@ def run_trial(spec: TrialSpec, out: Path, *, bus_config: BusConfig, log: TextIO 
     t0 = time.monotonic()
     profile = load_profile(spec.profile, bus_config)
     plan = _plan(spec, profile)
-    watch = _Watch(spec, plan, bus_config)
+    watch = _Watch(spec, plan)
     world = plan.emulator.settings().world
     timeout_s = STARTUP_S + spec.episodes * (world.time_limit + EPISODE_SLACK_S)
     try:
