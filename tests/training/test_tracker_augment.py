@@ -70,3 +70,23 @@ def test_training_on_tracker_observations_is_reproducible_and_differs_from_truth
                      steps=20, eval_every=0)
     p = [torch.cat([q.flatten() for q in a.actor.parameters()]) for a in (a1, a2, plain)]
     assert torch.equal(p[0], p[1]) and not torch.equal(p[0], p[2])
+
+
+@pytest.mark.parametrize("algo", ["iql", "td3bc", "cql"])
+def test_a_privileged_critic_learns_on_the_true_states_and_only_the_actor_on_the_trackers_view(algo: str) -> None:
+    arrays = random_dataset(512)
+    rows = arrays["observations"].reshape(len(arrays["observations"]), 6, FEATURES)
+    rows[:, :, 11] = np.abs(rows[:, :, 11]) * 3.0
+    kw = dict(**TINY, encoder="deepsets", set_width=16)
+    if algo == "td3bc":
+        kw["policy_freq"] = 1
+    runs = {name: train(algo, arrays, arrays["rewards"], make_config(algo, **kw, **extra), steps=1, eval_every=0)[0]
+            for name, extra in (("privileged", {"perception": "tracker"}), ("plain", {}),
+                                ("shared", {"perception": "tracker", "privileged_critic": False}))}
+    critic = {k: torch.cat([q.flatten() for q in a.qf.parameters()]) for k, a in runs.items()}
+    actor = {k: torch.cat([q.flatten() for q in a.actor.parameters()]) for k, a in runs.items()}
+    # One step: the privileged critic took the step the plain one took on the true states; the actor did not.
+    if algo != "cql":  # CQL's critic penalty samples the actor's actions, which read the tracker's view
+        assert torch.equal(critic["privileged"], critic["plain"])
+    assert not torch.equal(critic["shared"], critic["plain"])
+    assert not torch.equal(actor["privileged"], actor["plain"])

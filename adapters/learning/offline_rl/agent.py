@@ -179,6 +179,10 @@ class OfflineAgent:
         return (self.normalizer(batch.obs), self.space.to_unit(batch.actions), rewards,
                 self.normalizer(batch.next_obs), batch.dones)
 
+    def _actor_obs(self, batch: Batch, obs: torch.Tensor) -> torch.Tensor:
+        """What the actor reads: the batch's ``actor_obs`` (normalised) when it has one, else ``obs``."""
+        return obs if batch.actor_obs is None else self.normalizer(batch.actor_obs)
+
     # -- acting --
     def update(self, batch: Batch) -> dict[str, float]:
         raise NotImplementedError

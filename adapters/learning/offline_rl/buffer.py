@@ -18,16 +18,19 @@ def dataset_actions(arrays: Mapping[str, np.ndarray], cfg: "OfflineRLConfig") ->
 
 @dataclass
 class Batch:
-    """One minibatch in dataset units; rewards and dones are (B,) float."""
+    """One minibatch in dataset units; rewards and dones are (B,) float. ``actor_obs``: what the actor reads
+    instead of ``obs`` (the robot's view of the same states, ``offline_rl.augment``); None: ``obs``."""
 
     obs: torch.Tensor
     actions: torch.Tensor
     rewards: torch.Tensor
     next_obs: torch.Tensor
     dones: torch.Tensor
+    actor_obs: torch.Tensor | None = None
 
     def to(self, device: torch.device | str) -> "Batch":
-        return Batch(*(t.to(device) for t in (self.obs, self.actions, self.rewards, self.next_obs, self.dones)))
+        return Batch(*(t.to(device) for t in (self.obs, self.actions, self.rewards, self.next_obs, self.dones)),
+                     actor_obs=None if self.actor_obs is None else self.actor_obs.to(device))
 
 
 def dones_from(arrays: Mapping[str, np.ndarray], timeouts_as_terminal: bool) -> np.ndarray:

@@ -99,7 +99,7 @@ class CQL(OfflineAgent):
         gen = self.generator
 
         # -- actor forward on s (policy loss, alpha loss, CQL "current" actions)
-        mean, log_std = self.actor.dist_params(obs)
+        mean, log_std = self.actor.dist_params(self._actor_obs(batch, obs))  # the robot's view, when the batch has one
         new_act, log_pi = self.actor.sample(mean, log_std, gen)
         if cfg.use_automatic_entropy_tuning:
             alpha_loss = -(self.log_alpha * (log_pi.detach() + self.target_entropy)).mean()

@@ -11,7 +11,9 @@ One update, in the reference's order:
   3. Q: MSE of both heads to r + gamma (1 - d) V(s'), then Polyak Q_target;
   4. actor: advantage-weighted log-likelihood of the dataset action, with
      A = min Q_target(s, a) - V(s) from step 2 (V before its update), and
-     the cosine learning-rate schedule stepped.
+     the cosine learning-rate schedule stepped. With a batch's ``actor_obs``
+     (the robot's view) the likelihood is of the action given that view,
+     while the advantage stays the critics' on ``obs``.
 All three losses come from the parameters before this update, so one backward
 pass over their sum serves the three optimizers (``IQLConfig.one_backward``).
 """
@@ -93,7 +95,7 @@ class IQL(OfflineAgent):
 
         # -- actor: advantage-weighted regression -------------------------
         weights = advantage_weights(adv, cfg.beta, cfg.exp_adv_max)
-        actor_loss = -(weights * self.actor.log_prob(obs, act)).mean()
+        actor_loss = -(weights * self.actor.log_prob(self._actor_obs(batch, obs), act)).mean()
 
         if cfg.one_backward:
             # Each loss reaches only its own network's parameters (the targets and the advantage

@@ -67,7 +67,7 @@ class TD3BC(OfflineAgent):
 
         # -- delayed actor and targets --------------------------------------
         if self.total_it % cfg.policy_freq == 0:
-            pi = self.actor(obs)
+            pi = self.actor(self._actor_obs(batch, obs))  # the robot's view, when the batch has one
             # Q1 of the *updated* critic; its encoder needs no gradient (the
             # actor's gradient enters through the action), so run it without.
             with torch.no_grad():
