@@ -76,6 +76,6 @@ def summary(r: dict[str, Any], where: Path) -> str:
         f"scan -> /cmd_vel {_num(r['scan_to_cmd_ms_p50'])} / {_num(r['scan_to_cmd_ms_p99'])} ms (p50 / p99, "
         f"{r['scans_traced']} of {r['scans']} scans traced)",
         f"commands over the base's limits: {r['commands_over_limits']} of {r['commands']} "
-        f"({r['commands_stepped_to_zero']} of them safety stops straight to zero)",
+        f"(and {r['commands_stepped_to_zero']} safety stops straight to zero, which the base brakes from at its limit)",
         f"report: {where}",
     ])

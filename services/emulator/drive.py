@@ -94,15 +94,17 @@ between the actuation's clock and ours, so two of its cycles 20 ms apart may arr
 class CommandAudit:
     """Counts received commands that exceed the base's limits: |linear| > max_linear, |angular| > max_angular,
     or a linear change faster than wheel_accel since the previous command by their receipt times
-    (:data:`ACCEL_SLACK_S` of slack). The base would clamp them; a governor upstream should never send them."""
+    (:data:`ACCEL_SLACK_S` of slack). The base would clamp them; a governor upstream should never send them.
+    A step straight to (0, 0) is not over them: it is the governor's immediate safety stop, which the base
+    executes from any speed by braking at its own limit; those are counted apart (``stepped_to_zero``)."""
 
     def __init__(self, limits: BaseLimits, tol: float = 1e-6) -> None:
         self.limits, self.tol = limits, tol
         self.over_limits = 0
-        """Commands that broke at least one rule (each counted once)."""
+        """Commands that broke at least one rule (each counted once; a step to (0, 0) breaks none)."""
         self.over_speed = self.over_angular = self.over_accel = 0
         self.stepped_to_zero = 0
-        """Of ``over_accel``: a step straight to (0, 0), the governor's immediate safety stop (the base brakes at its limit)."""
+        """Steps straight to (0, 0) faster than wheel_accel: the governor's immediate safety stops."""
         self._prev: tuple[float, float] | None = None  # (linear, receipt time s)
 
     def check(self, linear: float, angular: float, received_s: float) -> bool:
@@ -120,9 +122,11 @@ class CommandAudit:
             v0, t0 = self._prev
             accel = abs(linear - v0) > lim.wheel_accel * (max(received_s - t0, 0.0) + ACCEL_SLACK_S) + tol
         self._prev = (linear, received_s)
+        stop = accel and linear == 0.0 and angular == 0.0
+        accel = accel and not stop
         self.over_speed += speed
         self.over_angular += turn
         self.over_accel += accel
-        self.stepped_to_zero += accel and linear == 0.0 and angular == 0.0
+        self.stepped_to_zero += stop
         self.over_limits += speed or turn or accel
         return speed or turn or accel

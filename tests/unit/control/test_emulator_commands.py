@@ -35,6 +35,6 @@ def test_each_broken_rule_is_counted_once_per_command() -> None:
     assert a.check(0.3, -2.5, 1.0)                # turning too fast (and a jump after a second: fine)
     assert not a.check(0.3, 0.0, 2.0)
     assert a.check(0.3 - LIM.wheel_accel * (0.02 + ACCEL_SLACK_S) - 0.01, 0.0, 2.02)  # braking harder than 0.9 m/s^2
-    assert a.check(0.0, 0.0, 2.04)                # a step to zero: the governor's immediate stop
+    assert not a.check(0.0, 0.0, 2.04)            # a step to zero: the governor's immediate stop, which the base brakes from
     assert a.check(math.nan, 0.0, 2.06)           # non-finite: over every limit
-    assert (a.over_limits, a.over_speed, a.over_angular, a.over_accel, a.stepped_to_zero) == (5, 2, 1, 2, 1)
+    assert (a.over_limits, a.over_speed, a.over_angular, a.over_accel, a.stepped_to_zero) == (4, 2, 1, 1, 1)
