@@ -74,11 +74,23 @@ def _plan(spec: TrialSpec, profile: Profile) -> _Plan:
     overrides = {k: dict(v) for k, v in spec.overrides.items()}
     overrides.setdefault(pol, {})["policy"] = spec.policy
     overrides.setdefault(emu, {})["episode_mode"] = True
+    if spec.policy not in ("goal",) and not spec.policy.startswith("artifact:") and "profile" not in overrides[emu]:
+        # A checkpoint meets the crowd of the world it was trained for (a TurtleBot 4 policy: turtlebot4).
+        overrides[emu]["profile"] = _checkpoint_world(spec.policy)
     if "actuation" in modules:  # as splc bench latency: a robot held at zero still commands, so every scan is traced
         overrides.setdefault(modules["actuation"].name, {}).setdefault("always_publish", True)
     cfg = build_config(EmulatorConfig, {**modules["emulator"].config, **overrides[emu]})
     cfg.validate()  # a bad --set fails here, in one line, before anything starts
     return _Plan(overrides, cfg.robot, cfg)
+
+
+def _checkpoint_world(policy: str) -> str:
+    from adapters.learning.offline_rl.checkpoint import checkpoint_world  # torch only for a checkpoint
+
+    try:
+        return checkpoint_world(policy)
+    except (OSError, ValueError, RuntimeError, KeyError) as exc:
+        raise JobError(f"--policy {policy}: not a policy checkpoint ({exc})") from None
 
 
 class _Watch:

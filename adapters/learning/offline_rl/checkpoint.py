@@ -24,6 +24,14 @@ def save_checkpoint(path: str | Path, agent: OfflineAgent, extra: Mapping[str, A
     return out
 
 
+def checkpoint_world(path: str | Path) -> str:
+    """The world profile a checkpoint's policy was trained in (``reference`` for checkpoints from before the field)."""
+    blob = torch.load(Path(path), map_location="cpu", weights_only=True)
+    if blob.get("format") != CHECKPOINT_FORMAT:
+        raise ValueError(f"{path}: format {blob.get('format')!r}, expected {CHECKPOINT_FORMAT!r}")
+    return str(blob["config"].get("world_profile", "reference"))
+
+
 def load_checkpoint(path: str | Path, device: str | None = None) -> OfflineAgent:
     """Rebuild the agent a checkpoint was saved from; ``device`` overrides the saved one."""
     blob = torch.load(Path(path), map_location=device or "cpu", weights_only=True)

@@ -63,3 +63,22 @@ def test_the_report_rates_and_means() -> None:
     none = report(TrialSpec(episodes=1), "bridge", [_end(0, "collision", 1.0, -0.2)],
                   {"p50": math.nan, "p99": math.nan, "max": math.nan}, {"scans": 0, "traced": 0}, 5.0)
     assert none["mean_time_to_goal_s"] is None and none["scan_to_cmd_ms_p99"] is None  # JSON null, not NaN
+
+
+def test_a_checkpoint_meets_the_crowd_of_the_world_it_was_trained_for(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    from adapters.bus import BusConfig
+    from adapters.learning.offline_rl.checkpoint import save_checkpoint
+    from adapters.learning.offline_rl.registry import make_agent, make_config
+    from adapters.learning.offline_rl.synthetic import TINY
+    from services.jobs.trial import _plan
+    from services.launcher.profile import load_profile
+
+    tb4 = get_profile("turtlebot4")
+    cfg = make_config("iql", **TINY, encoder="deepsets", set_width=16, kinematics="unicycle", world_profile="turtlebot4",
+                      obs_dim=tb4.obs_dim, num_peds=tb4.num_peds)
+    path = save_checkpoint(tmp_path / "policy.pt", make_agent("iql", cfg))
+    profile = load_profile("turtlebot-emulated", BusConfig())
+    assert _plan(TrialSpec(policy=str(path)), profile).emulator.profile == "turtlebot4"
+    asked = TrialSpec(policy=str(path), overrides={"emulator": {"profile": "reference"}})
+    assert _plan(asked, profile).emulator.profile == "reference"  # what the user asks for wins
+    assert _plan(TrialSpec(policy="goal"), profile).emulator.profile == "reference"  # the profile's own
