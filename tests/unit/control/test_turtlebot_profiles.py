@@ -10,6 +10,7 @@ from services.leg_tracker.service import LegTrackerConfig
 from services.policy.service import PolicyConfig
 from services.robot.service import RobotConfig
 from services.runtime import build_config
+from splc_domain import turtlebot4 as tb4
 
 pytestmark = pytest.mark.unit
 CONFIGS = {"emulator": EmulatorConfig, "robot": RobotConfig, "leg_tracker": LegTrackerConfig, "policy": PolicyConfig,
@@ -37,8 +38,9 @@ def test_profile_runs_the_whole_robot_path_with_agreeing_settings(name: str, mod
     assert pol.perception == act.perception == "tracker" and pol.policy == "goal"  # type: ignore[attr-defined]
     assert pol.kinematics == "unicycle" and act.base == "diff_drive"  # type: ignore[attr-defined]
     assert pol.holonomic_frame == "goal_anchored"  # type: ignore[attr-defined]
-    assert act.max_linear == robot.max_linear == 0.306 and act.max_angular == robot.max_angular  # type: ignore[attr-defined]
-    assert act.max_linear_accel == 0.9 and robot.forward_on_arrival and pol.tick_on_perception  # type: ignore[attr-defined]
+    assert act.max_linear == robot.max_linear == tb4.MAX_LINEAR and act.max_angular == robot.max_angular  # type: ignore[attr-defined]
+    assert act.max_linear_accel == tb4.MAX_LINEAR_ACCEL and robot.forward_on_arrival and pol.tick_on_perception  # type: ignore[attr-defined]
+    assert act.robot_radius_m == tb4.FOOTPRINT_RADIUS  # type: ignore[attr-defined]  # the clearance of the real disc
     period = 1.0 / act.control_hz  # type: ignore[attr-defined]
     assert act.policy_timeout_s + period <= 0.3 and act.perception_timeout_s + period <= 0.3  # type: ignore[attr-defined]
     assert 1.0 / pol.rate_hz < act.policy_timeout_s  # type: ignore[attr-defined]
