@@ -8,14 +8,17 @@ from __future__ import annotations
 
 from splc_domain.control import Policy
 from splc_domain.crowd import CrowdConfig, OrcaPolicy
+from splc_domain.crowd.behaviour import BEHAVIOUR_PRESETS
 
 
-def make_policy(spec: str, world: CrowdConfig, device: str = "cpu", safety_space: float = 0.05) -> Policy:
-    """``behaviour`` (noisy ORCA, as the dataset), ``orca`` (no noise), or a checkpoint path."""
+def make_policy(spec: str, world: CrowdConfig, device: str = "cpu", profile: str = "reference") -> Policy:
+    """``behaviour`` (noisy ORCA, the dataset's: the world ``profile``'s preset), ``orca`` (the same without noise),
+    or a checkpoint path."""
+    preset = BEHAVIOUR_PRESETS.get(profile, BEHAVIOUR_PRESETS["reference"])
     if spec == "behaviour":
-        return OrcaPolicy(world, 0.1, safety_space, "behaviour")
+        return OrcaPolicy(world, preset["noise_std"], preset["safety_space"], "behaviour")
     if spec == "orca":
-        return OrcaPolicy(world, 0.0, safety_space, "orca")
+        return OrcaPolicy(world, 0.0, preset["safety_space"], "orca")
     from adapters.learning.offline_rl.policy import load_policy  # torch: only for a checkpoint
 
     return load_policy(spec, spec, device)

@@ -81,7 +81,7 @@ class EvaluatorService(Service[EvaluatorConfig]):
     def setup(self) -> None:
         cfg = self.config
         self.world = cfg.crowd_config()
-        self.policy = make_policy(cfg.policy, self.world, cfg.device)
+        self.policy = make_policy(cfg.policy, self.world, cfg.device, cfg.profile)
         self.perception: TrackedPerception | None = None
         if cfg.perception != "truth":
             from services.evaluator.perception import TrackedPerception  # scipy, filterpy: only when tracking

@@ -14,20 +14,10 @@ from typing import Any
 from adapters.bus import Bus, BusConfig
 from contracts import EpisodeEvent, RunFinished, TransitionBatch, keys
 from services.jobs.runner import JobError, recorder_report, run_job, service_status
+from splc_domain.crowd.behaviour import BEHAVIOUR_PRESETS
 
 CollectError = JobError
 
-# Behaviour knobs per world profile, tuned so the dataset is of the paper's medium quality
-# (Table I: 76.2% success, 23.6% collision, 0.2% timeout, 11.7 s). The reference profile uses
-# the reference code's own values; the unicycle robot of the paper profile needs a wider
-# safety space to get there (measured sweep in the collect notes).
-BEHAVIOUR_PRESETS: dict[str, dict[str, float]] = {
-    "reference": {"noise_std": 0.1, "safety_space": 0.05},
-    "paper": {"noise_std": 0.1, "safety_space": 0.2},
-    # The TurtleBot 4's pedestrians see it and make room, so the same noise leaves it far better than the
-    # paper's dataset; 0.17 gives Table I's quality (1,024 episodes: 77.1% success, 22.6% collision).
-    "turtlebot4": {"noise_std": 0.17, "safety_space": 0.05},
-}
 
 
 def collect(world_profile: str, transitions: int, out: Path, worlds: int = 64, robot: str = "sim0",

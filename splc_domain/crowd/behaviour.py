@@ -121,6 +121,19 @@ def behaviour_actions(prm, safety_space, robot_pos, robot_vel, robot_theta, robo
             out[b, 1] = _clip(vy + noise[b, 1], -HOLONOMIC_MAX, HOLONOMIC_MAX)
 
 
+# The dataset's behaviour policy per world profile, tuned so the dataset is of the paper's medium quality
+# (Table I: 76.2% success, 23.6% collision, 0.2% timeout, 11.7 s). The reference profile uses the reference
+# code's own values; the unicycle robot of the paper profile needs a wider safety space to get there
+# (measured sweep in the collect notes). The TurtleBot 4's pedestrians see it and make room, so the same noise
+# leaves it far better than the paper's dataset; 0.17 gives Table I's quality (1,024 episodes: 77.1% success).
+# The collection and the evaluator's "behaviour" row both use these.
+BEHAVIOUR_PRESETS: dict[str, dict[str, float]] = {
+    "reference": {"noise_std": 0.1, "safety_space": 0.05},
+    "paper": {"noise_std": 0.1, "safety_space": 0.2},
+    "turtlebot4": {"noise_std": 0.17, "safety_space": 0.05},
+}
+
+
 class BehaviourPolicy:
     """ORCA robot as in the reference dataset (``mechanism.py``), batched.
 

@@ -63,3 +63,12 @@ def test_a_policy_learns_in_its_worlds_box() -> None:
     assert tuple(low) == pytest.approx((0.0, -tb4.MAX_ANGULAR)) and tuple(high) == pytest.approx((tb4.MAX_LINEAR, tb4.MAX_ANGULAR))
     assert tuple(action_bounds("unicycle", "paper")[1]) == (1.0, 1.0)
     assert tuple(action_bounds("holonomic", "turtlebot4")[1]) == (1.0, 1.0)  # not its robot: the standard box
+
+
+@pytest.mark.parametrize("profile", ["reference", "paper", "turtlebot4"])
+def test_the_evaluators_behaviour_row_is_the_datasets_policy(profile: str) -> None:
+    from services.evaluator.policies import make_policy
+    from splc_domain.crowd.behaviour import BEHAVIOUR_PRESETS
+
+    policy = make_policy("behaviour", get_profile(profile), profile=profile)
+    assert (policy.noise_std, policy.safety_space) == tuple(BEHAVIOUR_PRESETS[profile].values())  # type: ignore[attr-defined]
