@@ -66,9 +66,9 @@ class TrainerConfig(JobConfig):
     perception: str = opt("truth", choices=("truth", "tracker"))
     """What the policy reads in training: the recorded observations, or the robot's view of them (tracker: pedestrians
     dropped as the leg tracker misses them by distance, track noise; docs/robot.md). Rewards stay the ground truth's."""
-    tracker_critic: bool = False
-    """With perception tracker, the critics read the tracker's view too (default: they, which exist only in
-    training, read the true states and only the actor reads that view: an asymmetric actor-critic)."""
+    privileged_critic: bool = False
+    """With perception tracker, only the actor reads the tracker's view and the critics (training only) read the true
+    states (an asymmetric actor-critic); off, every network reads that view. On measured worse (docs/robot.md)."""
     eval_every: int = opt(0, ge=0)
     """Run evaluation episodes every this many steps (0: none)."""
     eval_episodes: int = opt(20, ge=1)
@@ -100,7 +100,7 @@ class TrainerConfig(JobConfig):
         return make_config(self.algo, encoder=self.encoder, batch_size=self.batch_size, seed=self.seed, device=self.device,
                            kinematics=self.kinematics, max_steps=self.steps, action_frame=self.action_frame,
                            reward_scale=self.reward_scale, perception=self.perception, world_profile=self.eval_profile,
-                           tracker_critic=self.tracker_critic,
+                           privileged_critic=self.privileged_critic,
                            obs_dim=world.obs_dim, num_peds=world.num_peds)
 
 

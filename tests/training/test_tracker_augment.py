@@ -81,8 +81,8 @@ def test_a_privileged_critic_learns_on_the_true_states_and_only_the_actor_on_the
     if algo == "td3bc":
         kw["policy_freq"] = 1
     runs = {name: train(algo, arrays, arrays["rewards"], make_config(algo, **kw, **extra), steps=1, eval_every=0)[0]
-            for name, extra in (("privileged", {"perception": "tracker"}), ("plain", {}),
-                                ("shared", {"perception": "tracker", "tracker_critic": True}))}
+            for name, extra in (("privileged", {"perception": "tracker", "privileged_critic": True}), ("plain", {}),
+                                ("shared", {"perception": "tracker"}))}
     critic = {k: torch.cat([q.flatten() for q in a.qf.parameters()]) for k, a in runs.items()}
     actor = {k: torch.cat([q.flatten() for q in a.actor.parameters()]) for k, a in runs.items()}
     # One step: the privileged critic took the step the plain one took on the true states; the actor did not.

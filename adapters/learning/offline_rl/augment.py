@@ -7,10 +7,11 @@ measured position and velocity errors (``splc_domain.tracking.perception_model``
 and rewards stay the ground truth's; only what the policy reads changes. Not modelled: the track
 lag and the confirmation delay at an episode's start (rows are changed independently per step).
 
-By default only the actor reads the changed observations: the critics, which exist only in training,
-keep reading the true states and next states, so the values that weigh the actor's updates are those of
-the states the robot is really in (an asymmetric actor-critic; Pinto et al. 2018). With
-``tracker_critic`` every network reads the changed observations.
+By default every network reads the changed observations. With ``privileged_critic`` only the actor
+does: the critics, which exist only in training, keep reading the true states and next states, so the
+values that weigh the actor's updates are those of the states the robot is really in (an asymmetric
+actor-critic; Pinto et al. 2018). It measured worse on the quick pipeline (same data, reward and seed:
+79.8% on ground truth and 72.8% on the tracker, against 87.0% and 83.0%; docs/robot.md), so it is off.
 """
 from __future__ import annotations
 
@@ -29,10 +30,10 @@ from splc_domain.tracking.perception_model import POSITION_RMSE_M, VELOCITY_RMSE
 class TrackerAugment:
     """Drops and perturbs pedestrian rows of (B, 13 * P) observations like the tracker does."""
 
-    def __init__(self, seed: int, device: torch.device | str = "cpu", tracker_critic: bool = False) -> None:
+    def __init__(self, seed: int, device: torch.device | str = "cpu", privileged_critic: bool = False) -> None:
         self.generator = torch.Generator(device="cpu").manual_seed(int(seed))
         self.device = torch.device(device)
-        self.tracker_critic = tracker_critic
+        self.privileged_critic = privileged_critic
 
     def _keep_probability(self, distance: torch.Tensor) -> torch.Tensor:
         """The measured recall at each distance (``tracker_recall``; a few hundred values a batch)."""
@@ -65,7 +66,7 @@ class TrackerAugment:
         return rows.reshape(obs.shape)
 
     def __call__(self, batch: Batch) -> Batch:
-        if not self.tracker_critic:  # the critics read the true states, the actor the robot's view of them
+        if self.privileged_critic:  # the critics read the true states, the actor the robot's view of them
             return Batch(batch.obs, batch.actions, batch.rewards, batch.next_obs, batch.dones,
                          actor_obs=self.observations(batch.obs))
         return Batch(self.observations(batch.obs), batch.actions, batch.rewards, self.observations(batch.next_obs),

@@ -56,8 +56,8 @@ class OfflineRLConfig:
     perception: Literal["truth", "tracker"] = "truth"  # what the policy reads in training: the observations as
     #                                        recorded, or as the robot's leg tracker gives them (rows dropped by
     #                                        distance as it misses them, track noise; offline_rl.augment)
-    tracker_critic: bool = False           # perception tracker: the critics read the tracker's view too; False: they
-    #                                        (training only) read the true states, the actor that view (asymmetric)
+    privileged_critic: bool = False        # perception tracker: only the actor reads the tracker's view, the critics
+    #                                        (training only) the true states; False: every network reads that view
     # -- runtime --
     seed: int = 0
     device: str = "cpu"
