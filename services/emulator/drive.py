@@ -20,16 +20,18 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from splc_domain import turtlebot4 as tb4
+
 
 @dataclass(frozen=True)
 class BaseLimits:
-    max_linear: float = 0.306
+    max_linear: float = tb4.MAX_LINEAR
     """Top forward/backward speed, m/s (Create 3 without safety_override)."""
-    max_angular: float = 1.9
+    max_angular: float = tb4.MAX_ANGULAR
     """Top yaw rate, rad/s."""
-    wheel_accel: float = 0.9
+    wheel_accel: float = tb4.MAX_LINEAR_ACCEL
     """Wheel acceleration limit, m/s² (Create 3 wheel_accel_limit 900 mm/s²)."""
-    wheel_separation: float = 0.233
+    wheel_separation: float = tb4.WHEEL_SEPARATION
     """Distance between the wheels, m."""
     cmd_timeout_s: float = 0.5
     """A command older than this is replaced by zero (the base's own backstop)."""

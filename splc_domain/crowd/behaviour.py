@@ -11,7 +11,7 @@ from . import kernels
 from .batch import CrowdBatch
 from .config import HOLONOMIC_MAX, CrowdConfig
 from .kernels import (P_DT, P_F32, P_MARGIN, P_MAX_NB, P_OMEGA_MAX, P_PED_R, P_ROBOT_R, P_ROBOT_VPREF,
-                      P_UNICYCLE, _clip, _orca_consts, unicycle_command, wrap_pi)
+                      P_UNICYCLE, _clip, _orca_consts, governor_stops, unicycle_command, wrap_pi)
 from .orca import agent_new_velocity
 from .scenario import episode_rng
 
@@ -115,7 +115,8 @@ def behaviour_actions(prm, safety_space, robot_pos, robot_vel, robot_theta, robo
             # The world's own bounds (speed, turn rate, acceleration from the current speed), so that the
             # dataset's action is the one the robot executed.
             speed = math.sqrt(robot_vel[b, 0] * robot_vel[b, 0] + robot_vel[b, 1] * robot_vel[b, 1])
-            out[b, 0], out[b, 1] = unicycle_command(prm, v + noise[b, 0], w + noise[b, 1], speed)
+            out[b, 0], out[b, 1] = unicycle_command(prm, v + noise[b, 0], w + noise[b, 1], speed,
+                                                    governor_stops(prm, robot_pos, ped_pos, b))
         else:
             out[b, 0] = _clip(vx + noise[b, 0], -HOLONOMIC_MAX, HOLONOMIC_MAX)
             out[b, 1] = _clip(vy + noise[b, 1], -HOLONOMIC_MAX, HOLONOMIC_MAX)

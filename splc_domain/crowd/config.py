@@ -7,6 +7,7 @@ from dataclasses import dataclass, replace
 from typing import Any
 
 from splc_domain import turtlebot4 as tb4
+from splc_domain.control.governor import GovernorConfig
 
 from .orca import PRECISIONS, OrcaParams
 
@@ -57,7 +58,14 @@ class CrowdConfig:
     speed, as in CrowdNav), its turn rate by ``robot_omega_max`` and, when
     ``robot_accel_max`` is set, the change of its forward speed in one step by
     ``robot_accel_max * dt`` (a base's acceleration limit; None: none, as in
-    the reference and the paper).
+    the reference and the paper). ``robot_wheel_separation`` makes it a
+    differential drive: (v, omega) are scaled down together so that neither
+    wheel exceeds the top speed. ``robot_stop_clearance`` puts the robot
+    path's safety governor in the world: while a pedestrian is closer than
+    that (disc to disc) the robot is commanded to stop. The TurtleBot 4 world
+    has all three, so that its policy learns the robot it will drive.
+    ``ped_robot_berth`` is the extra room pedestrians who see the robot give
+    it (added to its radius in their ORCA).
     """
 
     num_peds: int = 6
@@ -85,6 +93,9 @@ class CrowdConfig:
     robot_heading: float = math.pi / 2
     robot_omega_max: float = UNICYCLE_OMEGA_MAX
     robot_accel_max: float | None = None
+    robot_wheel_separation: float | None = None
+    robot_stop_clearance: float | None = None
+    ped_robot_berth: float = 0.0
 
     def __post_init__(self) -> None:
         if isinstance(self.num_peds, bool) or not isinstance(self.num_peds, int) or self.num_peds < 1:
@@ -92,9 +103,12 @@ class CrowdConfig:
         for name in ("circle_radius", "ped_radius", "robot_radius", "ped_v_pref",
                      "robot_v_pref", "dt", "time_limit", "orca_time_horizon", "robot_omega_max"):
             _positive(name, getattr(self, name))
-        if self.robot_accel_max is not None:
-            _positive("robot_accel_max", self.robot_accel_max)
-        for name in ("discomfort_dist", "discomfort_factor", "orca_neighbor_dist",
+        for name in ("robot_accel_max", "robot_wheel_separation"):
+            if getattr(self, name) is not None:
+                _positive(name, getattr(self, name))
+        if self.robot_stop_clearance is not None:
+            _non_negative("robot_stop_clearance", self.robot_stop_clearance)
+        for name in ("discomfort_dist", "discomfort_factor", "orca_neighbor_dist", "ped_robot_berth",
                      "orca_radius_margin"):
             _non_negative(name, getattr(self, name))
         for name in ("success_reward", "collision_penalty", "robot_heading"):
@@ -193,6 +207,16 @@ PROFILES: dict[str, CrowdConfig] = {
         kinematics="unicycle", goal_mode="dynamic", robot_visible=True, num_peds=5, circle_radius=3.0,
         robot_radius=tb4.FOOTPRINT_RADIUS, robot_v_pref=tb4.MAX_LINEAR, robot_omega_max=tb4.MAX_ANGULAR,
         robot_accel_max=tb4.MAX_LINEAR_ACCEL, dt=1.0 / tb4.LIDAR_HZ, time_limit=41.0),
+}
+
+# The TurtleBot 4 world with the rest of the robot path in it (docs/robot.md, "What the trial found"): its
+# wheels (a differential drive cannot turn hard at top speed) and its safety governor's stop radius. Not yet
+# the turtlebot4 profile: with ORCA pedestrians who expect the robot to take its half of each avoidance, a
+# robot that the governor stops is walked into (the behaviour policy: 20.8% success, 1,024 episodes), and
+# pedestrians who keep a berth of 0.2 m from it never collide at all; which pedestrian model is right needs
+# a study of its own.
+TURTLEBOT4_ROBOT_PATH: dict[str, Any] = {
+    "robot_wheel_separation": tb4.WHEEL_SEPARATION, "robot_stop_clearance": GovernorConfig.stop_radius_m,
 }
 
 

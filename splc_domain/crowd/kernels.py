@@ -24,8 +24,9 @@ TIMEOUT = 3
 
 (P_PED_R, P_ROBOT_R, P_PED_VPREF, P_ROBOT_VPREF, P_DT, P_TIME_LIMIT, P_DISCOMFORT,
  P_SUCCESS, P_COLLISION, P_DFACTOR, P_NB_DIST, P_MAX_NB, P_TAU, P_MARGIN,
- P_UNICYCLE, P_VISIBLE, P_DYNAMIC, P_F32, P_OMEGA_MAX, P_ACCEL_MAX) = range(20)
-N_PARAMS = 20
+ P_UNICYCLE, P_VISIBLE, P_DYNAMIC, P_F32, P_OMEGA_MAX, P_ACCEL_MAX, P_WHEEL_SEP, P_STOP_CLEARANCE,
+ P_ROBOT_BERTH) = range(23)
+N_PARAMS = 23
 
 TWO_PI = 2.0 * math.pi
 
@@ -53,23 +54,54 @@ def pack_params(cfg: CrowdConfig) -> np.ndarray:
     p[P_F32] = 1.0 if cfg.orca_precision == "float32" else 0.0
     p[P_OMEGA_MAX] = cfg.robot_omega_max
     p[P_ACCEL_MAX] = 0.0 if cfg.robot_accel_max is None else cfg.robot_accel_max  # 0: no limit
+    p[P_WHEEL_SEP] = 0.0 if cfg.robot_wheel_separation is None else cfg.robot_wheel_separation  # 0: a point unicycle
+    p[P_STOP_CLEARANCE] = -1.0 if cfg.robot_stop_clearance is None else cfg.robot_stop_clearance  # < 0: no governor
+    p[P_ROBOT_BERTH] = cfg.ped_robot_berth
     return p
 
 
 @njit(cache=True, inline="always")
-def unicycle_command(prm, a0, a1, speed):
+def governor_stops(prm, robot_pos, ped_pos, b):
+    """Whether world ``b``'s safety governor stops the robot now: a pedestrian's clearance (the gap between
+    the two discs) is below ``robot_stop_clearance`` (``splc_domain.control.governor``'s stop radius)."""
+    stop = prm[P_STOP_CLEARANCE]
+    if stop < 0.0:
+        return False
+    reach = stop + prm[P_ROBOT_R] + prm[P_PED_R]
+    for i in range(ped_pos.shape[1]):
+        dx = ped_pos[b, i, 0] - robot_pos[b, 0]
+        dy = ped_pos[b, i, 1] - robot_pos[b, 1]
+        if dx * dx + dy * dy < reach * reach:
+            return True
+    return False
+
+
+@njit(cache=True, inline="always")
+def unicycle_command(prm, a0, a1, speed, stopped):
     """(v, omega) a unicycle robot moving at ``speed`` executes for the action (a0, a1).
 
-    v within [0, robot_v_pref] and, with an acceleration limit, within
-    ``speed +- accel * dt``; omega within +-robot_omega_max. The behaviour
-    policy's and the world's bounds are this one function.
+    v within [0, robot_v_pref] and omega within +-robot_omega_max; on a
+    differential drive (``robot_wheel_separation``) both scaled down together
+    so that neither wheel exceeds the top speed (the curvature kept, as the
+    Create 3 and the emulator do); ``stopped`` (the governor's stop) commands
+    (0, 0); then, with an acceleration limit, v within ``speed +- accel * dt``.
+    The behaviour policy's and the world's bounds are this one function.
     """
-    v = min(max(a0, 0.0), prm[P_ROBOT_VPREF])
+    v_max = prm[P_ROBOT_VPREF]
+    v = min(max(a0, 0.0), v_max)
+    w = min(max(a1, -prm[P_OMEGA_MAX]), prm[P_OMEGA_MAX])
+    half = w * prm[P_WHEEL_SEP] / 2.0
+    peak = max(abs(v - half), abs(v + half))
+    if peak > v_max:
+        v = v * v_max / peak
+        w = w * v_max / peak
+    if stopped:
+        v = 0.0
+        w = 0.0
     accel = prm[P_ACCEL_MAX]
     if accel > 0.0:
         room = accel * prm[P_DT]
         v = min(max(v, speed - room), speed + room)
-    w = min(max(a1, -prm[P_OMEGA_MAX]), prm[P_OMEGA_MAX])
     return v, w
 
 
@@ -136,7 +168,7 @@ def _ped_orca(prm, ped_pos, ped_vel, ped_goal, robot_pos, robot_vel, apos, avel,
     pref = np.empty(2, dtype=apos.dtype)
     for k in range(n):
         arad[k] = prm[P_PED_R] + prm[P_MARGIN]
-    arad[n] = prm[P_ROBOT_R] + prm[P_MARGIN]  # the robot, used only when visible
+    arad[n] = prm[P_ROBOT_R] + prm[P_MARGIN] + prm[P_ROBOT_BERTH]  # the robot, used only when visible
     for b in range(n_worlds):
         for k in range(n):
             apos[k, 0] = ped_pos[b, k, 0]
@@ -210,7 +242,7 @@ def step_worlds(prm, actions, robot_pos, robot_vel, robot_theta, robot_goal,
         v = 0.0
         if unicycle:
             speed = math.sqrt(robot_vel[b, 0] * robot_vel[b, 0] + robot_vel[b, 1] * robot_vel[b, 1])
-            v, w = unicycle_command(prm, actions[b, 0], actions[b, 1], speed)
+            v, w = unicycle_command(prm, actions[b, 0], actions[b, 1], speed, governor_stops(prm, robot_pos, ped_pos, b))
             heading = robot_theta[b] + w * dt
             rvx = math.cos(heading) * v
             rvy = math.sin(heading) * v

@@ -9,23 +9,61 @@ import pytest
 from adapters.learning.offline_rl.config import action_bounds
 from splc_domain import turtlebot4 as tb4
 from splc_domain.crowd import BehaviourPolicy, CrowdBatch, get_profile
+from splc_domain.crowd.config import TURTLEBOT4_ROBOT_PATH
 
 pytestmark = pytest.mark.unit
 TB4 = get_profile("turtlebot4")
+TB4_PATH = get_profile("turtlebot4", **TURTLEBOT4_ROBOT_PATH)  # with its wheels and its governor
 
 
 def test_the_base_accelerates_at_its_limit_turns_at_its_rate_and_tops_out_at_its_speed() -> None:
     batch = CrowdBatch(TB4, [0])
-    heading = float(batch.robot_theta[0])
     speeds = []
     for _ in range(5):
-        batch.step(np.array([[5.0, 5.0]]))  # far beyond the box: the world clips
+        batch.step(np.array([[5.0, 0.0]]))  # far beyond the box: the world clips
         speeds.append(float(np.hypot(*batch.robot_velocity[0])))
     room = tb4.MAX_LINEAR_ACCEL * TB4.dt
     assert speeds[0] == pytest.approx(room) and speeds[1] == pytest.approx(min(2 * room, tb4.MAX_LINEAR))
     assert max(speeds) == pytest.approx(tb4.MAX_LINEAR) and speeds[-1] == pytest.approx(tb4.MAX_LINEAR)
-    turned = (float(batch.robot_theta[0]) - heading) % (2 * math.pi)
-    assert turned == pytest.approx(5 * tb4.MAX_ANGULAR * TB4.dt % (2 * math.pi))
+    spin = CrowdBatch(TB4, [0])
+    heading = float(spin.robot_theta[0])
+    spin.step(np.array([[0.0, 5.0]]))  # turning in place: one wheel at 1.9 * 0.233 / 2 = 0.22 m/s, within its top speed
+    assert (float(spin.robot_theta[0]) - heading) % (2 * math.pi) == pytest.approx(tb4.MAX_ANGULAR * TB4.dt)
+
+
+def test_a_differential_drive_cannot_turn_hard_at_top_speed() -> None:
+    unlimited = CrowdBatch(TB4, [0])  # the turtlebot4 profile has no wheels yet: a point unicycle
+    unlimited.step(np.array([[tb4.MAX_LINEAR, tb4.MAX_ANGULAR]]))
+    assert float(np.hypot(*unlimited.robot_velocity[0])) == pytest.approx(tb4.MAX_LINEAR_ACCEL * TB4.dt)
+    batch = CrowdBatch(TB4_PATH, [0])
+    for _ in range(3):
+        batch.step(np.array([[tb4.MAX_LINEAR, 0.0]]))
+    heading = float(batch.robot_theta[0])
+    batch.step(np.array([[tb4.MAX_LINEAR, tb4.MAX_ANGULAR]]))
+    # Wheels 0.306 -+ 0.221 m/s: both scaled by 0.306 / 0.527 so that the outer one keeps its top speed.
+    scale = tb4.MAX_LINEAR / (tb4.MAX_LINEAR + tb4.MAX_ANGULAR * tb4.WHEEL_SEPARATION / 2)
+    assert float(np.hypot(*batch.robot_velocity[0])) == pytest.approx(tb4.MAX_LINEAR * scale)
+    assert (float(batch.robot_theta[0]) - heading) % (2 * math.pi) == pytest.approx(tb4.MAX_ANGULAR * scale * TB4_PATH.dt)
+
+
+def test_the_governor_stops_the_robot_near_a_pedestrian_as_on_the_robot() -> None:
+    from splc_domain.control.governor import GovernorConfig
+
+    def moving_robot_with_a_pedestrian_at(gap: float) -> CrowdBatch:
+        batch = CrowdBatch(TB4_PATH, [0])
+        reach = TB4_PATH.robot_radius + TB4_PATH.ped_radius + gap
+        far = np.array([[10.0 + 2 * k, 10.0] for k in range(TB4_PATH.num_peds)])
+        far[0] = (reach, 0.0)  # beside the robot, which drives along +y
+        batch.set_world_state(0, robot_pos=(0.0, 0.0), robot_goal=(0.0, 6.0), ped_pos=far, ped_goal=far,
+                              robot_vel=(0.0, tb4.MAX_LINEAR), robot_theta=math.pi / 2)
+        batch.step(np.array([[tb4.MAX_LINEAR, 0.0]]))
+        return batch
+
+    stop = GovernorConfig().stop_radius_m
+    braked = moving_robot_with_a_pedestrian_at(stop - 0.05)  # inside the stop radius: braking at the base's limit
+    assert float(np.hypot(*braked.robot_velocity[0])) == pytest.approx(tb4.MAX_LINEAR - tb4.MAX_LINEAR_ACCEL * TB4_PATH.dt)
+    clear = moving_robot_with_a_pedestrian_at(stop + 0.05)
+    assert float(np.hypot(*clear.robot_velocity[0])) == pytest.approx(tb4.MAX_LINEAR)
 
 
 def test_braking_is_bounded_too_and_the_speed_never_goes_negative() -> None:
