@@ -194,6 +194,14 @@ class CrowdConfig:
         return replace(self, **changes)
 
 
+# The rest of the robot path in the TurtleBot 4 world (docs/robot.md, "What the trial found"): its wheels (a
+# differential drive cannot turn hard at top speed) and its safety governor's stop radius. Without the
+# governor, the world's policy (99.6% there) met it only on the emulated robot and succeeded in 34% of the
+# trial's episodes; the same policy in this world with the governor: 25.5% (200 test cases).
+TURTLEBOT4_ROBOT_PATH: dict[str, Any] = {
+    "robot_wheel_separation": tb4.WHEEL_SEPARATION, "robot_stop_clearance": GovernorConfig.stop_radius_m,
+}
+
 PROFILES: dict[str, CrowdConfig] = {
     # What the paper describes: unicycle robot, pedestrians re-goaled on arrival.
     "paper": CrowdConfig(kinematics="unicycle", goal_mode="dynamic"),
@@ -206,17 +214,7 @@ PROFILES: dict[str, CrowdConfig] = {
     "turtlebot4": CrowdConfig(
         kinematics="unicycle", goal_mode="dynamic", robot_visible=True, num_peds=5, circle_radius=3.0,
         robot_radius=tb4.FOOTPRINT_RADIUS, robot_v_pref=tb4.MAX_LINEAR, robot_omega_max=tb4.MAX_ANGULAR,
-        robot_accel_max=tb4.MAX_LINEAR_ACCEL, dt=1.0 / tb4.LIDAR_HZ, time_limit=41.0),
-}
-
-# The TurtleBot 4 world with the rest of the robot path in it (docs/robot.md, "What the trial found"): its
-# wheels (a differential drive cannot turn hard at top speed) and its safety governor's stop radius. Not yet
-# the turtlebot4 profile: with ORCA pedestrians who expect the robot to take its half of each avoidance, a
-# robot that the governor stops is walked into (the behaviour policy: 20.8% success, 1,024 episodes), and
-# pedestrians who keep a berth of 0.2 m from it never collide at all; which pedestrian model is right needs
-# a study of its own.
-TURTLEBOT4_ROBOT_PATH: dict[str, Any] = {
-    "robot_wheel_separation": tb4.WHEEL_SEPARATION, "robot_stop_clearance": GovernorConfig.stop_radius_m,
+        robot_accel_max=tb4.MAX_LINEAR_ACCEL, dt=1.0 / tb4.LIDAR_HZ, time_limit=41.0, **TURTLEBOT4_ROBOT_PATH),
 }
 
 

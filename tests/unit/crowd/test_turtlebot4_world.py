@@ -32,9 +32,7 @@ def test_the_base_accelerates_at_its_limit_turns_at_its_rate_and_tops_out_at_its
 
 
 def test_a_differential_drive_cannot_turn_hard_at_top_speed() -> None:
-    unlimited = CrowdBatch(TB4, [0])  # the turtlebot4 profile has no wheels yet: a point unicycle
-    unlimited.step(np.array([[tb4.MAX_LINEAR, tb4.MAX_ANGULAR]]))
-    assert float(np.hypot(*unlimited.robot_velocity[0])) == pytest.approx(tb4.MAX_LINEAR_ACCEL * TB4.dt)
+    assert TB4 == TB4_PATH  # the turtlebot4 profile has its wheels and its governor
     batch = CrowdBatch(TB4_PATH, [0])
     for _ in range(3):
         batch.step(np.array([[tb4.MAX_LINEAR, 0.0]]))
