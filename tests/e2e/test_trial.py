@@ -46,8 +46,9 @@ def test_trial_runs_two_episodes_judged_by_the_emulator(tmp_path: Path) -> None:
         if e["outcome"] == "collision":
             assert e["min_separation_m"] < 0.0
     assert r["scans_traced"] > 5 and r["scan_to_cmd_ms_p50"] <= r["scan_to_cmd_ms_p99"]
-    # the governor's immediate safety stops step to zero by design; beyond them, at most a transport stall's burst
-    assert r["commands"] > 50 and 0 <= r["commands_over_limits"] - r["commands_stepped_to_zero"] <= 2
+    # the governor's immediate safety stops step to zero by design and are counted apart; over the limits, at most
+    # a transport stall's burst
+    assert r["commands"] > 50 and 0 <= r["commands_over_limits"] <= 2 and r["commands_stepped_to_zero"] >= 0
 
     again = subprocess.run([sys.executable, "-m", "services.cli.main", *args], cwd=tmp_path, env=env, capture_output=True,
                            text=True, timeout=60)
