@@ -28,6 +28,7 @@ from services.bench.latency_bench import TraceLog, listen_ros, listen_splc, perc
 from services.emulator.service import EmulatorConfig
 from services.jobs.runner import JobError, run_job
 from services.launcher.profile import Profile, load_profile
+from services.policy.policies import parse_spec
 from services.runtime import build_config
 
 OUTCOMES = ("success", "collision", "timeout")
@@ -74,7 +75,7 @@ def _plan(spec: TrialSpec, profile: Profile) -> _Plan:
     overrides = {k: dict(v) for k, v in spec.overrides.items()}
     overrides.setdefault(pol, {})["policy"] = spec.policy
     overrides.setdefault(emu, {})["episode_mode"] = True
-    if spec.policy not in ("goal",) and not spec.policy.startswith("artifact:") and "profile" not in overrides[emu]:
+    if parse_spec(spec.policy)[0] == "path" and "profile" not in overrides[emu]:
         # A checkpoint meets the crowd of the world it was trained for (a TurtleBot 4 policy: turtlebot4).
         overrides[emu]["profile"] = _checkpoint_world(spec.policy)
     if "actuation" in modules:  # as splc bench latency: a robot held at zero still commands, so every scan is traced

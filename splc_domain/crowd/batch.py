@@ -64,6 +64,7 @@ class CrowdBatch:
             raise ValueError("seeds must name at least one world")
         self._cfg = config
         self._prm = kernels.pack_params(config)
+        self._follow_prm = kernels.follow_params(config)
         b, n = len(seeds), config.num_peds
         self._robot_pos = np.zeros((b, 2))
         self._robot_vel = np.zeros((b, 2))
@@ -106,10 +107,11 @@ class CrowdBatch:
         self._reset_count[index] += 1
         self._reset_draws[index] = draws
 
-    def step(self, actions: np.ndarray) -> StepResult:
+    def step(self, actions: np.ndarray, followed: bool = False) -> StepResult:
         """Apply one action per world, (B, 2): holonomic (vx, vy) or unicycle (v, omega).
 
-        Actions are clamped to the action bounds; non-finite actions raise.
+        Actions are clamped to the action bounds; non-finite actions raise. ``followed``: the actions are
+        a base's measured velocities, stepped as they are (:func:`kernels.follow_params`).
         """
         a = np.ascontiguousarray(actions, dtype=np.float64)
         b = self._time.shape[0]
@@ -122,7 +124,7 @@ class CrowdBatch:
         danger = np.empty(b, dtype=np.bool_)
         dmin = np.empty(b)
         n_at_goal = kernels.step_worlds(
-            self._prm, a, self._robot_pos, self._robot_vel, self._robot_theta, self._robot_goal,
+            self._follow_prm if followed else self._prm, a, self._robot_pos, self._robot_vel, self._robot_theta, self._robot_goal,
             self._ped_pos, self._ped_vel, self._ped_goal, self._time, self._step,
             reward, outcome, danger, dmin, self._at_goal)
         if n_at_goal and self._dynamic:

@@ -60,6 +60,17 @@ def pack_params(cfg: CrowdConfig) -> np.ndarray:
     return p
 
 
+def follow_params(cfg: CrowdConfig) -> np.ndarray:
+    """The ``prm`` of a world whose robot is driven from outside (an emulated or a real base): its measured
+    velocity is stepped as it is, with no action bound and no acceleration, wheel or governor rule of the
+    world's robot model, because the base and the robot path around it already obeyed their own."""
+    p = pack_params(cfg)
+    p[P_ROBOT_VPREF] = p[P_OMEGA_MAX] = np.inf
+    p[P_ACCEL_MAX] = p[P_WHEEL_SEP] = 0.0
+    p[P_STOP_CLEARANCE] = -1.0
+    return p
+
+
 @njit(cache=True, inline="always")
 def governor_stops(prm, robot_pos, ped_pos, b):
     """Whether world ``b``'s safety governor stops the robot now: a pedestrian's clearance (the gap between

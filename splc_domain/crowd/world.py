@@ -47,13 +47,13 @@ class CrowdWorld:
         self._batch.reset(0, seed)
         return self.observe()
 
-    def step(self, action: Sequence[float] | np.ndarray) -> WorldStep:
-        """Apply one action: holonomic (vx, vy) or unicycle (v, omega)."""
+    def step(self, action: Sequence[float] | np.ndarray, followed: bool = False) -> WorldStep:
+        """Apply one action: holonomic (vx, vy) or unicycle (v, omega); ``followed``: see :meth:`follow`."""
         if len(action) != 2:
             raise ValueError(f"action must have 2 components, got {len(action)}")
         a = self._action
         a[0, 0], a[0, 1] = action[0], action[1]
-        r = self._batch.step(a)
+        r = self._batch.step(a, followed)
         return WorldStep(float(r.reward[0]), _OUTCOMES[r.outcome[0]], bool(r.danger[0]),
                          float(r.dmin[0]), bool(r.done[0]))
 
@@ -84,12 +84,14 @@ class CrowdWorld:
         (collision swept over the step, the goal test where the robot will be, the time limit).
 
         The action is the velocity in the world's kinematics: (vx, vy) holonomic, (forward speed, ``yaw_rate``)
-        unicycle. Between calls the world's robot is an estimate; the next call replaces it with the truth."""
+        unicycle. It is stepped as measured: the world's own robot model (action bounds, acceleration, wheels,
+        governor) is the base's business, not applied a second time. Between calls the world's robot is an
+        estimate; the next call replaces it with the truth."""
         self.place_robot(position, velocity, theta)
         vx, vy = float(velocity[0]), float(velocity[1])
         if self.config.kinematics == "unicycle":
-            return self.step((vx * math.cos(theta) + vy * math.sin(theta), yaw_rate))
-        return self.step((vx, vy))
+            return self.step((vx * math.cos(theta) + vy * math.sin(theta), yaw_rate), followed=True)
+        return self.step((vx, vy), followed=True)
 
     @property
     def robot_position(self) -> np.ndarray:

@@ -72,3 +72,15 @@ def test_a_unicycle_robot_is_followed_with_its_forward_speed_and_yaw_rate() -> N
     w.follow((0.0, -4.0), (0.0, 0.3), -3 * math.pi / 2, yaw_rate=0.0)  # heading +y, written as -3pi/2
     assert w.robot_theta == pytest.approx(math.pi / 2)
     assert w.robot_position == pytest.approx([0.0, -4.0 + 0.3 * HOLO.dt])
+
+
+def test_a_followed_robot_moves_as_measured_whatever_the_worlds_robot_model() -> None:
+    # The TurtleBot 4 world's governor would stop its own robot next to this pedestrian; a followed base is
+    # stepped along its measured velocity (its own governor, upstream, already decided).
+    tb4_world = get_profile("turtlebot4")
+    w = CrowdWorld(tb4_world, 0)
+    far = np.array([[10.0 + 2 * k, 10.0] for k in range(tb4_world.num_peds)])
+    far[0] = (tb4_world.robot_radius + tb4_world.ped_radius + 0.05, 0.0)
+    w.set_state(robot_pos=(0.0, 0.0), robot_goal=(0.0, 6.0), ped_pos=far, ped_goal=far)
+    w.follow((0.0, 0.0), (0.0, 0.3), math.pi / 2)
+    assert w.robot_position[1] == pytest.approx(0.3 * tb4_world.dt)
