@@ -214,7 +214,10 @@ PROFILES: dict[str, CrowdConfig] = {
     "turtlebot4": CrowdConfig(
         kinematics="unicycle", goal_mode="dynamic", robot_visible=True, num_peds=5, circle_radius=3.0,
         robot_radius=tb4.FOOTPRINT_RADIUS, robot_v_pref=tb4.MAX_LINEAR, robot_omega_max=tb4.MAX_ANGULAR,
-        robot_accel_max=tb4.MAX_LINEAR_ACCEL, dt=1.0 / tb4.LIDAR_HZ, time_limit=41.0, **TURTLEBOT4_ROBOT_PATH),
+        robot_accel_max=tb4.MAX_LINEAR_ACCEL, dt=1.0 / tb4.LIDAR_HZ, time_limit=41.0,
+        # People keep clear of a robot on the floor instead of brushing past it (docs/robot.md, "The
+        # pedestrians' berth"): without a berth, ORCA's reciprocity walks them into the governed robot.
+        ped_robot_berth=0.2, **TURTLEBOT4_ROBOT_PATH),
 }
 
 

@@ -108,3 +108,24 @@ def test_the_evaluators_behaviour_row_is_the_datasets_policy(profile: str) -> No
 
     policy = make_policy("behaviour", get_profile(profile), profile=profile)
     assert (policy.noise_std, policy.safety_space) == tuple(BEHAVIOUR_PRESETS[profile].values())  # type: ignore[attr-defined]
+
+
+def _behaviour_collisions(config, episodes: int) -> int:
+    """Collisions of the noiseless ORCA robot (the behaviour policy without its noise) in ``episodes`` episodes."""
+    batch = CrowdBatch(config, list(range(episodes)))
+    policy = BehaviourPolicy(config, noise_std=0.0, safety_space=0.05)
+    outcome = np.zeros(episodes, dtype=np.int8)
+    for _ in range(config.max_episode_steps):
+        result = batch.step(policy.act(batch))
+        fresh = result.done & (outcome == 0)
+        outcome[fresh] = result.outcome[fresh]
+    return int((outcome == 2).sum())
+
+
+def test_people_who_see_the_robot_keep_a_berth_and_do_not_walk_into_a_careful_one() -> None:
+    # A robot that drives ORCA itself, stopped by the governor when someone is near, is never walked into:
+    # the pedestrians' berth is what makes that so. Without it, ORCA's reciprocity has people pass the robot
+    # at the 0.01 m margin and, once the governor stops it, walk into it (73.6% of 500 episodes, docs/robot.md).
+    assert TB4.ped_robot_berth > 0.0
+    assert _behaviour_collisions(TB4, 48) == 0
+    assert _behaviour_collisions(TB4.with_overrides(ped_robot_berth=0.0), 48) > 12
