@@ -200,6 +200,9 @@ class Launcher:
                     child.healthy = True
                 if child.proc.poll() is not None and not child.healthy:
                     code = child.proc.returncode
+                    if code == 0:  # a job that finished before its health token reached us: it ran, and is done
+                        child.healthy = True
+                        continue
                     self.failure = f"{name} exited with {code} before it was ready" + self._exit_reason(name, code)
                     self.say(self.failure)
                     return False
