@@ -82,13 +82,11 @@ class RelabelService(JobService):
         wall = time.perf_counter() - t0
         dataset_store.add_reward_column(out, cfg.column, rewards, info)
         n = len(rewards)
-        from splc_domain.learning.metrics import auc_collision_vs_goal
+        from splc_domain.learning.metrics import collision_vs_goal_report
 
-        try:  # the same reward-sense check as the reward learner's, here for every column (HR included)
-            sense = auc_collision_vs_goal(rewards, arrays, data.dt)
-        except ValueError as exc:  # a tiny dataset without both kinds of episode end
-            self.log.warning("no collision-vs-goal AUC: %s", exc)
-            sense = {}
+        sense = collision_vs_goal_report(rewards, arrays, data.dt)  # the reward learner's check, for every column (HR too)
+        if not sense:
+            self.log.warning("no collision-vs-goal AUC: the dataset lacks goal or collision ends")
         return {"dataset": str(out), "column": str(out / f"reward_{cfg.column}.npy")}, {
             "transitions": float(n), "relabel_s": wall, "relabel_transitions_per_s": n / max(wall, 1e-9),
             "reward_mean": float(rewards.mean()), "reward_std": float(rewards.std()), **sense}

@@ -15,7 +15,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from splc_domain.learning.metrics import auc_collision_vs_goal
+from splc_domain.learning.metrics import collision_vs_goal_report
 from services.runtime.job_service import JobConfig, JobService
 from services.runtime import ConfigError, opt
 
@@ -157,7 +157,10 @@ class RewardLearnerService(JobService):
         if data is not None:
             rewards = relabel(model, data.arrays["observations"], actions_in_frame(data.arrays, tcfg.action_frame),
                               data.arrays["episode"], data.arrays["step"], window="sliding", length=length, device=cfg.device)
-            report.update(auc_collision_vs_goal(rewards, data.arrays, data.dt))
+            sense = collision_vs_goal_report(rewards, data.arrays, data.dt)
+            if not sense:
+                self.log.warning("no collision-vs-goal AUC: the dataset lacks goal or collision ends")
+            report.update(sense)
         out = Path(cfg.out_dir)
         model_path = save_reward_model(out / "reward_model.pt", model, tcfg, report)
         (out / "report.json").write_text(json.dumps(_plain(report), indent=2, sort_keys=True))

@@ -61,3 +61,14 @@ def auc_collision_vs_goal(rewards: np.ndarray, arrays: dict[str, np.ndarray], dt
     return {"auc_collision_vs_goal": reward_auc(rewards, goal, collision),
             "mean_reward_goal_approach": float(rewards[goal].mean()) if goal.any() else float("nan"),
             "mean_reward_before_collision": float(rewards[collision].mean()) if collision.any() else float("nan")}
+
+
+def collision_vs_goal_report(rewards: np.ndarray, arrays: dict[str, np.ndarray], dt: float) -> dict[str, float]:
+    """:func:`auc_collision_vs_goal`, or ``{}`` for a dataset without both kinds of episode end (a tiny one, or a
+    world where the behaviour policy never collides, as the TurtleBot 4 world with its pedestrians' berth)."""
+    try:
+        return auc_collision_vs_goal(rewards, arrays, dt)
+    except ValueError as exc:
+        if "positive and one negative" not in str(exc):
+            raise
+        return {}

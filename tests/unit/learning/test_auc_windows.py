@@ -29,3 +29,18 @@ def test_the_window_is_one_second_at_the_datasets_dt() -> None:
     r = np.array([-9, -9, 1, 1, 1, 9, 9, -1, -1, -1], dtype=float)
     m = auc_collision_vs_goal(r, {"episode": ep, "outcome": out}, dt=0.5)
     assert m["mean_reward_goal_approach"] == 1.0 and m["mean_reward_before_collision"] == -1.0
+
+
+def test_a_dataset_without_collisions_has_no_collision_vs_goal_report() -> None:
+    # The TurtleBot 4 world's behaviour data ends almost only in successes: the reward learner must still finish.
+    from splc_domain.learning.metrics import collision_vs_goal_report
+
+    ep = np.array([0] * 5 + [1] * 5)
+    out = np.zeros(10, dtype=np.int8)
+    out[4], out[9] = 1, 1
+    r = np.arange(10, dtype=float)
+    with pytest.raises(ValueError, match="positive and one negative"):
+        auc_collision_vs_goal(r, {"episode": ep, "outcome": out}, dt=0.25)
+    assert collision_vs_goal_report(r, {"episode": ep, "outcome": out}, dt=0.25) == {}
+    out[9] = 2
+    assert collision_vs_goal_report(r, {"episode": ep, "outcome": out}, dt=0.25)["auc_collision_vs_goal"] == 0.0
