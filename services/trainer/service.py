@@ -29,7 +29,7 @@ import numpy as np
 from services.runtime.job_service import JobConfig, JobService
 from services.runtime import ConfigError, opt
 from services.sim.client import EpisodePlan, SimClient
-from splc_domain.control import Policy
+from splc_domain.control import FEATURES, Policy
 from splc_domain.control.action_frame import ACTION_FRAMES
 from splc_domain.crowd import PROFILES, TRAIN_EVAL_SEED_OFFSET, CrowdConfig, get_profile
 
@@ -80,6 +80,10 @@ class TrainerConfig(JobConfig):
     the evaluations then replay the same validation seeds so that they compare. Needs eval_every > 0."""
     eval_profile: str = opt("reference", choices=tuple(PROFILES))
     """World profile of the periodic evaluations."""
+    eval_perception: str = opt("truth", choices=("truth", "tracker"))
+    """What the policy reads in the periodic evaluations (and so what ``keep_best`` chooses on): the simulator's
+    pedestrians, or the leg tracker's tracks from simulated LiDAR scans, as on the robot (``splc evaluate --perception
+    tracker``; several times slower per episode)."""
     threads: int = opt(0, ge=0)
     """CPU threads for torch (0: torch's default, all cores); ``splc compare`` with several workers sets 1 each."""
     resume_every: int = opt(5000, ge=0)
@@ -107,10 +111,12 @@ class TrainerConfig(JobConfig):
 class PeriodicEvaluator:
     """Evaluation episodes through a simulator serving requests on ``robot`` (:class:`SimClient`), in ``world``."""
 
-    def __init__(self, service: "TrainerService", robot: str, world: CrowdConfig, same_seeds: bool = False) -> None:
+    def __init__(self, service: "TrainerService", robot: str, world: CrowdConfig, same_seeds: bool = False,
+                 perception: str = "truth") -> None:
         self.log = service.log
         self.sim = SimClient(service.bus, robot, world, run_prefix="train-eval")
         self.same_seeds = same_seeds
+        self.world, self.perception = world, perception
 
     def __call__(self, policy: Policy, index: int, episodes: int, timeout_s: float = 300) -> dict[str, Any]:
         """Evaluation number ``index`` (0, 1, ...): its seeds follow from the index, so a resumed run replays the
@@ -118,7 +124,13 @@ class PeriodicEvaluator:
         if not self.sim.wait_for_simulator(5.0):
             return {"skipped": 1.0}
         seed_start = EVAL_SEED_START + (0 if self.same_seeds else index * episodes)
-        result = self.sim.run(policy, EpisodePlan("custom", episodes, seed_start), worlds=episodes, timeout_s=timeout_s)
+        observe = None
+        if self.perception == "tracker":  # the policy on the leg tracker's tracks, as the evaluator's --perception tracker
+            from services.evaluator.perception import TrackedPerception  # scipy, filterpy: only when tracking
+
+            observe = TrackedPerception(self.world, policy.obs_dim // FEATURES).observe  # fresh trackers each time
+        result = self.sim.run(policy, EpisodePlan("custom", episodes, seed_start), worlds=episodes, timeout_s=timeout_s,
+                              observe=observe, lidar=observe is not None)
         if not result.traces:
             return {"skipped": 1.0}
         if not result.complete:
@@ -150,7 +162,8 @@ class TrainerService(JobService):
         rewards = np.asarray(data.reward_column(cfg.reward), dtype=np.float32)
         rl = cfg.rl_config()
         # The train-sim runs the eval_profile's world; the client checks that, and takes its dt from it.
-        evaluator = PeriodicEvaluator(self, cfg.eval_robot, get_profile(cfg.eval_profile), same_seeds=cfg.keep_best) \
+        evaluator = PeriodicEvaluator(self, cfg.eval_robot, get_profile(cfg.eval_profile), same_seeds=cfg.keep_best,
+                                      perception=cfg.eval_perception) \
             if cfg.eval_every else None
         best = BestPolicy() if cfg.keep_best else None
         from tqdm import tqdm
@@ -169,7 +182,8 @@ class TrainerService(JobService):
 
             # Everything that decides the numbers besides the data: the algorithm's config and the evaluations.
             run_config = {"algo": cfg.algo, **dataclasses.asdict(rl), "eval_every": cfg.eval_every,
-                          "eval_episodes": cfg.eval_episodes, "keep_best": cfg.keep_best, "eval_profile": cfg.eval_profile}
+                          "eval_episodes": cfg.eval_episodes, "keep_best": cfg.keep_best, "eval_profile": cfg.eval_profile,
+                          "eval_perception": cfg.eval_perception}
             resume = ResumeFile(out / "resume.pt", cfg.resume_every, run_config, data_fingerprint(data.arrays, rewards), on_load)
 
         def progress(step: int, record: dict[str, Any]) -> None:

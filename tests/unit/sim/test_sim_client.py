@@ -279,3 +279,34 @@ def test_periodic_evaluation_seeds_follow_the_index(bus: LoopbackBus, start_sim:
 
 def test_periodic_evaluation_without_a_simulator_is_skipped(bus: LoopbackBus) -> None:
     assert evaluator(bus)(GoalPolicy(), 0, 3) == {"skipped": 1.0}
+
+
+class _ObservingGoalPolicy(GoalPolicy):
+    """Drives to the goal and keeps every observation it was given."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        object.__setattr__(self, "obs_dim", WORLD.obs_dim)
+        self.seen: list[np.ndarray] = []
+
+    def act(self, x: PolicyInput) -> np.ndarray:
+        self.seen.append(np.array(x.obs))
+        return super().act(x)
+
+
+def test_a_periodic_evaluation_on_the_tracker_asks_for_scans_and_feeds_the_tracks(
+        bus: LoopbackBus, start_sim: Callable[..., SimService]) -> None:
+    # keep_best then chooses the checkpoint on what the robot will see, not on the simulator's pedestrians.
+    from splc_domain.control import FEATURES, PED_RADIUS_FEATURE
+
+    start_sim()
+    svc = types.SimpleNamespace(bus=bus, log=logging.getLogger("trainer"))
+    ev = PeriodicEvaluator(svc, ROBOT, WORLD, perception="tracker")  # type: ignore[arg-type]
+    policy = _ObservingGoalPolicy()
+    m = ev(policy, 0, 2)
+    assert m["success"] + m["collision"] + m["timeout"] == pytest.approx(1.0)
+    assert bus.sent[key(RunRequest)][-1].lidar
+    first = policy.seen[0].reshape(len(policy.seen[0]), -1, FEATURES)
+    assert (first[:, :, PED_RADIUS_FEATURE] == 0).all()  # no track is confirmed on the first scan: every row absent
+    later = np.concatenate([o.reshape(len(o), -1, FEATURES) for o in policy.seen[5:]])
+    assert (later[:, :, PED_RADIUS_FEATURE] > 0).any()  # and then the tracks fill the rows
