@@ -69,6 +69,10 @@ class TrainerConfig(JobConfig):
     privileged_critic: bool = False
     """With perception tracker, only the actor reads the tracker's view and the critics (training only) read the true
     states (an asymmetric actor-critic); off, every network reads that view. On measured worse (docs/robot.md)."""
+    sensor_degradation: float = opt(0.0, ge=0.0, le=1.0)
+    """With perception tracker, each training sample's LiDAR is drawn between the default (0) and this share of the way
+    to a degraded one (1: 0.03 m range noise, 10% of beams dropped), its misses and track errors interpolated between
+    the two measured models, so the policy does not take one sensor's quality for granted (docs/robot.md)."""
     eval_every: int = opt(0, ge=0)
     """Run evaluation episodes every this many steps (0: none)."""
     eval_episodes: int = opt(20, ge=1)
@@ -104,7 +108,7 @@ class TrainerConfig(JobConfig):
         return make_config(self.algo, encoder=self.encoder, batch_size=self.batch_size, seed=self.seed, device=self.device,
                            kinematics=self.kinematics, max_steps=self.steps, action_frame=self.action_frame,
                            reward_scale=self.reward_scale, perception=self.perception, world_profile=self.eval_profile,
-                           privileged_critic=self.privileged_critic,
+                           privileged_critic=self.privileged_critic, sensor_degradation=self.sensor_degradation,
                            obs_dim=world.obs_dim, num_peds=world.num_peds)
 
 

@@ -22,7 +22,32 @@ POSITION_RMSE_M = 0.032
 VELOCITY_RMSE_MPS = 0.084
 """2-D velocity error of the tracks, m/s."""
 
+DEGRADED_SENSOR = {"lidar_noise_m": 0.03, "lidar_dropout": 0.1}
+"""A worse LiDAR than the simulator's default (0.01 m range noise, every beam returns): the issue's harsher sensor,
+``splc evaluate POLICY --perception tracker --lidar-noise 0.03 --lidar-dropout 0.1``."""
+DEGRADED_RECALL = np.array([0.984, 0.982, 0.989, 0.982, 0.968, 0.946, 0.903, 0.817, 0.690, 0.552, 0.447, 0.341, 0.298,
+                            0.170, 0.039, 0.0])
+"""``RECALL`` with the degraded sensor, same bins (reference world, 500 test cases, the quick pipeline's policy
+trained for the tracker, session 14)."""
+DEGRADED_POSITION_RMSE_M = 0.048
+"""``POSITION_RMSE_M`` with the degraded sensor (same run)."""
+DEGRADED_VELOCITY_RMSE_MPS = 0.107
+"""``VELOCITY_RMSE_MPS`` with the degraded sensor (same run)."""
 
-def tracker_recall(distance_m: np.ndarray) -> np.ndarray:
-    """The measured chance that the tracker holds a pedestrian at ``distance_m`` from the robot (interpolated)."""
-    return np.interp(np.asarray(distance_m, dtype=np.float64), RECALL_DISTANCE_M, RECALL)
+
+def tracker_recall(distance_m: np.ndarray, degradation: float | np.ndarray = 0.0) -> np.ndarray:
+    """The measured chance that the tracker holds a pedestrian at ``distance_m`` from the robot (interpolated);
+    ``degradation`` (broadcast with the distances) goes from the default sensor (0) to the degraded one (1)."""
+    d = np.asarray(distance_m, dtype=np.float64)
+    nominal = np.interp(d, RECALL_DISTANCE_M, RECALL)
+    q = np.asarray(degradation, dtype=np.float64)
+    if not q.any():
+        return nominal
+    return nominal + q * (np.interp(d, RECALL_DISTANCE_M, DEGRADED_RECALL) - nominal)
+
+
+def track_errors(degradation: float | np.ndarray = 0.0) -> tuple[np.ndarray, np.ndarray]:
+    """(position, velocity) RMSE of the tracks, m and m/s, from the default sensor (0) to the degraded one (1)."""
+    q = np.asarray(degradation, dtype=np.float64)
+    return (POSITION_RMSE_M + q * (DEGRADED_POSITION_RMSE_M - POSITION_RMSE_M),
+            VELOCITY_RMSE_MPS + q * (DEGRADED_VELOCITY_RMSE_MPS - VELOCITY_RMSE_MPS))

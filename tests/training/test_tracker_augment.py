@@ -90,3 +90,27 @@ def test_a_privileged_critic_learns_on_the_true_states_and_only_the_actor_on_the
         assert torch.equal(critic["privileged"], critic["plain"])
     assert not torch.equal(critic["shared"], critic["plain"])
     assert not torch.equal(actor["privileged"], actor["plain"])
+
+
+def test_a_degraded_sensor_draw_keeps_fewer_far_rows_and_adds_more_noise() -> None:
+    # sensor_degradation 1: each sample's sensor uniform between the default (0) and the degraded one (1), so on
+    # average halfway between the two measured models.
+    from splc_domain.tracking.perception_model import (DEGRADED_POSITION_RMSE_M, DEGRADED_RECALL, RECALL,
+                                                       RECALL_DISTANCE_M)
+
+    np.testing.assert_allclose(tracker_recall(RECALL_DISTANCE_M, 1.0), DEGRADED_RECALL)
+    np.testing.assert_allclose(tracker_recall(RECALL_DISTANCE_M, 0.5), (RECALL + DEGRADED_RECALL) / 2)
+    obs, _ = _observations(4000)
+    aug = TrackerAugment(seed=0, sensor_degradation=1.0).observations(torch.as_tensor(obs)).numpy()
+    kept = present_rows(aug, 6)
+    dist = obs.reshape(-1, 6, FEATURES)[:, :, 11]
+    m = (dist >= 4.0) & (dist < 6.0)
+    assert kept[m].mean() == pytest.approx(tracker_recall(dist[m], 0.5).mean(), abs=0.03)
+    assert kept[m].mean() < tracker_recall(dist[m]).mean() - 0.02  # 0.035 fewer expected
+    rows, before = aug.reshape(-1, 6, FEATURES), obs.reshape(-1, 6, FEATURES)
+    err = np.linalg.norm(rows[:, :, 6:8] - before[:, :, 6:8], axis=-1)[kept]
+    a, b = POSITION_RMSE_M, DEGRADED_POSITION_RMSE_M
+    drawn_ms = a ** 2 + a * (b - a) + (b - a) ** 2 / 3  # E[(a + q (b - a))^2] for q ~ U(0, 1)
+    assert np.sqrt(np.mean(err ** 2)) == pytest.approx(np.sqrt(drawn_ms), rel=0.1)
+    with pytest.raises(ValueError, match="sensor_degradation"):
+        TrackerAugment(seed=0, sensor_degradation=1.5)

@@ -7,6 +7,11 @@ measured position and velocity errors (``splc_domain.tracking.perception_model``
 and rewards stay the ground truth's; only what the policy reads changes. Not modelled: the track
 lag and the confirmation delay at an episode's start (rows are changed independently per step).
 
+With ``sensor_degradation`` d > 0 every sample gets a sensor of its own, drawn uniformly between the
+default LiDAR (0) and d of the way to the degraded one measured with 0.03 m range noise and 10% of the
+beams dropped (1): its miss rates and track errors are interpolated between the two measured models, so
+that the policy does not learn one sensor's quality as a given.
+
 By default every network reads the changed observations. With ``privileged_critic`` only the actor
 does: the critics, which exist only in training, keep reading the true states and next states, so the
 values that weigh the actor's updates are those of the states the robot is really in (an asymmetric
@@ -17,6 +22,7 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 import torch
 
 from adapters.learning.offline_rl.buffer import Batch
@@ -24,20 +30,31 @@ from splc_domain.control.observation import (FEATURES, PAD_DISTANCE_M, PED_DISTA
                                              PED_VX_FEATURE as VX, PED_VY_FEATURE as VY, PED_X_FEATURE as PX,
                                              PED_Y_FEATURE as PY, RADIUS_SUM_FEATURE as RSUM,
                                              ROBOT_RADIUS_FEATURE as R_ROBOT)
-from splc_domain.tracking.perception_model import POSITION_RMSE_M, VELOCITY_RMSE_MPS, tracker_recall
+from splc_domain.tracking.perception_model import track_errors, tracker_recall
 
 
 class TrackerAugment:
     """Drops and perturbs pedestrian rows of (B, 13 * P) observations like the tracker does."""
 
-    def __init__(self, seed: int, device: torch.device | str = "cpu", privileged_critic: bool = False) -> None:
+    def __init__(self, seed: int, device: torch.device | str = "cpu", privileged_critic: bool = False,
+                 sensor_degradation: float = 0.0) -> None:
+        if not 0.0 <= sensor_degradation <= 1.0:
+            raise ValueError(f"sensor_degradation must be in [0, 1], got {sensor_degradation}")
         self.generator = torch.Generator(device="cpu").manual_seed(int(seed))
         self.device = torch.device(device)
         self.privileged_critic = privileged_critic
+        self.sensor_degradation = sensor_degradation
 
-    def _keep_probability(self, distance: torch.Tensor) -> torch.Tensor:
+    def _keep_probability(self, distance: torch.Tensor, degradation: np.ndarray) -> torch.Tensor:
         """The measured recall at each distance (``tracker_recall``; a few hundred values a batch)."""
-        return torch.as_tensor(tracker_recall(distance.detach().cpu().numpy()), dtype=distance.dtype, device=distance.device)
+        keep = tracker_recall(distance.detach().cpu().numpy(), degradation)
+        return torch.as_tensor(keep, dtype=distance.dtype, device=distance.device)
+
+    def _degradation(self, batch: int) -> np.ndarray:
+        """(B, 1) each sample's sensor, 0 (the default LiDAR) to ``sensor_degradation``."""
+        if not self.sensor_degradation:
+            return np.zeros((batch, 1))
+        return (torch.rand((batch, 1), generator=self.generator, dtype=torch.float64) * self.sensor_degradation).numpy()
 
     def _uniform(self, shape: torch.Size) -> torch.Tensor:
         return torch.rand(shape, generator=self.generator).to(self.device)
@@ -48,9 +65,13 @@ class TrackerAugment:
     def observations(self, obs: torch.Tensor) -> torch.Tensor:
         rows = obs.reshape(obs.shape[0], -1, FEATURES).clone()
         present = rows[:, :, PED_RADIUS_FEATURE] > 0
-        keep = present & (self._uniform(present.shape) < self._keep_probability(rows[:, :, DA]))
-        noise_p = self._normal(rows[:, :, PX:PY + 1].shape) * (POSITION_RMSE_M / math.sqrt(2))
-        noise_v = self._normal(rows[:, :, VX:VY + 1].shape) * (VELOCITY_RMSE_MPS / math.sqrt(2))
+        degradation = self._degradation(rows.shape[0])
+        keep = present & (self._uniform(present.shape) < self._keep_probability(rows[:, :, DA], degradation))
+        # (B, 1, 1) per-axis std of each sample's 2-D track errors, in float64 before the cast (as a scalar factor was)
+        pos_std, vel_std = (torch.as_tensor(e / math.sqrt(2), dtype=rows.dtype, device=rows.device).unsqueeze(-1)
+                            for e in track_errors(degradation))
+        noise_p = self._normal(rows[:, :, PX:PY + 1].shape) * pos_std
+        noise_v = self._normal(rows[:, :, VX:VY + 1].shape) * vel_std
         tracked = present.unsqueeze(-1)  # rows absent already stay as they were
         rows[:, :, PX:PY + 1] += torch.where(tracked, noise_p, 0.0)
         rows[:, :, VX:VY + 1] += torch.where(tracked, noise_v, 0.0)

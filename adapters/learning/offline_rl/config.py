@@ -58,6 +58,8 @@ class OfflineRLConfig:
     #                                        distance as it misses them, track noise; offline_rl.augment)
     privileged_critic: bool = False        # perception tracker: only the actor reads the tracker's view, the critics
     #                                        (training only) the true states; False: every network reads that view
+    sensor_degradation: float = 0.0        # perception tracker: each sample's LiDAR drawn between the default (0) and
+    #                                        this share of the way to the degraded one measured (1; offline_rl.augment)
     # -- runtime --
     seed: int = 0
     device: str = "cpu"
@@ -72,6 +74,8 @@ class OfflineRLConfig:
             raise ValueError(f"action_frame must be one of {ACTION_FRAMES}, got {self.action_frame!r}")
         if self.perception not in ("truth", "tracker"):
             raise ValueError(f"perception must be truth or tracker, got {self.perception!r}")
+        if not 0.0 <= self.sensor_degradation <= 1.0:
+            raise ValueError(f"sensor_degradation must be in [0, 1], got {self.sensor_degradation}")
         if self.action_dim != 2:
             raise ValueError("both kinematics have 2-dimensional actions")
         if self.world_profile not in PROFILES:
