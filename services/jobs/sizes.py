@@ -62,9 +62,10 @@ class PipelineSizes:
     def trainer_config(self, dataset: Path, reward: str, algo: str, seed: int, world: str, threads: int = 0,
                        device: str = "cpu", perception: str = TrainerConfig.perception) -> TrainerConfig:
         """The trainer's job on ``dataset``'s ``reward`` column at these sizes; the best periodic evaluation's
-        policy is kept when there are periodic evaluations to choose from."""
+        policy is kept when there are periodic evaluations to choose from. A policy trained for the tracker is
+        evaluated, and so chosen, on the tracker's tracks: what the robot will see."""
         values = self._trainer_values(str(dataset), reward, algo, seed, world, threads, device)
-        return build_config(TrainerConfig, {**values, "perception": perception})
+        return build_config(TrainerConfig, {**values, "perception": perception, "eval_perception": perception})
 
     def rl_config(self, reward: str, algo: str, seed: int = 0, world: str = "reference", device: str = "cpu") -> OfflineRLConfig:
         """The algorithm's config of one Table III cell at these sizes (no dataset needed: for the benches)."""

@@ -88,7 +88,8 @@ def test_each_training_gets_the_sizes_settings(tmp_path: Path) -> None:
     no_periodic = dataclasses.replace(quick, eval_every=0)  # splc compare --eval-every 0: the last state, nothing to choose from
     assert not no_periodic.trainer_config(tmp_path, "splc", "iql", 0, "reference").keep_best
     robust = quick.trainer_config(tmp_path, "splc", "iql", 0, "reference", perception="tracker")
-    assert robust == dataclasses.replace(quick.trainer_config(tmp_path, "splc", "iql", 0, "reference"), perception="tracker")
+    assert robust == dataclasses.replace(quick.trainer_config(tmp_path, "splc", "iql", 0, "reference"), perception="tracker",
+                                         eval_perception="tracker")  # chosen on what the robot will see
     assert robust.rl_config().perception == "tracker" and cfg.rl_config().perception == "truth"
 
 
