@@ -18,9 +18,11 @@ def add_pipeline_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--method", choices=("splc", "hr", "hpr", "rpr"), default="splc", help="reward")
     p.add_argument("--seed", type=int, default=0, help="seed of labels, reward and policy")
     p.add_argument("--device", default="cpu", help="torch device of the reward model and the policy (cpu, cuda)")
-    p.add_argument("--perception", choices=("truth", "tracker"), default="truth",
+    from services.jobs.sizes import PIPELINE_PERCEPTION
+
+    p.add_argument("--perception", choices=("truth", "tracker"), default=PIPELINE_PERCEPTION,
                    help="what the policy learns on: the recorded observations, or as the robot's leg tracker gives them "
-                        "(then tested on both; results show tracker_success)")
+                        f"(then tested on both; results show tracker_success); default {PIPELINE_PERCEPTION}")
     p.add_argument("--resume", action="store_true", help="reuse the finished steps of an earlier run in --out")
     add_executor_arguments(p)
     add_json_flag(p)

@@ -13,7 +13,7 @@ from adapters.bus import BusConfig
 from adapters.cluster import Executor, LocalExecutor
 from services.jobs import cells
 from services.jobs.run_dir import Run, manifest, run_config
-from services.jobs.sizes import METHOD_LABELS, PipelineSizes, relabel_config, sizes_for
+from services.jobs.sizes import METHOD_LABELS, PIPELINE_PERCEPTION, PipelineSizes, relabel_config, sizes_for
 from services.report import PAPER_TABLE_III, paper_row, results_markdown
 from services.trainer.service import TrainerConfig
 
@@ -80,8 +80,9 @@ def train_and_evaluate(run: Run, sizes: PipelineSizes, trainer: TrainerConfig, i
 
 
 def pipeline(size: str, out: Path, world: str = "reference", algo: str = "iql", method: str = "splc", seed: int = 0,
-             resume: bool = False, say: Callable[[str], None] = print, device: str = "cpu", perception: str = "truth", *,
-             bus_config: BusConfig, executor: Executor | None = None) -> dict[str, Any]:
+             resume: bool = False, say: Callable[[str], None] = print, device: str = "cpu",
+             perception: str = PIPELINE_PERCEPTION, *, bus_config: BusConfig,
+             executor: Executor | None = None) -> dict[str, Any]:
     """``perception="tracker"``: the policy learns on observations as the leg tracker gives them
     (``TrainerConfig.perception``) and is tested on ground truth and on the tracker (``tracker_success``).
     ``executor``: where the steps run (default: here, on ``bus_config``)."""

@@ -117,6 +117,10 @@ def sizes_for(size: str, world: str) -> PipelineSizes:
     return dataclasses.replace(base, transitions=base.transitions * WORLD_TRANSITION_FACTOR.get(world, 1))
 
 
+PIPELINE_PERCEPTION = "tracker"
+"""What ``splc pipeline``'s policy learns on unless ``--perception`` says otherwise: the leg tracker's view, so that
+the main job's policy is the one a robot can drive, tested on ground truth and on the tracker (docs/robot.md);
+``truth`` trains on the recorded observations (90.8% on ground truth but 75.8% on the tracker, quick size)."""
 REWARD_NORMALISATION = "zscore"
 LEARNED_REWARD_SCALE = 0.1
 """The z-scored learned rewards enter the RL update at std 0.1: at std 1, IQL's advantage weights

@@ -157,3 +157,14 @@ def test_building_the_splc_parser_does_not_import_torch() -> None:
     code = "import sys; from services.cli.main import build_parser; build_parser(); print('torch' in sys.modules)"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=REPO, check=True)
     assert out.stdout.strip() == "False"
+
+
+def test_the_main_jobs_policy_learns_on_the_trackers_view_by_default() -> None:
+    # Issue 19: the main job's policy is the one a robot can drive; --perception truth trains on the recorded view.
+    import inspect
+
+    from services.jobs.pipeline import pipeline
+
+    assert build_parser().parse_args(["pipeline"]).perception == "tracker"
+    assert inspect.signature(pipeline).parameters["perception"].default == "tracker"
+    assert build_parser().parse_args(["pipeline", "--perception", "truth"]).perception == "truth"
