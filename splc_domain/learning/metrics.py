@@ -45,9 +45,8 @@ def reward_auc(rewards: np.ndarray, positive_mask: np.ndarray, negative_mask: np
     return float((rank_sum - n_pos * (n_pos + 1) / 2.0) / (n_pos * n_neg))
 
 
-def auc_collision_vs_goal(rewards: np.ndarray, arrays: dict[str, np.ndarray], dt: float) -> dict[str, float]:
-    """AUC of the reward at ranking the last second before reaching the goal above the last second before a collision;
-    ``dt``: the dataset's seconds per step (the window is ``APPROACH_S / dt`` steps, 4 at the reference's 0.25 s)."""
+def _approach_rows(arrays: dict[str, np.ndarray], dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """(goal, collision): masks of the rows in the last ``APPROACH_S`` before each kind of episode end."""
     window = max(1, round(APPROACH_S / dt))
     episode, outcome = np.asarray(arrays["episode"]), np.asarray(arrays["outcome"])
     ends = np.flatnonzero(outcome != 0)
@@ -57,7 +56,16 @@ def auc_collision_vs_goal(rewards: np.ndarray, arrays: dict[str, np.ndarray], dt
     end_row = ends[np.minimum(nxt, len(ends) - 1)] if len(ends) else rows
     near = has_end & (episode[end_row] == episode) & (end_row - rows < window)
     end_outcome = np.where(near, outcome[end_row], 0)
-    goal, collision = end_outcome == 1, end_outcome == 2
+    return end_outcome == 1, end_outcome == 2
+
+
+def auc_collision_vs_goal(rewards: np.ndarray, arrays: dict[str, np.ndarray], dt: float) -> dict[str, float]:
+    """AUC of the reward at ranking the last second before reaching the goal above the last second before a collision;
+    ``dt``: the dataset's seconds per step (the window is ``APPROACH_S / dt`` steps, 4 at the reference's 0.25 s)."""
+    return _report(rewards, *_approach_rows(arrays, dt))
+
+
+def _report(rewards: np.ndarray, goal: np.ndarray, collision: np.ndarray) -> dict[str, float]:
     return {"auc_collision_vs_goal": reward_auc(rewards, goal, collision),
             "mean_reward_goal_approach": float(rewards[goal].mean()) if goal.any() else float("nan"),
             "mean_reward_before_collision": float(rewards[collision].mean()) if collision.any() else float("nan")}
@@ -66,9 +74,5 @@ def auc_collision_vs_goal(rewards: np.ndarray, arrays: dict[str, np.ndarray], dt
 def collision_vs_goal_report(rewards: np.ndarray, arrays: dict[str, np.ndarray], dt: float) -> dict[str, float]:
     """:func:`auc_collision_vs_goal`, or ``{}`` for a dataset without both kinds of episode end (a tiny one, or a
     world where the behaviour policy never collides, as the TurtleBot 4 world with its pedestrians' berth)."""
-    try:
-        return auc_collision_vs_goal(rewards, arrays, dt)
-    except ValueError as exc:
-        if "positive and one negative" not in str(exc):
-            raise
-        return {}
+    goal, collision = _approach_rows(arrays, dt)
+    return _report(rewards, goal, collision) if goal.any() and collision.any() else {}

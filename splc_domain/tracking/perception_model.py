@@ -22,13 +22,11 @@ POSITION_RMSE_M = 0.032
 VELOCITY_RMSE_MPS = 0.084
 """2-D velocity error of the tracks, m/s."""
 
-DEGRADED_SENSOR = {"lidar_noise_m": 0.03, "lidar_dropout": 0.1}
-"""A worse LiDAR than the simulator's default (0.01 m range noise, every beam returns): the issue's harsher sensor,
-``splc evaluate POLICY --perception tracker --lidar-noise 0.03 --lidar-dropout 0.1``."""
 DEGRADED_RECALL = np.array([0.984, 0.982, 0.989, 0.982, 0.968, 0.946, 0.903, 0.817, 0.690, 0.552, 0.447, 0.341, 0.298,
                             0.170, 0.039, 0.0])
-"""``RECALL`` with the degraded sensor, same bins (reference world, 500 test cases, the quick pipeline's policy
-trained for the tracker, session 14)."""
+"""``RECALL`` with a degraded LiDAR (0.03 m range noise instead of 0.01, 10% of beams dropped: ``splc evaluate POLICY
+--perception tracker --lidar-noise 0.03 --lidar-dropout 0.1``), same bins (reference world, 500 test cases, the quick
+pipeline's policy trained for the tracker, session 14)."""
 DEGRADED_POSITION_RMSE_M = 0.048
 """``POSITION_RMSE_M`` with the degraded sensor (same run)."""
 DEGRADED_VELOCITY_RMSE_MPS = 0.107

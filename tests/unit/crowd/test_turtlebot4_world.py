@@ -9,6 +9,7 @@ import pytest
 from adapters.learning.offline_rl.config import action_bounds
 from splc_domain import turtlebot4 as tb4
 from splc_domain.crowd import BehaviourPolicy, CrowdBatch, get_profile
+from splc_domain.crowd.batch import Outcome
 from splc_domain.crowd.config import TURTLEBOT4_ROBOT_PATH
 
 pytestmark = pytest.mark.unit
@@ -119,7 +120,7 @@ def _behaviour_collisions(config, episodes: int) -> int:
         result = batch.step(policy.act(batch))
         fresh = result.done & (outcome == 0)
         outcome[fresh] = result.outcome[fresh]
-    return int((outcome == 2).sum())
+    return int((outcome == Outcome.COLLISION).sum())
 
 
 def test_people_who_see_the_robot_keep_a_berth_and_do_not_walk_into_a_careful_one() -> None:
