@@ -77,6 +77,7 @@ class PipelineSizes:
                 "steps": self.rl_steps, "encoder": self.encoder, "eval_every": self.eval_every,
                 "eval_episodes": self.periodic_episodes, "keep_best": self.keep_best and self.eval_every > 0,
                 "reward_scale": 1.0 if reward in ("hr", "env") else LEARNED_REWARD_SCALE, "threads": threads,
+                "actor_lr": ACTOR_LR.get(algo, TrainerConfig.actor_lr),
                 "device": device, "resume_every": self.resume_every}
 
 SIZES = {
@@ -126,6 +127,10 @@ LEARNED_REWARD_SCALE = 0.1
 """The z-scored learned rewards enter the RL update at std 0.1: at std 1, IQL's advantage weights
 exp(beta * A) concentrate on few transitions and the policy fell apart (quick data, 200 test episodes:
 39.8% at scale 1 and 15k steps, 80% at scale 0.1 and 20k steps; docs/experiments.md, "What the policy needed")."""
+ACTOR_LR = {"iql": 1e-3}
+"""The policy's Adam learning rate per algorithm where the pipeline departs from CORL's (3e-4): at 3e-4 IQL's actor
+learnt slowly and unevenly over seeds (quick data, trained for the tracker: 38.5% validation success after 12k steps,
+85% at 1e-3; docs/experiments.md, "What the policy needed"). HR and the learned rewards get the same rate."""
 METHOD_LABELS = {"splc": ("splc", "splc"), "hpr": ("hpr", "hpr"), "rpr": ("hpr", "rpr"),
                  "human": ("human", "hpr")}  # method -> (label set, reward method); human: people's labels, HPR's model
 

@@ -168,3 +168,19 @@ def test_the_main_jobs_policy_learns_on_the_trackers_view_by_default() -> None:
     assert build_parser().parse_args(["pipeline"]).perception == "tracker"
     assert inspect.signature(pipeline).parameters["perception"].default == "tracker"
     assert build_parser().parse_args(["pipeline", "--perception", "truth"]).perception == "truth"
+
+
+@pytest.mark.parametrize("algo, field, pipeline_lr, own_default", [
+    ("iql", "actor_lr", 1e-3, 3e-4), ("td3bc", "actor_lr", 3e-4, 3e-4), ("cql", "policy_lr", 3e-5, 3e-5)])
+def test_the_pipelines_iql_actor_learns_at_1e3_and_the_trainers_default_is_corls(algo: str, field: str, pipeline_lr: float,
+                                                                                  own_default: float) -> None:
+    # The pipeline's IQL departs from CORL's actor rate (sizes.ACTOR_LR); a bare `splc train` keeps CORL's, and
+    # --actor-lr reaches the algorithm's own name for its policy's rate (CQL: policy_lr).
+    from services.jobs.sizes import SIZES
+    from services.trainer.service import TrainerConfig
+
+    for size in SIZES.values():
+        assert getattr(size.rl_config("splc", algo), field) == pytest.approx(pipeline_lr)
+        assert getattr(size.rl_config("hr", algo), field) == pytest.approx(pipeline_lr)  # HR gets the same recipe
+    assert getattr(TrainerConfig(algo=algo).rl_config(), field) == pytest.approx(own_default)
+    assert getattr(TrainerConfig(algo=algo, actor_lr=5e-4).rl_config(), field) == pytest.approx(5e-4)
