@@ -76,6 +76,9 @@ class TrainerConfig(JobConfig):
     """With perception tracker, each training sample's LiDAR is drawn between the default (0) and this share of the way
     to a degraded one (1: 0.03 m range noise, 10% of beams dropped), its misses and track errors interpolated between
     the two measured models, so the policy does not take one sensor's quality for granted (docs/robot.md)."""
+    track_noise_scale: float = opt(1.0, ge=0.0, le=10.0)
+    """With perception tracker, multiplies the track errors (position, velocity) the training observations get: 1 is
+    the tracker as measured; more trains the policy under more noise than it will meet (docs/robot.md)."""
     eval_every: int = opt(0, ge=0)
     """Run evaluation episodes every this many steps (0: none)."""
     eval_episodes: int = opt(20, ge=1)
@@ -113,6 +116,7 @@ class TrainerConfig(JobConfig):
                            kinematics=self.kinematics, max_steps=self.steps, action_frame=self.action_frame,
                            reward_scale=self.reward_scale, perception=self.perception, world_profile=self.eval_profile,
                            privileged_critic=self.privileged_critic, sensor_degradation=self.sensor_degradation,
+                           track_noise_scale=self.track_noise_scale,
                            obs_dim=world.obs_dim, num_peds=world.num_peds)
 
 

@@ -114,3 +114,19 @@ def test_a_degraded_sensor_draw_keeps_fewer_far_rows_and_adds_more_noise() -> No
     assert np.sqrt(np.mean(err ** 2)) == pytest.approx(np.sqrt(drawn_ms), rel=0.1)
     with pytest.raises(ValueError, match="sensor_degradation"):
         TrackerAugment(seed=0, sensor_degradation=1.5)
+
+
+def test_a_track_noise_scale_multiplies_the_track_errors_and_drops_no_more_rows() -> None:
+    obs, _ = _observations(2000, seed=2)
+    x = torch.as_tensor(obs)
+    plain = TrackerAugment(seed=0).observations(x).numpy()
+    assert np.array_equal(TrackerAugment(seed=0, track_noise_scale=1.0).observations(x).numpy(), plain)
+    doubled = TrackerAugment(seed=0, track_noise_scale=2.0).observations(x).numpy()
+    assert np.array_equal(present_rows(doubled, 6), present_rows(plain, 6))  # the same draws decide the misses
+    kept = present_rows(doubled, 6)
+    err = np.linalg.norm(doubled.reshape(-1, 6, FEATURES)[:, :, 6:8] - obs.reshape(-1, 6, FEATURES)[:, :, 6:8], axis=-1)[kept]
+    assert np.sqrt(np.mean(err ** 2)) == pytest.approx(2 * POSITION_RMSE_M, rel=0.1)
+    with pytest.raises(ValueError, match="track_noise_scale"):
+        TrackerAugment(seed=0, track_noise_scale=-1.0)
+    with pytest.raises(ValueError, match="track_noise_scale"):
+        make_config("iql", perception="tracker", track_noise_scale=11.0)

@@ -12,6 +12,9 @@ default LiDAR (0) and d of the way to the degraded one measured with 0.03 m rang
 beams dropped (1): its miss rates and track errors are interpolated between the two measured models, so
 that the policy does not learn one sensor's quality as a given.
 
+``track_noise_scale`` s multiplies the track errors (position and velocity) that the kept rows get, for
+training under more noise than the tracker measured (1: as measured, the default).
+
 By default every network reads the changed observations. With ``privileged_critic`` only the actor
 does: the critics, which exist only in training, keep reading the true states and next states, so the
 values that weigh the actor's updates are those of the states the robot is really in (an asymmetric
@@ -37,9 +40,12 @@ class TrackerAugment:
     """Drops and perturbs pedestrian rows of (B, 13 * P) observations like the tracker does."""
 
     def __init__(self, seed: int, device: torch.device | str = "cpu", privileged_critic: bool = False,
-                 sensor_degradation: float = 0.0) -> None:
+                 sensor_degradation: float = 0.0, track_noise_scale: float = 1.0) -> None:
         if not 0.0 <= sensor_degradation <= 1.0:
             raise ValueError(f"sensor_degradation must be in [0, 1], got {sensor_degradation}")
+        if not 0.0 <= track_noise_scale <= 10.0:
+            raise ValueError(f"track_noise_scale must be in [0, 10], got {track_noise_scale}")
+        self.track_noise_scale = track_noise_scale
         self.generator = torch.Generator(device="cpu").manual_seed(int(seed))
         self.device = torch.device(device)
         self.privileged_critic = privileged_critic
@@ -68,8 +74,8 @@ class TrackerAugment:
         degradation = self._degradation(rows.shape[0])
         keep = present & (self._uniform(present.shape) < self._keep_probability(rows[:, :, DA], degradation))
         # (B, 1, 1) per-axis std of each sample's 2-D track errors, in float64 before the cast (as a scalar factor was)
-        pos_std, vel_std = (torch.as_tensor(e / math.sqrt(2), dtype=rows.dtype, device=rows.device).unsqueeze(-1)
-                            for e in track_errors(degradation))
+        pos_std, vel_std = (torch.as_tensor(e * self.track_noise_scale / math.sqrt(2), dtype=rows.dtype,
+                                            device=rows.device).unsqueeze(-1) for e in track_errors(degradation))
         noise_p = self._normal(rows[:, :, PX:PY + 1].shape) * pos_std
         noise_v = self._normal(rows[:, :, VX:VY + 1].shape) * vel_std
         tracked = present.unsqueeze(-1)  # rows absent already stay as they were

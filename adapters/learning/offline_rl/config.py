@@ -60,6 +60,7 @@ class OfflineRLConfig:
     #                                        (training only) the true states; False: every network reads that view
     sensor_degradation: float = 0.0        # perception tracker: each sample's LiDAR drawn between the default (0) and
     #                                        this share of the way to the degraded one measured (1; offline_rl.augment)
+    track_noise_scale: float = 1.0         # perception tracker: multiplies the measured track errors (offline_rl.augment)
     # -- runtime --
     seed: int = 0
     device: str = "cpu"
@@ -76,6 +77,8 @@ class OfflineRLConfig:
             raise ValueError(f"perception must be truth or tracker, got {self.perception!r}")
         if not 0.0 <= self.sensor_degradation <= 1.0:
             raise ValueError(f"sensor_degradation must be in [0, 1], got {self.sensor_degradation}")
+        if not 0.0 <= self.track_noise_scale <= 10.0:
+            raise ValueError(f"track_noise_scale must be in [0, 10], got {self.track_noise_scale}")
         if self.action_dim != 2:
             raise ValueError("both kinematics have 2-dimensional actions")
         if self.world_profile not in PROFILES:

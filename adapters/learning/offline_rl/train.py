@@ -115,7 +115,8 @@ def train(algo: str, arrays: Mapping[str, np.ndarray], rewards: np.ndarray, cfg:
         agent.set_obs_stats(obs)
     buffer = make_buffer(arrays, rewards, cfg)
     # Its own stream (seed + 3), apart from the init (seed), the agent (seed + 1) and the buffer (seed + 2).
-    augment = TrackerAugment(cfg.seed + 3, cfg.device, cfg.privileged_critic, cfg.sensor_degradation) \
+    augment = TrackerAugment(cfg.seed + 3, cfg.device, cfg.privileged_critic, cfg.sensor_degradation,
+                             cfg.track_noise_scale) \
         if cfg.perception == "tracker" else None
     history: History = {"train": [], "eval": []}
 
