@@ -87,10 +87,12 @@ SIZES = {
     # batch of 256 runs at about 1.05 steps/s on 2 cores.
     # The policy uses the DeepSets encoder there (IQL about 28 steps/s on 2 cores; the attention encoder
     # about 7), and learns its actions in the goal frame (the trainer's default; docs/experiments.md, "What the policy needed").
-    # Its policy is the best of the periodic evaluations (every 2k steps, 200 episodes on the validation
-    # seeds 22000-22199, never the test cases): closed-loop success swings between nearby checkpoints.
+    # Its policy is the best of the periodic evaluations (every 4k steps, 200 episodes on the validation
+    # seeds 22000-22199, never the test cases): closed-loop success swings between nearby checkpoints. Every 2k
+    # steps until session 15: with the actor at 1e-3 the three reference seeds and the TurtleBot 4 run all kept a
+    # multiple of 4k (20k, 24k, 16k; 24k), and the tracker's evaluations took a third of the TurtleBot 4 training.
     "quick": PipelineSizes(transitions=200_000, queries=800, reward_steps=300, rl_steps=24_000,
-                           reward_batch=64, encoder="deepsets", eval_every=2000, periodic_episodes=200, keep_best=True),
+                           reward_batch=64, encoder="deepsets", eval_every=4000, periodic_episodes=200, keep_best=True),
     # The paper's sizes (Table II and Experiments): 500k transitions, 2,000 queries, 10,000 reward steps, 100,000 RL steps.
     # Same policy recipe as quick (DeepSets, best of the periodic evaluations): the attention encoder ran at
     # 7.4 IQL steps/s here (100k steps: ~3.8 h) and cloned the behaviour far worse (docs/experiments.md). About 2.6 h of
