@@ -3,6 +3,9 @@
     DATASET/meta.json            format, size, fields (dtype, shape, meaning), sources, world profile, dt
     DATASET/<field>.npy          one array per field, N rows, loadable memory-mapped
     DATASET/reward_<name>.npy    a relabelled reward column (``add_reward_column``)
+    DATASET/observations_<view>.npy, next_observations_<view>.npy
+                                 the observations as another sensor saw them (``add_observation_view``;
+                                 ``tracker``: the leg tracker's, ``splc perceive``)
 
 ``load(path)`` opens a :class:`Dataset` and memory-maps every array, so a 500k-transition
 dataset opens in milliseconds and only the rows touched are read.
@@ -72,6 +75,15 @@ class Dataset:
             have = ["env", *sorted(self.meta.get("reward_columns", {}))]
             raise DatasetError(f"dataset {self.root} has no reward column {name!r} (has: {', '.join(have)})")
         return np.load(f, mmap_mode="r")
+
+    def observation_view(self, name: str) -> dict[str, np.ndarray]:
+        """``observations`` and ``next_observations`` as the view ``name`` saw them (``add_observation_view``)."""
+        files = {k: self.root / f"{k}_{name}.npy" for k in ("observations", "next_observations")}
+        if not all(f.exists() for f in files.values()):
+            have = ", ".join(sorted(self.meta.get("observation_views", {}))) or "none"
+            raise DatasetError(f"dataset {self.root} has no observation view {name!r} (has: {have}; `splc perceive` adds "
+                               "the tracker's)")
+        return {k: np.load(f, mmap_mode="r") for k, f in files.items()}
 
 
 def rows_of(msg: TransitionBatch) -> dict[str, np.ndarray]:
@@ -175,6 +187,13 @@ def linked_copy(src: str | Path, dst: str | Path) -> Path:
     return d
 
 
+def _save_new(path: Path, array: np.ndarray) -> None:
+    """Write ``array`` to a new file at ``path``: one there may be a hard link into another dataset (``linked_copy``),
+    which writing in place would change too."""
+    path.unlink(missing_ok=True)
+    np.save(path, array, allow_pickle=False)
+
+
 def add_reward_column(path: str | Path, name: str, rewards: np.ndarray, info: dict[str, Any]) -> Path:
     """Store ``reward_<name>.npy`` next to the dataset's arrays and record it in meta.json."""
     root = Path(path)
@@ -185,7 +204,29 @@ def add_reward_column(path: str | Path, name: str, rewards: np.ndarray, info: di
         raise DatasetError(f"reward column {name!r} has shape {r.shape}, the dataset has {n} transitions")
     if not np.isfinite(r).all():
         raise DatasetError(f"reward column {name!r} holds NaN or Inf")
-    np.save(root / f"reward_{name}.npy", r, allow_pickle=False)
+    _save_new(root / f"reward_{name}.npy", r)
     meta.setdefault("reward_columns", {})[name] = info
+    (root / "meta.json").write_text(json.dumps(meta, indent=2, sort_keys=True))
+    return root
+
+
+def add_observation_view(path: str | Path, name: str, observations: np.ndarray, next_observations: np.ndarray,
+                         info: dict[str, Any]) -> Path:
+    """Store ``observations_<name>.npy`` and ``next_observations_<name>.npy`` (same shape as the dataset's own) next
+    to the dataset's arrays and record the view in meta.json."""
+    root = Path(path)
+    meta = json.loads((root / "meta.json").read_text())
+    shape = tuple(meta["fields"]["observations"]["shape"])
+    views = {"observations": observations, "next_observations": next_observations}
+    for field, value in views.items():
+        a = np.ascontiguousarray(value, dtype=np.float32)
+        if a.shape != shape:
+            raise DatasetError(f"observation view {name!r}: {field} has shape {a.shape}, the dataset's have {shape}")
+        if not np.isfinite(a).all():
+            raise DatasetError(f"observation view {name!r}: {field} holds NaN or Inf")
+        views[field] = a
+    for field, a in views.items():
+        _save_new(root / f"{field}_{name}.npy", a)
+    meta.setdefault("observation_views", {})[name] = info
     (root / "meta.json").write_text(json.dumps(meta, indent=2, sort_keys=True))
     return root

@@ -29,6 +29,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "label-ui": ("services.cli.cmd_label_ui", "a labelling page in the browser: people label the pairs splc label would draw"),
     "label-agreement": ("services.cli.cmd_label_ui", "agreement of a label-ui session, between annotators and with SPLC (also: splc label agreement DIR)"),
     "reward": ("services.cli.cmd_reward", "train a reward model from preferences, or relabel a dataset with it"),
+    "perceive": ("services.cli.cmd_perceive", "give a dataset the leg tracker's view of its transitions, replaying its episodes with LiDAR scans"),
     "train": ("services.cli.cmd_train", "offline RL (IQL, CQL, TD3+BC) on a reward column of a dataset"),
     "evaluate": ("services.cli.cmd_evaluate", "run a policy on the fixed test cases through the simulator and report Table III metrics"),
     "trial": ("services.cli.cmd_trial", "closed-loop episodes of a policy on the emulated robot (turtlebot-emulated), judged by its ground truth"),

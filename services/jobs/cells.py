@@ -13,6 +13,7 @@ from typing import Any
 from adapters.bus import BusConfig
 from adapters.cluster import Cell
 from contracts import JobFinished
+from services.perceive.service import PerceiveConfig
 from services.relabel.service import RelabelConfig
 from services.report import plain
 from services.reward_learner.service import RewardLearnerConfig
@@ -82,6 +83,19 @@ def relabel_cell(root: Path, method: str, config: RelabelConfig) -> Cell:
     out = root / "data"
     inputs = (Path(config.dataset).resolve(), *((Path(config.reward_model).resolve(),) if config.reward_model else ()))
     return Cell(f"relabel-{method}", run_relabel, {"config": config, "out": out}, inputs=inputs, outputs=(out,))
+
+
+def run_perceive(config: PerceiveConfig, out: Path, *, bus_config: BusConfig) -> dict[str, Any]:
+    from services.jobs.learning import perceive
+
+    return job_result(perceive(config, out, bus_config), "dataset")
+
+
+def perceive_cell(root: Path, config: PerceiveConfig) -> Cell:
+    """The tracker's view joins the relabelled columns in ``root/data``."""
+    out = root / "data"
+    return Cell("perceive", run_perceive, {"config": config, "out": out}, inputs=(Path(config.dataset).resolve(),),
+                outputs=(out,))
 
 
 # -- policies and their evaluations -----------------------------------------------------------

@@ -12,6 +12,7 @@ from pathlib import Path
 from adapters.bus import Bus, BusConfig
 from contracts import JobFinished, keys
 from services.jobs.runner import JobError, run_job
+from services.perceive.service import PerceiveConfig
 from services.relabel.service import RelabelConfig
 from services.reward_learner.service import RewardLearnerConfig
 from services.runtime.config import config_to_dict
@@ -57,6 +58,11 @@ def train_reward(config: RewardLearnerConfig, out: Path, bus_config: BusConfig) 
 def relabel(config: RelabelConfig, out: Path, bus_config: BusConfig) -> JobFinished:
     return _job("relabel", "relabel", dataclasses.replace(config, dataset=_absolute(config.dataset),
                                                            reward_model=_absolute(config.reward_model)), out,
+                bus_config=bus_config)
+
+
+def perceive(config: PerceiveConfig, out: Path, bus_config: BusConfig) -> JobFinished:
+    return _job("perceive", "perceive", dataclasses.replace(config, dataset=_absolute(config.dataset)), out,
                 bus_config=bus_config)
 
 

@@ -15,6 +15,8 @@ from services.jobs import cells
 from services.jobs.run_dir import Run, manifest, run_config
 from services.jobs.sizes import METHOD_LABELS, PIPELINE_PERCEPTION, PipelineSizes, relabel_config, sizes_for
 from services.report import PAPER_TABLE_III, paper_row, results_markdown
+from services.perceive.service import PerceiveConfig
+from services.runtime import build_config
 from services.trainer.service import TrainerConfig
 
 
@@ -65,7 +67,7 @@ def train_and_evaluate(run: Run, sizes: PipelineSizes, trainer: TrainerConfig, i
     ``instance``: see :func:`services.jobs.learning.train_policy` (concurrent cells on one bus)."""
     ex = executor or LocalExecutor(bus_config)
     method, algo, seed, world = trainer.reward, trainer.algo, trainer.seed, trainer.eval_profile
-    robust = trainer.perception == "tracker"
+    robust = trainer.perception != "truth"
     tag = f"{method}-{algo}-s{seed}" + ("-tracker" if robust else "")
     root = run.root
     tr = run.step(f"train-{tag}", lambda: ex.execute(cells.train_cell(root, tag, trainer, instance)))
@@ -92,8 +94,11 @@ def pipeline(size: str, out: Path, world: str = "reference", algo: str = "iql", 
     out = run.root
     t0 = time.perf_counter()
     shared = shared_data(run, sizes, world, [method], seed, device=device, bus_config=bus_config, executor=ex)
-    trainer = sizes.trainer_config(Path(shared["data"]), method, algo, seed, world, ex.threads, device=device,
-                                   perception=perception)
+    data = Path(shared["data"])
+    if perception == "tracker-replay":  # the leg tracker's view of the recorded episodes joins the data
+        view = build_config(PerceiveConfig, {"dataset": str(data)})
+        data = Path(run.step("perceive", lambda: ex.execute(cells.perceive_cell(out, view)))["out"])
+    trainer = sizes.trainer_config(data, method, algo, seed, world, ex.threads, device=device, perception=perception)
     trained = train_and_evaluate(run, sizes, trainer, bus_config=bus_config, executor=ex)
     behaviour = run.step("evaluate-behaviour", lambda: ex.execute(cells.evaluate_cell(
         out, "behaviour", "behaviour", sizes.eval_episodes, world, "behaviour (dataset policy)")))

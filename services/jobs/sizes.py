@@ -65,7 +65,8 @@ class PipelineSizes:
         policy is kept when there are periodic evaluations to choose from. A policy trained for the tracker is
         evaluated, and so chosen, on the tracker's tracks: what the robot will see."""
         values = self._trainer_values(str(dataset), reward, algo, seed, world, threads, device)
-        return build_config(TrainerConfig, {**values, "perception": perception, "eval_perception": perception})
+        return build_config(TrainerConfig, {**values, "perception": perception,
+                                            "eval_perception": "truth" if perception == "truth" else "tracker"})
 
     def rl_config(self, reward: str, algo: str, seed: int = 0, world: str = "reference", device: str = "cpu") -> OfflineRLConfig:
         """The algorithm's config of one Table III cell at these sizes (no dataset needed: for the benches)."""

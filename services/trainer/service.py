@@ -27,6 +27,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from services.runtime.job_service import JobConfig, JobService
+from services.perceive.service import VIEW as TRACKER_VIEW
 from services.runtime import ConfigError, opt
 from services.sim.client import EpisodePlan, SimClient
 from splc_domain.control import FEATURES, Policy
@@ -37,6 +38,10 @@ if TYPE_CHECKING:  # torch is imported by the job, not by the config
     from adapters.learning.offline_rl.config import OfflineRLConfig
 
 EVAL_SEED_START = TRAIN_EVAL_SEED_OFFSET  # the validation seeds (splc_domain.crowd.seeds), never the test cases
+PERCEPTIONS = ("truth", "tracker", "tracker-replay")
+"""What a policy can learn on (``TrainerConfig.perception``)."""
+AUGMENTATION = {"truth": "truth", "tracker": "tracker", "tracker-replay": "truth"}
+"""The training library's perception per trainer perception: tracker-replay's observations are the tracker's already."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -66,9 +71,11 @@ class TrainerConfig(JobConfig):
     """Torch device (cpu, cuda)."""
     kinematics: str = opt("holonomic", choices=("holonomic", "unicycle"))
     """Action space of the dataset's robot."""
-    perception: str = opt("truth", choices=("truth", "tracker"))
-    """What the policy reads in training: the recorded observations, or the robot's view of them (tracker: pedestrians
-    dropped as the leg tracker misses them by distance, track noise; docs/robot.md). Rewards stay the ground truth's."""
+    perception: str = opt("truth", choices=PERCEPTIONS)
+    """What the policy reads in training: the recorded observations; the robot's view of them (tracker: pedestrians
+    dropped as the leg tracker misses them by distance, track noise; docs/robot.md); or the leg tracker's own tracks of
+    the replayed episodes (tracker-replay: the dataset's ``tracker`` view, ``splc perceive``). Rewards stay the ground
+    truth's."""
     privileged_critic: bool = False
     """With perception tracker, only the actor reads the tracker's view and the critics (training only) read the true
     states (an asymmetric actor-critic); off, every network reads that view. On measured worse (docs/robot.md)."""
@@ -103,6 +110,9 @@ class TrainerConfig(JobConfig):
     def validate(self) -> None:
         if not self.dataset or not (Path(self.dataset) / "meta.json").exists():
             raise ConfigError(f"dataset: {self.dataset!r} is not a dataset directory")
+        if self.perception == "tracker-replay" and TRACKER_VIEW not in _meta(self.dataset).get("observation_views", {}):
+            raise ConfigError(f"perception: tracker-replay reads the dataset's {TRACKER_VIEW!r} view, which {self.dataset} "
+                              "lacks (`splc perceive --dataset D --out D` adds it)")
         if self.keep_best and not self.eval_every:
             raise ConfigError("keep_best: needs periodic evaluations (eval_every > 0) to choose from")
 
@@ -114,10 +124,20 @@ class TrainerConfig(JobConfig):
         lr = {("policy_lr" if self.algo == "cql" else "actor_lr"): self.actor_lr} if self.actor_lr else {}
         return make_config(self.algo, **lr, encoder=self.encoder, batch_size=self.batch_size, seed=self.seed, device=self.device,
                            kinematics=self.kinematics, max_steps=self.steps, action_frame=self.action_frame,
-                           reward_scale=self.reward_scale, perception=self.perception, world_profile=self.eval_profile,
+                           reward_scale=self.reward_scale, perception=AUGMENTATION[self.perception],
+                           world_profile=self.eval_profile,
                            privileged_critic=self.privileged_critic, sensor_degradation=self.sensor_degradation,
                            track_noise_scale=self.track_noise_scale,
                            obs_dim=world.obs_dim, num_peds=world.num_peds)
+
+
+def _meta(dataset: str) -> dict[str, Any]:
+    """A dataset's meta.json, read without the dataset store (a config stays light to build)."""
+    try:
+        meta = json.loads((Path(dataset) / "meta.json").read_text())
+    except (OSError, json.JSONDecodeError) as exc:
+        raise ConfigError(f"dataset: {dataset}/meta.json is unreadable ({exc})") from None
+    return meta if isinstance(meta, dict) else {}
 
 
 class PeriodicEvaluator:
@@ -172,6 +192,9 @@ class TrainerService(JobService):
             torch.set_num_threads(cfg.threads)
         data = dataset_store.load(cfg.dataset)
         rewards = np.asarray(data.reward_column(cfg.reward), dtype=np.float32)
+        arrays = data.arrays
+        if cfg.perception == "tracker-replay":  # the policy reads what the tracker made of the recorded episodes
+            arrays = {**arrays, **data.observation_view(TRACKER_VIEW)}
         rl = cfg.rl_config()
         # The train-sim runs the eval_profile's world; the client checks that, and takes its dt from it.
         evaluator = PeriodicEvaluator(self, cfg.eval_robot, get_profile(cfg.eval_profile), same_seeds=cfg.keep_best,
@@ -196,7 +219,7 @@ class TrainerService(JobService):
             run_config = {"algo": cfg.algo, **dataclasses.asdict(rl), "eval_every": cfg.eval_every,
                           "eval_episodes": cfg.eval_episodes, "keep_best": cfg.keep_best, "eval_profile": cfg.eval_profile,
                           "eval_perception": cfg.eval_perception}
-            resume = ResumeFile(out / "resume.pt", cfg.resume_every, run_config, data_fingerprint(data.arrays, rewards), on_load)
+            resume = ResumeFile(out / "resume.pt", cfg.resume_every, run_config, data_fingerprint(arrays, rewards), on_load)
 
         def progress(step: int, record: dict[str, Any]) -> None:
             if "eval" in record:
@@ -213,7 +236,7 @@ class TrainerService(JobService):
             return evaluator(policy, -(-step // cfg.eval_every) - 1, cfg.eval_episodes)  # evaluations run at multiples of eval_every and the last step
 
         t0 = time.perf_counter()
-        agent, history = train(cfg.algo, data.arrays, rewards, rl, cfg.steps, progress=progress,
+        agent, history = train(cfg.algo, arrays, rewards, rl, cfg.steps, progress=progress,
                                evaluate=periodic if evaluator else None, eval_every=cfg.eval_every, best=best,
                                should_stop=self.stopping.is_set, resume=resume)
         bar.close()

@@ -172,3 +172,24 @@ def test_the_reward_model_is_relabelled_in_the_action_frame_it_was_trained_in(ch
     world = dataset_store.load(chain["data"]).reward_column("splc")
     goal = relabelled.reward_column("splc")
     assert goal.shape == world.shape and not np.allclose(goal, world)  # same seed and steps, another input frame
+
+
+def test_perceive_adds_the_trackers_view_and_the_trainer_learns_on_it(chain: dict[str, Path]) -> None:
+    tmp = chain["tmp"]
+    p = splc("perceive", "--dataset", str(chain["data"]), "--out", str(tmp / "v"), cwd=tmp)
+    m = p["metrics"]
+    assert m["replay_rows"] == 4000 and m["replay_outcome_differs"] == 0  # type: ignore[index]
+    assert m["replay_max_obs_error"] < 1e-3 and 0.8 < m["tracking_recall_3m"] <= 1.0  # type: ignore[index, operator]
+    data = dataset_store.load(tmp / "v")
+    view = data.observation_view("tracker")
+    assert view["observations"].shape == view["next_observations"].shape == data.arrays["observations"].shape
+    assert not np.array_equal(view["observations"], data.arrays["observations"])
+    assert data.reward_column("splc").shape == (4000,)  # the relabelled columns come along
+    assert "observation_views" not in dataset_store.load(chain["data"]).meta  # the input is left as it was
+    splc("train", "--dataset", str(tmp / "v"), "--algo", "iql", "--reward", "splc", "--steps", "50", "--encoder", "mlp",
+         "--perception", "tracker-replay", "--out", str(tmp / "p-replay"), cwd=tmp)
+    assert (tmp / "p-replay" / "policy.pt").exists()
+    bare = subprocess.run([sys.executable, "-m", "services.cli.main", "train", "--dataset", str(chain["data"]), "--steps", "5",
+                           "--perception", "tracker-replay", "--out", str(tmp / "p-bare")], capture_output=True, text=True,
+                          cwd=tmp, timeout=300, env={**os.environ, "PYTHONPATH": str(REPO)})
+    assert bare.returncode == 2 and "perception" in bare.stdout and "splc perceive" in bare.stdout  # refused at start

@@ -17,6 +17,7 @@ import pytest
 
 from adapters.bus import BusConfig
 
+from services.cli.cmd_perceive import PERCEIVE_FLAGS
 from services.cli.cmd_reward import RELABEL_FLAGS, REWARD_FLAGS
 from services.cli.cmd_train import TRAIN_FLAGS
 from services.cli.config_flags import ConfigFlags
@@ -63,6 +64,8 @@ COMMANDS = [
             lambda root: {"labels": _labels(root)}),
     Command(("reward", "relabel"), RELABEL_FLAGS, "relabel", frozenset({"--out", "--json"}),
             lambda root: {"dataset": _dataset(root), "reward_model": _model(root)}),
+    Command(("perceive",), PERCEIVE_FLAGS, "perceive", frozenset({"--out", "--json"}),
+            lambda root: {"dataset": _dataset(root)}),
 ]
 IDS = [" ".join(c.words) for c in COMMANDS]
 
@@ -117,6 +120,20 @@ def test_help_has_one_text_per_setting_its_docstring(command: Command, monkeypat
     options = {s for a in parser._actions for s in a.option_strings if s.startswith("--")}
     # A hand-written flag for a setting (its field excluded) would show here, with its own default and text.
     assert options - {"--help"} == {command.flags.flag(n) for n in generated} | command.own
+
+
+def test_tracker_replay_needs_the_datasets_tracker_view(tmp_path: Path) -> None:
+    import json
+
+    from services.runtime import ConfigError, build_config
+    from services.trainer.service import TrainerConfig
+
+    d = _dataset(tmp_path)
+    with pytest.raises(ConfigError, match=r"^perception: .*splc perceive"):
+        build_config(TrainerConfig, {"dataset": str(d), "perception": "tracker-replay"})
+    (d / "meta.json").write_text(json.dumps({"observation_views": {"tracker": {}}}))
+    cfg = build_config(TrainerConfig, {"dataset": str(d), "perception": "tracker-replay"})
+    assert cfg.rl_config().perception == "truth"  # its observations are the tracker's already: no augmentation on top
 
 
 def test_a_switch_takes_no_value_and_an_unset_flag_overrides_nothing() -> None:

@@ -91,6 +91,9 @@ def test_each_training_gets_the_sizes_settings(tmp_path: Path) -> None:
     assert robust == dataclasses.replace(quick.trainer_config(tmp_path, "splc", "iql", 0, "reference"), perception="tracker",
                                          eval_perception="tracker")  # chosen on what the robot will see
     assert robust.rl_config().perception == "tracker" and cfg.rl_config().perception == "truth"
+    (tmp_path / "meta.json").write_text('{"observation_views": {"tracker": {}}}')  # what splc perceive adds
+    replayed = quick.trainer_config(tmp_path, "splc", "iql", 0, "reference", perception="tracker-replay")
+    assert (replayed.perception, replayed.eval_perception) == ("tracker-replay", "tracker")
 
 
 def test_a_turtlebot4_policy_learns_in_its_robots_box_and_crowd(tmp_path: Path) -> None:

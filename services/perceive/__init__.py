@@ -1,0 +1,1 @@
+"""``splc perceive``: the leg tracker's view of a dataset's transitions, from replayed episodes."""
