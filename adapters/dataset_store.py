@@ -174,6 +174,8 @@ def linked_copy(src: str | Path, dst: str | Path) -> Path:
         return d
     d.mkdir(parents=True, exist_ok=True)
     for f in s.iterdir():
+        if f.is_dir():  # a job's own directory (its run logs): not the dataset's
+            continue
         target = d / f.name
         if target.exists():
             target.unlink()

@@ -52,6 +52,33 @@ def test_reward_columns_by_name(tmp_path: Path) -> None:
         data.reward_column("splc")
 
 
+def test_observation_views_by_name(tmp_path: Path) -> None:
+    root = tiny(tmp_path / "d", dt=0.25)
+    with pytest.raises(DatasetError, match=r"no observation view 'tracker' \(has: none; `splc perceive`"):
+        dataset_store.load(root).observation_view("tracker")
+    obs = np.ones((6, 78), np.float32)
+    dataset_store.add_observation_view(root, "tracker", obs, 2 * obs, {"source": "test"})
+    data = dataset_store.load(root)
+    view = data.observation_view("tracker")
+    assert view["observations"].tolist() == obs.tolist() and view["next_observations"].tolist() == (2 * obs).tolist()
+    assert data.meta["observation_views"] == {"tracker": {"source": "test"}}
+    with pytest.raises(DatasetError, match="shape"):
+        dataset_store.add_observation_view(root, "short", obs[:5], obs[:5], {})
+    with pytest.raises(DatasetError, match="NaN"):
+        dataset_store.add_observation_view(root, "bad", np.full((6, 78), np.nan), obs, {})
+
+
+def test_a_linked_copys_new_columns_leave_the_source_as_it_was(tmp_path: Path) -> None:
+    src = tiny(tmp_path / "src", dt=0.25)
+    dataset_store.add_reward_column(src, "hr", np.full(6, 1.0), {})
+    (src / "run" / "logs").mkdir(parents=True)  # a job's run directory inside: not part of the dataset
+    dst = dataset_store.linked_copy(src, tmp_path / "dst")
+    assert not (dst / "run").exists()
+    dataset_store.add_reward_column(dst, "hr", np.full(6, 5.0), {})  # the same column again, in the copy
+    assert dataset_store.load(src).reward_column("hr").tolist() == [1.0] * 6  # not written through the hard link
+    assert dataset_store.load(dst).reward_column("hr").tolist() == [5.0] * 6
+
+
 def test_a_directory_that_is_not_a_dataset_is_a_dataset_error(tmp_path: Path) -> None:
     with pytest.raises(DatasetError, match="is not a dataset") as caught:
         dataset_store.load(tmp_path)
