@@ -176,7 +176,7 @@ def test_the_reward_model_is_relabelled_in_the_action_frame_it_was_trained_in(ch
 
 def test_perceive_adds_the_trackers_view_and_the_trainer_learns_on_it(chain: dict[str, Path]) -> None:
     tmp = chain["tmp"]
-    p = splc("perceive", "--dataset", str(chain["data"]), "--out", str(tmp / "v"), cwd=tmp)
+    p = splc("perceive", "--dataset", str(chain["data"]), "--out", str(tmp / "v"), "--degraded-share", "0.5", cwd=tmp)
     m = p["metrics"]
     assert m["replay_rows"] == 4000 and m["replay_outcome_differs"] == 0  # type: ignore[index]
     assert m["replay_max_obs_error"] < 1e-3 and 0.8 < m["tracking_recall_3m"] <= 1.0  # type: ignore[index, operator]
@@ -186,6 +186,8 @@ def test_perceive_adds_the_trackers_view_and_the_trainer_learns_on_it(chain: dic
     assert not np.array_equal(view["observations"], data.arrays["observations"])
     assert data.reward_column("splc").shape == (4000,)  # the relabelled columns come along
     assert "observation_views" not in dataset_store.load(chain["data"]).meta  # the input is left as it was
+    info = data.meta["observation_views"]["tracker"]
+    assert abs(info["degraded_episodes"] - m["replay_episodes"] / 2) <= 1  # type: ignore[index, operator]
     splc("train", "--dataset", str(tmp / "v"), "--algo", "iql", "--reward", "splc", "--steps", "50", "--encoder", "mlp",
          "--perception", "tracker-replay", "--out", str(tmp / "p-replay"), cwd=tmp)
     assert (tmp / "p-replay" / "policy.pt").exists()

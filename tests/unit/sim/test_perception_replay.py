@@ -90,3 +90,11 @@ def test_a_wrong_seed_plan_shows_as_a_mismatch() -> None:
     arrays, _ = _collect("reference", episodes=2, slots=2)
     r = replay_tracker_observations(world, arrays, EpisodeScheduler("test").seed_of, LidarConfig())
     assert np.median(r.max_obs_error) > 1e-2
+
+
+def test_the_degraded_episodes_are_the_share_asked_in_any_stretch() -> None:
+    from services.perceive.service import degraded_episodes
+
+    d = degraded_episodes(1000, 0.3)
+    assert d.sum() == pytest.approx(300, abs=1) and all(abs(d[k:k + 100].sum() - 30) <= 2 for k in range(0, 900, 100))
+    assert not degraded_episodes(50, 0.0).any() and degraded_episodes(50, 1.0).all()
