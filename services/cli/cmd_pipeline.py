@@ -19,14 +19,15 @@ def add_pipeline_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--seed", type=int, default=0, help="seed of labels, reward and policy")
     p.add_argument("--device", default="cpu", help="torch device of the reward model and the policy (cpu, cuda)")
     from services.jobs.sizes import PIPELINE_PERCEPTION
-
     from services.trainer.service import PERCEPTIONS
 
-    p.add_argument("--perception", choices=PERCEPTIONS, default=PIPELINE_PERCEPTION,
+    defaults = ", ".join(f"{v} in the {k} world" for k, v in PIPELINE_PERCEPTION.items())
+
+    p.add_argument("--perception", choices=PERCEPTIONS, default="",
                    help="what the policy learns on: the recorded observations (truth), an augmentation of them as the "
                         "robot's leg tracker sees (tracker), or the leg tracker's tracks of the replayed episodes "
                         "(tracker-replay, a perceive step); but truth, tested on both (results show tracker_success); "
-                        f"default {PIPELINE_PERCEPTION}")
+                        f"default {defaults}, tracker elsewhere")
     p.add_argument("--resume", action="store_true", help="reuse the finished steps of an earlier run in --out")
     add_executor_arguments(p)
     add_json_flag(p)

@@ -13,7 +13,7 @@ from adapters.bus import BusConfig
 from adapters.cluster import Executor, LocalExecutor
 from services.jobs import cells
 from services.jobs.run_dir import Run, manifest, run_config
-from services.jobs.sizes import METHOD_LABELS, PIPELINE_PERCEPTION, PipelineSizes, relabel_config, sizes_for
+from services.jobs.sizes import METHOD_LABELS, PipelineSizes, pipeline_perception, relabel_config, sizes_for
 from services.report import PAPER_TABLE_III, paper_row, results_markdown
 from services.perceive.service import PerceiveConfig
 from services.runtime import build_config
@@ -68,7 +68,7 @@ def train_and_evaluate(run: Run, sizes: PipelineSizes, trainer: TrainerConfig, i
     ex = executor or LocalExecutor(bus_config)
     method, algo, seed, world = trainer.reward, trainer.algo, trainer.seed, trainer.eval_profile
     robust = trainer.perception != "truth"
-    tag = f"{method}-{algo}-s{seed}" + ("-tracker" if robust else "")
+    tag = f"{method}-{algo}-s{seed}" + (f"-{trainer.perception}" if robust else "")
     root = run.root
     tr = run.step(f"train-{tag}", lambda: ex.execute(cells.train_cell(root, tag, trainer, instance)))
     label = f"{method.upper()}-{algo.upper()}" + (" (trained for the tracker)" if robust else "")
@@ -83,11 +83,12 @@ def train_and_evaluate(run: Run, sizes: PipelineSizes, trainer: TrainerConfig, i
 
 def pipeline(size: str, out: Path, world: str = "reference", algo: str = "iql", method: str = "splc", seed: int = 0,
              resume: bool = False, say: Callable[[str], None] = print, device: str = "cpu",
-             perception: str = PIPELINE_PERCEPTION, *, bus_config: BusConfig,
+             perception: str = "", *, bus_config: BusConfig,
              executor: Executor | None = None) -> dict[str, Any]:
-    """``perception="tracker"``: the policy learns on observations as the leg tracker gives them
-    (``TrainerConfig.perception``) and is tested on ground truth and on the tracker (``tracker_success``).
-    ``executor``: where the steps run (default: here, on ``bus_config``)."""
+    """``perception`` other than truth (default: the world's, :func:`pipeline_perception`): the policy learns on
+    observations as the leg tracker gives them (``TrainerConfig.perception``) and is tested on ground truth and on the
+    tracker (``tracker_success``). ``executor``: where the steps run (default: here, on ``bus_config``)."""
+    perception = perception or pipeline_perception(world)
     ex = executor or LocalExecutor(bus_config)
     sizes = sizes_for(size, world)
     run = Run(out, resume, say, run_config(sizes, world, seed))

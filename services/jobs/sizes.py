@@ -121,10 +121,21 @@ def sizes_for(size: str, world: str) -> PipelineSizes:
     return dataclasses.replace(base, transitions=base.transitions * WORLD_TRANSITION_FACTOR.get(world, 1))
 
 
-PIPELINE_PERCEPTION = "tracker"
-"""What ``splc pipeline``'s policy learns on unless ``--perception`` says otherwise: the leg tracker's view, so that
-the main job's policy is the one a robot can drive, tested on ground truth and on the tracker (docs/robot.md);
-``truth`` trains on the recorded observations (90.8% on ground truth but 75.8% on the tracker, quick size)."""
+PIPELINE_PERCEPTION = {"reference": "tracker-replay"}
+"""What ``splc pipeline``'s policy learns on per world unless ``--perception`` says otherwise (else ``tracker``): the
+leg tracker's view, so that the main job's policy is the one a robot can drive, tested on ground truth and on the
+tracker (docs/robot.md). In the reference world the tracker's own tracks of the replayed episodes (a perceive step,
+about 2 min on 2 cores) beat the augmentation on the tracker's validation episodes (docs/robot.md, "The tracker's own
+view"); the TurtleBot 4 world keeps the augmentation (100% there), as its three times longer data would take the
+replay about 7 min, over the quick pipeline's 20. ``truth`` trains on the recorded observations (90.8% on ground truth
+but 75.8% on the tracker, quick size)."""
+
+
+def pipeline_perception(world: str) -> str:
+    """The perception ``splc pipeline`` trains for in ``world`` by default (:data:`PIPELINE_PERCEPTION`)."""
+    return PIPELINE_PERCEPTION.get(world, "tracker")
+
+
 REWARD_NORMALISATION = "zscore"
 LEARNED_REWARD_SCALE = 0.1
 """The z-scored learned rewards enter the RL update at std 0.1: at std 1, IQL's advantage weights

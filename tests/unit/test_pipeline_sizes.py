@@ -170,7 +170,8 @@ def test_results_show_every_policy_evaluated_in_the_directory(tmp_path: Path, mo
     monkeypatch.setattr(pipeline, "train_and_evaluate", train_and_evaluate)
     monkeypatch.setattr(services.report.figures, "comparison_figures", lambda out, p: panels.append(p))
     monkeypatch.setattr(services.jobs.evaluate, "evaluate", lambda *a, **kw: evaluation("behaviour (dataset policy)", 0.76))
-    results = pipeline.pipeline("paper", tmp_path, method="hr", resume=True, say=lambda _: None, bus_config=BusConfig())
+    results = pipeline.pipeline("paper", tmp_path, method="hr", resume=True, say=lambda _: None, bus_config=BusConfig(),
+                                perception="tracker")
     assert [r["method"] for r in results["methods"]] == ["HR-IQL", "SPLC-IQL", "behaviour (dataset policy)"]
     assert set(results["paper"]) == {"HR-IQL", "SPLC-IQL"}
     md = (tmp_path / "results.md").read_text()
@@ -215,3 +216,31 @@ def test_each_step_reads_the_paths_the_steps_before_it_returned(tmp_path: Path, 
     assert seen == {"labels": elsewhere / "labels", "reward_dataset": elsewhere / "dataset", "bus": bus,
                     "models": [elsewhere / "model.pt"]}
     assert shared["dataset"] == str(elsewhere / "dataset") and shared["data"] == str(elsewhere / "relabelled")
+
+
+def test_the_reference_worlds_policy_learns_on_the_replayed_tracker_view(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """By default the reference world's pipeline adds a perceive step on the relabelled data, and trains on its output."""
+    import services.jobs.learning
+    from services.jobs.sizes import pipeline_perception
+
+    assert pipeline_perception("reference") == "tracker-replay" and pipeline_perception("turtlebot4") == "tracker"
+    relabelled, viewed = tmp_path / "data", tmp_path / "viewed"
+    for d, meta in ((relabelled, "{}"), (viewed, '{"observation_views": {"tracker": {}}}')):
+        d.mkdir()
+        (d / "meta.json").write_text(meta)
+    asked: dict[str, Any] = {}
+
+    def perceive(cfg: Any, out: Path, bus_config: BusConfig) -> SimpleNamespace:
+        asked["perceive"] = Path(cfg.dataset)
+        return SimpleNamespace(outputs={"dataset": str(viewed)}, metrics={})
+
+    def train_and_evaluate(run: Run, sizes: Any, trainer: Any, **kw: Any) -> dict[str, Any]:
+        asked["train"] = (Path(trainer.dataset), trainer.perception, trainer.eval_perception)
+        raise RuntimeError("enough")
+
+    monkeypatch.setattr(pipeline, "shared_data", lambda *a, **kw: {"data": str(relabelled)})
+    monkeypatch.setattr(services.jobs.learning, "perceive", perceive)
+    monkeypatch.setattr(pipeline, "train_and_evaluate", train_and_evaluate)
+    with pytest.raises(RuntimeError, match="enough"):
+        pipeline.pipeline("quick", tmp_path / "run", say=lambda _: None, bus_config=BusConfig())
+    assert asked == {"perceive": relabelled, "train": (viewed, "tracker-replay", "tracker")}
