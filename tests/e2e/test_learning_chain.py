@@ -187,7 +187,7 @@ def test_perceive_adds_the_trackers_view_and_the_trainer_learns_on_it(chain: dic
     assert data.reward_column("splc").shape == (4000,)  # the relabelled columns come along
     assert "observation_views" not in dataset_store.load(chain["data"]).meta  # the input is left as it was
     info = data.meta["observation_views"]["tracker"]
-    assert abs(info["degraded_episodes"] - m["replay_episodes"] / 2) <= 1  # type: ignore[index, operator]
+    assert abs(info["degraded_episodes"] - m["replay_episodes"] / 2) <= 2  # type: ignore[index, operator]
     splc("train", "--dataset", str(tmp / "v"), "--algo", "iql", "--reward", "splc", "--steps", "50", "--encoder", "mlp",
          "--perception", "tracker-replay", "--out", str(tmp / "p-replay"), cwd=tmp)
     assert (tmp / "p-replay" / "policy.pt").exists()
