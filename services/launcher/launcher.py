@@ -66,6 +66,8 @@ ROBOT_PATH = ("actuation", "policy", "leg_tracker", "robot")
 """Modules whose freezing may leave a robot moving on stale commands: the launcher stops the robot first. They
 run until stopped, never end on their own, so a token lost while one runs means it froze."""
 FROZEN_GRACE_S = 0.5
+TAKEN_QUERY_S = 0.5
+"""How long the launcher asks the bus for live services of its profile's names before it starts its own."""
 """A robot-path process still running this long after its health token went (its session's lease ran out:
 frozen, or a deadlock that starved Zenoh's threads) is taken for frozen. Any other service, which may be ending its
 job (its bus closed, the interpreter still tearing down torch), gets the launcher's stop timeout instead."""
@@ -183,10 +185,33 @@ class Launcher:
             self.bus = Bus.open(bus_cfg)
         except BusError as exc:
             raise BusError(f"launcher cannot join the bus: {exc}") from None
+        taken = self._names_taken({s.name for s in self.profile.services if s not in routers})
+        if taken:  # their health tokens would pass for our children's, and their results for ours
+            self.bus.close()
+            self.bus = None
+            raise BusError(f"{', '.join(taken)} already running on this bus ({bus_cfg.hub}): another "
+                           "job or `splc up`? Stop it, or give this run a hub of its own (SPLC_HUB=tcp/127.0.0.1:PORT)")
         self.bus.watch_tokens(keys.HEALTH_ALL, self._on_token)
         for spec in self.profile.services:
             if spec not in routers:
                 self._start_child(spec)
+
+    def _names_taken(self, names: set[str]) -> list[str]:
+        """Which of ``names`` a live service on the bus already holds (its health token). A fresh peer meets the
+        others through the hub's gossip within tens of milliseconds: until then a query finds nothing, so it asks
+        again for :data:`TAKEN_QUERY_S`."""
+        assert self.bus is not None
+        deadline = time.monotonic() + TAKEN_QUERY_S
+        while True:
+            held = set()
+            for key in self.bus.tokens(keys.HEALTH_ALL, timeout_s=TAKEN_QUERY_S):
+                try:
+                    held.add(keys.service_of_health_key(key))
+                except ValueError:
+                    continue
+            if held & names or time.monotonic() > deadline:
+                return sorted(held & names)
+            time.sleep(0.05)
 
     def _start_child(self, spec: ServiceSpec) -> None:
         self.children[spec.name] = Child(spec, self._spawn(spec), time.monotonic())

@@ -72,6 +72,24 @@ def test_up_status_restart_and_clean_stop(tmp_path: Path) -> None:
     assert (tmp_path / "run" / "config" / "recorder.json").exists() and (tmp_path / "run" / "logs" / "rec2.log").exists()
 
 
+def test_a_second_run_of_the_same_services_on_one_bus_is_refused(tmp_path: Path) -> None:
+    """Its services' health tokens would pass for the first run's (and a job would take the other's result)."""
+    hub = f"tcp/127.0.0.1:{free_port()}"
+    profile = write_profile(tmp_path, hub, RECORDER)
+    first = Up(profile, tmp_path)
+    first.wait_line("all 1 services healthy")
+    (tmp_path / "second").mkdir()
+    second = subprocess.run([sys.executable, "-m", "services.cli.main", "up", str(profile), "--run-dir", str(tmp_path / "second" / "run")],
+                            cwd=tmp_path / "second", env={**os.environ, "PYTHONPATH": str(REPO)}, capture_output=True, text=True,
+                            timeout=120)
+    assert second.returncode == 1, second.stdout[-2000:] + second.stderr[-2000:]
+    said = [line for line in second.stdout.splitlines() if "already running" in line]
+    assert len(said) == 1 and "recorder already running on this bus" in said[0] and "SPLC_HUB" in said[0]
+    assert "started recorder" not in second.stdout  # nothing was started
+    first.proc.send_signal(signal.SIGINT)
+    assert first.proc.wait(timeout=60) == 0
+
+
 def test_a_service_with_a_bad_config_is_reported(tmp_path: Path) -> None:
     hub = f"tcp/127.0.0.1:{free_port()}"
     up = Up(write_profile(tmp_path, hub, RECORDER + "flush_s = 5\n"), tmp_path)
