@@ -89,9 +89,8 @@ SIZES = {
     # The policy uses the DeepSets encoder there (IQL about 28 steps/s on 2 cores; the attention encoder
     # about 7), and learns its actions in the goal frame (the trainer's default; docs/experiments.md, "What the policy needed").
     # Its policy is the best of the periodic evaluations (every 4k steps, 200 episodes on the validation
-    # seeds 22000-22199, never the test cases): closed-loop success swings between nearby checkpoints. Every 2k
-    # steps until session 15: with the actor at 1e-3 the three reference seeds and the TurtleBot 4 run all kept a
-    # multiple of 4k (20k, 24k, 16k; 24k), and the tracker's evaluations took a third of the TurtleBot 4 training.
+    # seeds 22000-22199, never the test cases): closed-loop success swings between nearby checkpoints (why every
+    # 4k and not 2k: docs/experiments.md, "What the policy needed").
     "quick": PipelineSizes(transitions=200_000, queries=800, reward_steps=300, rl_steps=24_000,
                            reward_batch=64, encoder="deepsets", eval_every=4000, periodic_episodes=200, keep_best=True),
     # The paper's sizes (Table II and Experiments): 500k transitions, 2,000 queries, 10,000 reward steps, 100,000 RL steps.
