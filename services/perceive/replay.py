@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import dataclasses
 import time
-from typing import Any, Sequence
+from typing import Any, Callable, Sequence
 
 import numpy as np
 
@@ -29,8 +29,6 @@ from contracts import WorldsState
 from services.evaluator.perception import TrackedPerception
 from splc_domain.crowd import CrowdBatch, CrowdConfig
 from splc_domain.dataset import OUTCOME_RUNNING
-
-OUTCOME_DRIFT_NOTE = "episodes whose replayed outcome differs from the recorded one"
 
 
 @dataclasses.dataclass
@@ -52,14 +50,16 @@ def episode_spans(episode: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarr
     return episode[starts], starts, counts
 
 
-def replay_tracker_observations(world: CrowdConfig, arrays: dict[str, np.ndarray], seed_of: Any, lidar: LidarConfig,
+def replay_tracker_observations(world: CrowdConfig, arrays: dict[str, np.ndarray], seed_of: Callable[[int], int],
+                                lidar: LidarConfig,
                                 worlds: int = 64, episodes: Sequence[int] | None = None,
                                 source: str = "tracker") -> ReplayResult:
     """The tracker's observations of the rows of ``episodes`` (indices into the dataset's episode runs; default all).
 
     ``seed_of(episode_id)`` gives each episode's seed (the collection's seed plan); ``lidar`` is the sensor the
-    lockstep simulator renders; ``source``: where the tracks come from (:data:`services.evaluator.perception.TRACK_SOURCES`; ``true-tracks``
-    gives back the recorded observations, the replay's control). Rows of episodes not replayed are left zero."""
+    lockstep simulator renders; ``source``: where the tracks come from
+    (:data:`services.evaluator.perception.TRACK_SOURCES`; ``true-tracks`` gives back the recorded observations, the
+    replay's control). Rows of episodes not replayed are left zero."""
     ep_ids, starts, counts = episode_spans(np.asarray(arrays["episode"]))
     order = np.arange(ep_ids.size) if episodes is None else np.asarray(episodes, dtype=np.int64)
     recorded_obs, actions = arrays["observations"], np.asarray(arrays["actions"], dtype=np.float64)
@@ -88,7 +88,8 @@ def replay_tracker_observations(world: CrowdConfig, arrays: dict[str, np.ndarray
         scanner.reset(slot, int(seed_of(int(ep_ids[k]))), batch.ped_velocities[slot])
         slot_step[slot] = 0
 
-    def tracked(rows: np.ndarray, steps: np.ndarray) -> np.ndarray:
+    def tracked(rows: np.ndarray, steps: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The tracker's and the true observations of the worlds ``rows`` in their present states."""
         pose = np.column_stack([batch.robot_position[rows], batch.robot_theta[rows]])
         truth = batch.observe()[rows]
         state = WorldsState(
@@ -119,7 +120,7 @@ def replay_tracker_observations(world: CrowdConfig, arrays: dict[str, np.ndarray
         scanner.advance(batch.ped_velocities, world.dt)
         tick += 1
         slot_step[rows] += 1
-        nxt, _ = tracked(rows, slot_step[rows])
+        nxt, truth_next = tracked(rows, slot_step[rows])
         next_out[idx] = nxt
         current[rows] = nxt
         last = slot_step[rows] >= counts[order[slot_job[rows]]]
@@ -137,7 +138,7 @@ def replay_tracker_observations(world: CrowdConfig, arrays: dict[str, np.ndarray
             current[fresh], truth = tracked(fresh, slot_step[fresh])
         going = rows[~last]
         if going.size:
-            _check(going, batch.observe()[going], slot_job, slot_step, order, starts, recorded_obs, max_err)
+            _check(going, truth_next[~last], slot_job, slot_step, order, starts, recorded_obs, max_err)
         if fresh.size:
             _check(fresh, truth, slot_job, slot_step, order, starts, recorded_obs, max_err)
     wall = time.perf_counter() - t0
