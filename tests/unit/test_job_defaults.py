@@ -181,9 +181,13 @@ def test_the_main_jobs_policy_learns_on_the_trackers_view_by_default() -> None:
     import inspect
 
     from services.jobs.pipeline import pipeline
+    from services.jobs.sizes import pipeline_perception
 
-    assert build_parser().parse_args(["pipeline"]).perception == "tracker"
-    assert inspect.signature(pipeline).parameters["perception"].default == "tracker"
+    # unset: the world's default, the tracker's replayed view in the reference world, the augmentation elsewhere
+    assert build_parser().parse_args(["pipeline"]).perception == ""
+    assert inspect.signature(pipeline).parameters["perception"].default == ""
+    assert pipeline_perception("reference") == "tracker-replay"
+    assert pipeline_perception("turtlebot4") == pipeline_perception("paper") == "tracker"
     assert build_parser().parse_args(["pipeline", "--perception", "truth"]).perception == "truth"
 
 
