@@ -4,7 +4,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from services.cli.common import add_json_flag, print_json
+from services.cli.common import add_json_flag, print_job_result
 from services.cli.config_flags import ConfigFlags
 from services.perceive.service import PerceiveConfig
 from services.runtime import ConfigError
@@ -34,11 +34,5 @@ def run_perceive(args: argparse.Namespace) -> int:
     except JobError as exc:
         print(f"splc perceive: {exc}")
         return 1
-    result = {"outputs": dict(msg.outputs), "metrics": dict(msg.metrics)}
-    if args.json:
-        print_json(result)
-    else:
-        print(f"dataset: {result['outputs'].get('dataset')}")
-        for k, v in sorted(result["metrics"].items()):
-            print(f"  {k:<34} {v:g}")
+    print_job_result(msg.outputs, msg.metrics, args.json)
     return 0

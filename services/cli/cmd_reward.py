@@ -4,7 +4,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from services.cli.common import add_json_flag, print_json
+from services.cli.common import add_json_flag, print_job_result
 from services.cli.config_flags import ConfigFlags
 from services.relabel.service import RelabelConfig
 from services.reward_learner.service import RewardLearnerConfig
@@ -47,13 +47,6 @@ def run_reward(args: argparse.Namespace) -> int:
     except JobError as exc:
         print(f"splc reward {args.action}: {exc}")
         return 1
-    result = {"outputs": dict(msg.outputs), "metrics": dict(msg.metrics)}
-    if args.json:
-        print_json(result)
-    else:
-        for k, v in result["outputs"].items():
-            print(f"{k}: {v}")
-        for k, v in sorted(result["metrics"].items()):
-            print(f"  {k:<32} {v:g}")
+    print_job_result(msg.outputs, msg.metrics, args.json)
     return 0
 

@@ -5,6 +5,7 @@ import argparse
 import json
 import sys
 import time
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
@@ -44,6 +45,17 @@ def default_run_dir(kind: str, name: str) -> Path:
 
 def print_json(obj: Any) -> None:
     print(json.dumps(obj, indent=None, sort_keys=True))
+
+
+def print_job_result(outputs: Mapping[str, str], metrics: Mapping[str, float], as_json: bool) -> None:
+    """A job command's result (its JobFinished): one JSON object, or a line per output and per figure."""
+    if as_json:
+        print_json({"outputs": dict(outputs), "metrics": dict(metrics)})
+        return
+    for k, v in outputs.items():
+        print(f"{k}: {v}")
+    for k, v in sorted(metrics.items()):
+        print(f"  {k:<34} {v:g}")
 
 
 def add_json_flag(p: argparse.ArgumentParser) -> None:
