@@ -66,11 +66,11 @@ ROBOT_PATH = ("actuation", "policy", "leg_tracker", "robot")
 """Modules whose freezing may leave a robot moving on stale commands: the launcher stops the robot first. They
 run until stopped, never end on their own, so a token lost while one runs means it froze."""
 FROZEN_GRACE_S = 0.5
-TAKEN_QUERY_S = 0.5
-"""How long the launcher asks the bus for live services of its profile's names before it starts its own."""
 """A robot-path process still running this long after its health token went (its session's lease ran out:
 frozen, or a deadlock that starved Zenoh's threads) is taken for frozen. Any other service, which may be ending its
 job (its bus closed, the interpreter still tearing down torch), gets the launcher's stop timeout instead."""
+TAKEN_QUERY_S = 0.5
+"""How long the launcher asks the bus for live services of its profile's names before it starts its own."""
 
 
 class Launcher:
