@@ -41,6 +41,7 @@ from splc_domain.learning.batches import MinibatchStream
 from splc_domain.learning.queries import PreferenceQueries, as_queries, split_indices
 
 FORMAT = "splc-reward-model/1"
+SELECTIONS = ("validation", "auc", "last")
 
 Progress = Callable[[int, float, float], None]
 
@@ -112,13 +113,18 @@ class RewardTrainConfig:
     velocities, or "goal", rotated into the observation's frame. Training does not convert: the caller
     gives queries in this frame, and relabelling converts the dataset's actions the same way."""
     validation_fraction: float = 0.0
-    """Share of the *training* queries set aside to pick the model: every ``log_every`` steps the ensemble
-    is scored on them and the state with the best validation accuracy (ties: lower loss) is kept. 0: the
-    last state is kept. The held-out split is never used for this choice."""
+    """Share of the *training* queries set aside to score the model: every ``log_every`` steps the ensemble
+    is scored on them (logged), and with ``selection`` "validation" the state with the best validation accuracy
+    (ties: lower loss) is kept. The held-out split is never used for any choice."""
+    selection: Literal["validation", "auc", "last"] = "validation"
+    """Which logged state is kept. "validation": the best validation accuracy (ties: lower loss), when there is a
+    validation split (``validation_fraction``), else the last state; "auc": the best label-free score that
+    ``train_reward``'s ``label_free`` gives (the collision-vs-goal AUC on the dataset's episodes,
+    ``adapters.learning.reward_selection``; ties: the earlier); "last": the last state."""
     patience: int | None = None
-    """With a validation split: stop once this many log steps in a row have not improved on the kept state
-    (``steps`` stays the cap). None: train all ``steps`` (the reward learner's 0, converted in its
-    ``train_config``)."""
+    """With a selection score (a validation split, or ``selection`` "auc"): stop once this many log steps in a row
+    have not improved on the kept state (``steps`` stays the cap). None: train all ``steps`` (the reward learner's 0,
+    converted in its ``train_config``)."""
     log_every: int = 100
     """Steps between ``progress`` calls (and history entries); the last step is always logged."""
     eval_batch: int = 1024
@@ -163,10 +169,17 @@ class RewardTrainConfig:
             bad("early_stop_accuracy", "must be in (0, 1] or None")
         if self.patience is not None and (not isinstance(self.patience, int) or self.patience < 1):
             bad("patience", "must be an integer >= 1 or None")
-        if self.patience is not None and self.validation_fraction == 0:
-            bad("patience", "needs a validation split (validation_fraction > 0)")
+        if self.selection not in SELECTIONS:
+            bad("selection", f"must be one of {SELECTIONS}")
+        if self.patience is not None and not self.selects:
+            bad("patience", 'needs a selection score (validation_fraction > 0 with selection "validation", or "auc")')
         if self.num_threads is not None and self.num_threads < 1:
             bad("num_threads", "must be >= 1 or None")
+
+    @property
+    def selects(self) -> bool:
+        """Whether a score picks the kept state (else the last one is kept)."""
+        return self.selection == "auc" or (self.selection == "validation" and self.validation_fraction > 0)
 
     @classmethod
     def paper(cls, **overrides: Any) -> "RewardTrainConfig":
@@ -352,7 +365,8 @@ def _member_step(member: nn.Module, opt: torch.optim.Optimizer, data: Mapping[st
 def train_reward(cfg: RewardTrainConfig, queries: PreferenceQueries | Mapping[str, np.ndarray],
                  progress: Progress | None = None, resume: str | Path | None = None,
                  resume_every: int = 500, should_stop: Callable[[], bool] | None = None,
-                 on_resume: Callable[[int, str], None] | None = None) -> tuple[Ensemble, dict[str, Any]]:
+                 on_resume: Callable[[int, str], None] | None = None,
+                 label_free: Callable[[nn.Module], float] | None = None) -> tuple[Ensemble, dict[str, Any]]:
     """Train ``cfg.ensemble`` members for ``cfg.steps`` steps each; returns (model in eval mode, report).
 
     ``progress(step, loss, acc)`` is called every ``log_every`` steps with that interval's
@@ -362,7 +376,15 @@ def train_reward(cfg: RewardTrainConfig, queries: PreferenceQueries | Mapping[st
     and these queries, training continues from there; the report's ``resumed_from_step`` says where
     (0: from scratch) and ``resume_note`` why a file there was not used. ``should_stop`` is asked before
     every step; when it says yes, :class:`TrainingStopped` is raised (the last resume point stays).
-    ``on_resume(step, note)`` hears, before the first step, where training goes on from and why a file was not used."""
+    ``on_resume(step, note)`` hears, before the first step, where training goes on from and why a file was not used.
+    ``label_free(model)``: a score of the model that needs no label (``reward_selection.approach_auc_scorer``), taken
+    at every log step and logged as the history's sixth column (its fourth and fifth, the validation accuracy and
+    loss, are None without a split); ``selection`` "auc" keeps its best state and needs it.
+
+    History rows: [step, loss, accuracy] and, with a validation split or a label-free score, [validation accuracy,
+    validation loss], then with a label-free score [score]."""
+    if cfg.selection == "auc" and label_free is None:
+        raise ValueError('RewardTrainConfig.selection "auc" needs a label_free score (the dataset\'s episodes)')
     q = as_queries(queries)
     if len(q) < 2 and cfg.heldout_fraction > 0:
         raise ValueError("need at least 2 queries for a held-out split")
@@ -399,7 +421,7 @@ def train_reward(cfg: RewardTrainConfig, queries: PreferenceQueries | Mapping[st
         acc_loss, acc_correct, acc_counted, acc_n = 0.0, 0, 0, 0
         early_stopped, step = False, 0
         val_q = q.take(val_idx) if len(val_idx) else None
-        best: tuple[float, float] | None = None  # (validation accuracy, -loss) of the kept state
+        best: tuple[float, float] | None = None  # the selection's score of the kept state (_log_scores)
         best_state: dict[str, Tensor] | None = None
         best_step = 0
         train_before = 0.0
@@ -431,17 +453,14 @@ def train_reward(cfg: RewardTrainConfig, queries: PreferenceQueries | Mapping[st
                 mean_loss = acc_loss / acc_n
                 mean_acc = acc_correct / acc_counted if acc_counted else float("nan")
                 history.append([step, mean_loss, mean_acc])
-                if val_q is not None:
-                    v = evaluate_reward(model, val_q, cfg.eval_batch, device)  # restores training mode
-                    score = (v["accuracy"] if v["accuracy"] is not None else 0.0, -(v["loss"] or 0.0))
-                    history[-1] += [v["accuracy"], v["loss"]]
-                    if best is None or score > best:
-                        best, best_step = score, step
-                        best_state = {k: t.detach().clone() for k, t in model.state_dict().items()}
+                score = _log_scores(model, val_q, label_free, cfg, device, history[-1])
+                if score is not None and (best is None or score > best):
+                    best, best_step = score, step
+                    best_state = {k: t.detach().clone() for k, t in model.state_dict().items()}
                 acc_loss, acc_correct, acc_counted, acc_n = 0.0, 0, 0, 0
                 early_stopped = cfg.early_stop_accuracy is not None and mean_acc > cfg.early_stop_accuracy
-                if cfg.patience is not None and val_q is not None and step - best_step >= cfg.patience * cfg.log_every:
-                    early_stopped = True  # validation has not improved for `patience` log steps
+                if cfg.patience is not None and best is not None and step - best_step >= cfg.patience * cfg.log_every:
+                    early_stopped = True  # the selection score has not improved for `patience` log steps
                 if resume_path is not None and (step - last_saved >= resume_every or step == cfg.steps or early_stopped):
                     reward_resume.save(resume_path, reward_resume.ResumePoint(
                         step=step, early_stopped=early_stopped, train_s=train_before + time.perf_counter() - t0,
@@ -472,8 +491,7 @@ def train_reward(cfg: RewardTrainConfig, queries: PreferenceQueries | Mapping[st
                    "zero_weight": int((weight == 0).sum()), "segment_length": q.length},
         "steps": step, "early_stopped": early_stopped, "resumed_from_step": resumed_from, "resume_note": resume_note,
         "selected_step": best_step if best_state is not None else step,
-        "validation_accuracy": None if best is None else best[0],
-        "validation_loss": None if best is None else -best[1],
+        **_selected_scores(cfg, history, best_step if best_state is not None else step),
         "train_seconds": train_s, "steps_per_s": step / train_s if train_s > 0 else None,
         "train_loss": train_eval["loss"], "train_accuracy": train_eval["accuracy"],
         "heldout_loss": None if held_eval is None else held_eval["loss"],
@@ -483,6 +501,32 @@ def train_reward(cfg: RewardTrainConfig, queries: PreferenceQueries | Mapping[st
         "device": str(device), "torch": str(torch.__version__),
     }
     return model, report
+
+
+def _log_scores(model: nn.Module, val_q: PreferenceQueries | None, label_free: Callable[[nn.Module], float] | None,
+                cfg: RewardTrainConfig, device: torch.device, row: list[Any]) -> tuple[float, float] | None:
+    """Scores ``model`` at a log step, appends them to its history ``row``; the selection's score (higher is better)."""
+    v = evaluate_reward(model, val_q, cfg.eval_batch, device) if val_q is not None else None  # restores training mode
+    if v is not None or label_free is not None:
+        row += [None, None] if v is None else [v["accuracy"], v["loss"]]
+    auc = None
+    if label_free is not None:
+        auc = float(label_free(model))  # relabel restores training mode and draws no random number
+        row.append(auc)
+    if cfg.selection == "auc":
+        return auc, (-(v["loss"] or 0.0) if v is not None else 0.0)
+    if cfg.selection == "validation" and v is not None:
+        return (v["accuracy"] if v["accuracy"] is not None else 0.0), -(v["loss"] or 0.0)
+    return None
+
+
+def _selected_scores(cfg: RewardTrainConfig, history: list[list[Any]], step: int) -> dict[str, Any]:
+    """The kept step's logged scores (None where not logged): what the report says the state was chosen on."""
+    row = next((h for h in history if int(h[0]) == step), [])
+    return {"selection": cfg.selection,
+            "validation_accuracy": row[3] if len(row) > 3 else None,
+            "validation_loss": row[4] if len(row) > 4 else None,
+            "selected_auc": row[5] if len(row) > 5 else None}
 
 
 # -- persistence ---------------------------------------------------------------------------

@@ -49,9 +49,13 @@ class RewardLearnerConfig(JobConfig):
     """Share of queries held out for accuracy and loss."""
     validation_fraction: float = opt(0.0, ge=0, lt=1)
     """Share of the training queries that picks the best logged state (0: keep the last); never the held-out ones."""
+    selection: str = opt("validation", choices=("validation", "auc", "last"))
+    """Which logged state (every 100 steps) is kept: "validation", the best accuracy on the validation split (the
+    last state without one); "auc", the best collision-vs-goal AUC on a sample of ``dataset``'s episodes (label-free,
+    needs ``dataset``); "last", the last state."""
     patience: int = opt(0, ge=0)
-    """With a validation split: stop after this many log steps (100 steps each) without a better validation
-    score; ``steps`` stays the cap. 0: train all steps."""
+    """With a selection score (a validation split, or selection "auc"): stop after this many log steps (100 steps
+    each) without a better score; ``steps`` stays the cap. 0: train all steps."""
     permute_peds: bool = False
     """Augment minibatches by shuffling each segment's pedestrian rows (the joint state is a set)."""
     action_frame: str = opt("world", choices=("world", "goal"))
@@ -76,8 +80,10 @@ class RewardLearnerConfig(JobConfig):
             raise ConfigError("labels: give the preference dataset directory")
         if not (Path(self.labels) / "preferences.npz").exists():
             raise ConfigError(f"labels: {self.labels!r} holds no preferences.npz")
-        if self.patience and not self.validation_fraction:
-            raise ConfigError("patience: needs a validation split (validation_fraction > 0)")
+        if self.selection == "auc" and not self.dataset:
+            raise ConfigError("dataset: selection 'auc' scores the reward on the dataset the labels index")
+        if self.patience and not (self.selection == "auc" or (self.selection == "validation" and self.validation_fraction)):
+            raise ConfigError("patience: needs a selection score (validation_fraction > 0, or selection 'auc')")
         if self.action_frame == "goal" and not self.dataset:
             raise ConfigError("dataset: action_frame 'goal' needs the dataset the labels index (its robot and goal positions)")
 
@@ -93,7 +99,7 @@ class RewardLearnerConfig(JobConfig):
         per_method = {"model": self.model or None, "lr": self.lr, "weight_decay": self.weight_decay}  # None: the recipe's
         return recipe(ensemble=self.ensemble, steps=self.steps, batch_size=self.batch_size, mixup_alpha=self.mixup_alpha,
                       heldout_fraction=self.heldout_fraction, validation_fraction=self.validation_fraction,
-                      patience=self.patience or None, permute_peds=self.permute_peds, action_frame=self.action_frame,
+                      selection=self.selection, patience=self.patience or None, permute_peds=self.permute_peds, action_frame=self.action_frame,
                       seed=self.seed, device=self.device, num_threads=self.threads or None,
                       **{k: v for k, v in per_method.items() if v is not None})
 
@@ -109,6 +115,7 @@ class RewardLearnerService(JobService):
         from adapters import dataset_store, preference_store
         from splc_domain.control.action_frame import actions_in_frame
         from adapters.learning.relabel import relabel
+        from adapters.learning.reward_selection import approach_auc_scorer
         from adapters.learning.reward_training import save_reward_model, train_reward
 
         cfg: RewardLearnerConfig = self.config  # type: ignore[assignment]
@@ -149,8 +156,12 @@ class RewardLearnerService(JobService):
                     bar.initial = bar.n = bar.last_print_n = step
 
         resume = Path(cfg.out_dir) / "resume.pt" if cfg.resume_every else None
+        # the label-free score is logged whenever the dataset is given: any run's report shows both curves
+        scorer = approach_auc_scorer(data.arrays, data.dt, tcfg.action_frame, length, cfg.device) if data is not None else None
+        if scorer is None and cfg.selection == "auc":
+            raise ConfigError("selection: 'auc' needs a dataset with both goal and collision episode ends")
         model, report = train_reward(tcfg, queries, progress, resume=resume, resume_every=max(1, cfg.resume_every),
-                                     should_stop=self.stopping.is_set, on_resume=on_resume)
+                                     should_stop=self.stopping.is_set, on_resume=on_resume, label_free=scorer)
         if bar is not None:
             bar.close()
         report = {**report, "method": cfg.method, "labels": meta.get("label_set", ""), "dataset_id": meta.get("dataset", "")}

@@ -45,7 +45,7 @@ def reward_auc(rewards: np.ndarray, positive_mask: np.ndarray, negative_mask: np
     return float((rank_sum - n_pos * (n_pos + 1) / 2.0) / (n_pos * n_neg))
 
 
-def _approach_rows(arrays: dict[str, np.ndarray], dt: float) -> tuple[np.ndarray, np.ndarray]:
+def approach_rows(arrays: dict[str, np.ndarray], dt: float) -> tuple[np.ndarray, np.ndarray]:
     """(goal, collision): masks of the rows in the last ``APPROACH_S`` before each kind of episode end."""
     window = max(1, round(APPROACH_S / dt))
     episode, outcome = np.asarray(arrays["episode"]), np.asarray(arrays["outcome"])
@@ -62,7 +62,7 @@ def _approach_rows(arrays: dict[str, np.ndarray], dt: float) -> tuple[np.ndarray
 def auc_collision_vs_goal(rewards: np.ndarray, arrays: dict[str, np.ndarray], dt: float) -> dict[str, float]:
     """AUC of the reward at ranking the last second before reaching the goal above the last second before a collision;
     ``dt``: the dataset's seconds per step (the window is ``APPROACH_S / dt`` steps, 4 at the reference's 0.25 s)."""
-    return _report(rewards, *_approach_rows(arrays, dt))
+    return _report(rewards, *approach_rows(arrays, dt))
 
 
 def _report(rewards: np.ndarray, goal: np.ndarray, collision: np.ndarray) -> dict[str, float]:
@@ -74,5 +74,5 @@ def _report(rewards: np.ndarray, goal: np.ndarray, collision: np.ndarray) -> dic
 def collision_vs_goal_report(rewards: np.ndarray, arrays: dict[str, np.ndarray], dt: float) -> dict[str, float]:
     """:func:`auc_collision_vs_goal`, or ``{}`` for a dataset without both kinds of episode end (a tiny one, or a
     world where the behaviour policy never collides, as the TurtleBot 4 world with its pedestrians' berth)."""
-    goal, collision = _approach_rows(arrays, dt)
+    goal, collision = approach_rows(arrays, dt)
     return _report(rewards, goal, collision) if goal.any() and collision.any() else {}

@@ -88,6 +88,24 @@ def test_reward_validation_split_and_row_permutation(chain: dict[str, Path]) -> 
     assert report["resumed_from_step"] == 0 and not (tmp / "r-val" / "resume.pt").exists()  # removed once the model is written
 
 
+def test_reward_kept_by_its_label_free_auc(chain: dict[str, Path]) -> None:
+    """``--selection auc`` keeps the logged state whose reward best ranks the dataset's last second before the goal
+    above the last second before a collision; the report logs that score at every log step, next to validation."""
+    tmp = chain["tmp"]
+    r = splc("reward", "train", "--labels", str(tmp / "l"), "--dataset", str(tmp / "c"), "--steps", "300",
+             "--selection", "auc", "--validation-fraction", "0.25", "--threads", "1", "--out", str(tmp / "r-auc"), cwd=tmp)
+    report = json.loads((tmp / "r-auc" / "report.json").read_text())
+    scores = {int(h[0]): h[5] for h in report["history"]}
+    assert sorted(scores) == [100, 200, 300] and all(0.0 <= a <= 1.0 for a in scores.values())
+    assert report["selection"] == "auc" and report["selected_auc"] == max(scores.values())
+    assert scores[report["selected_step"]] == max(scores.values())
+    assert r["metrics"]["selected_auc"] == report["selected_auc"]  # type: ignore[index]
+    refused = subprocess.run([sys.executable, "-m", "services.cli.main", "reward", "train", "--labels", str(tmp / "l"),
+                              "--selection", "auc", "--out", str(tmp / "r-auc-refused")], capture_output=True, text=True,
+                             cwd=tmp, timeout=120, env={**os.environ, "PYTHONPATH": str(REPO)})
+    assert refused.returncode == 2 and "dataset" in refused.stdout and not (tmp / "r-auc-refused").exists()
+
+
 @pytest.mark.parametrize("stop", ["SIGINT", "SIGTERM"])
 def test_a_stopped_reward_training_resumes_where_it_stopped(chain: dict[str, Path], stop: str) -> None:
     """Ctrl-C (or a kill) of ``splc reward train`` stops the service before its next step; the same command

@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 from dataclasses import replace
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -348,3 +349,59 @@ def test_patience_can_be_added_when_resuming(tmp_path: Path) -> None:
     # the kept state is the same; patience that was not there before the stop applies at the next log step
     assert straight["steps"] < 60 and resumed["early_stopped"] and resumed["steps"] == 70
     assert resumed["selected_step"] == straight["selected_step"] and resumed["heldout_loss"] == straight["heldout_loss"]
+
+
+def _feature0_score(data: PreferenceQueries) -> Callable[[torch.nn.Module], float]:
+    """A label-free score for the tests: how well the model's segment scores follow obs feature 0's mean."""
+    from adapters.learning.reward_training import segment_scores, query_tensors
+
+    b = query_tensors(data, torch.device("cpu"))
+    target = torch.as_tensor(data.obs1[:, :, 0].mean(1) - data.obs0[:, :, 0].mean(1))
+
+    def score(model: torch.nn.Module) -> float:
+        was = model.training
+        model.eval()
+        with torch.inference_mode():
+            s0, s1 = segment_scores(model.members[0], b)
+        model.train(was)
+        return float(((s1 - s0).sign() == target.sign()).float().mean())
+
+    return score
+
+
+def test_label_free_selection_keeps_the_best_scored_state_of_the_same_trajectory() -> None:
+    data = synthetic(200)
+    cfg = small_mlp(steps=300, log_every=10, validation_fraction=0.25, lr=3e-2)
+    calls: list[int] = []
+    inner = _feature0_score(data)
+
+    def score(model: torch.nn.Module) -> float:
+        calls.append(1)
+        return inner(model)
+
+    _, by_val = train_reward(cfg, data)
+    model, by_auc = train_reward(replace(cfg, selection="auc"), data, label_free=score)
+    _, last = train_reward(replace(cfg, selection="last"), data, label_free=inner)
+    assert len(calls) == 30
+    # scoring draws nothing from the training's random streams: the three runs train the same states
+    assert [h[:5] for h in by_auc["history"]] == by_val["history"] == [h[:5] for h in last["history"]]
+    scores = {int(h[0]): h[5] for h in by_auc["history"]}
+    assert by_auc["selected_step"] == min(s for s, a in scores.items() if a == max(scores.values()))  # ties: the earlier
+    assert by_auc["selected_auc"] == max(scores.values()) == inner(model)
+    assert by_auc["selection"] == "auc" and by_val["selection"] == "validation"
+    assert last["selected_step"] == 300 and last["selected_auc"] == scores[300]
+    with pytest.raises(ValueError, match="label_free"):
+        train_reward(replace(cfg, selection="auc"), data)
+
+
+def test_label_free_patience_and_a_score_without_a_validation_split() -> None:
+    data = synthetic(200)
+    cfg = small_mlp(steps=400, log_every=10, lr=3e-2, selection="auc", patience=3)
+    _, report = train_reward(cfg, data, label_free=_feature0_score(data))
+    assert report["early_stopped"] and report["steps"] == report["selected_step"] + 30
+    assert all(h[3] is None and h[4] is None for h in report["history"])  # no validation split: no validation scores
+    assert report["validation_accuracy"] is None and report["selected_auc"] is not None
+    with pytest.raises(ValueError, match="patience"):
+        RewardTrainConfig(selection="last", patience=3)
+    with pytest.raises(ValueError, match="selection"):
+        RewardTrainConfig(selection="best")  # type: ignore[arg-type]

@@ -1,0 +1,43 @@
+#!/usr/bin/env bash
+# The reward-selection study (issue 14, section 2; docs/experiments.md, "Which reward state to keep"): the paper's
+# data and labels (500k transitions, 2,000 SPLC queries), six reward variants trained by `splc reward train`, each
+# relabelled into one dataset and given to IQL with the same seed and steps, then 500 test cases; finally the table
+# and the plot (services/report/reward_study.py). Resumable: a step whose output exists is skipped, so the same
+# command continues a stopped study. About 2 h on 2 cores.
+#   deploy/reward_study.sh OUT            (RL_STEPS=24000, REWARD_STEPS=3000, SEED=0 by default)
+set -uo pipefail
+cd "$(dirname "$0")/.."
+[ $# -eq 1 ] || { echo "usage: deploy/reward_study.sh OUT" >&2; exit 2; }
+S=$(mkdir -p "$1" && cd "$1" && pwd)
+if [ -x .venv/bin/splc ]; then SPLC=.venv/bin/splc; PY=.venv/bin/python; else SPLC=splc; PY=python3; fi
+RL_STEPS=${RL_STEPS:-24000}; REWARD_STEPS=${REWARD_STEPS:-3000}; SEED=${SEED:-0}
+log() { echo "$(date +%T) $*" | tee -a "$S/study.log"; }
+step() {  # step NAME OUTPUT command...: runs the command unless OUTPUT exists; its JSON goes to NAME.json
+  local name=$1 output=$2; shift 2
+  [ -e "$output" ] && return 0
+  "$@" --json > "$S/$name.json" 2> "$S/$name.err"; log "$name exit $?"
+}
+step collect "$S/collect/dataset" $SPLC collect --world reference --transitions 500000 --out "$S/collect" --no-progress
+step label "$S/labels/preferences.npz" $SPLC label "$S/collect" --method splc --queries 2000 --seed "$SEED" --out "$S/labels"
+step relabel-hr "$S/data" $SPLC reward relabel --dataset "$S/collect" --column hr --out "$S/data"
+reward() {  # reward NAME flags...: a reward variant, relabelled into S/data as column NAME (z-scored, as the pipeline's)
+  local name=$1; shift
+  step "reward-$name" "$S/reward-$name/reward_model.pt" $SPLC reward train --labels "$S/labels" --dataset "$S/collect" \
+    --batch-size 64 --threads 2 --seed "$SEED" "$@" --out "$S/reward-$name"
+  step "relabel-$name" "$S/relabel-$name.json" $SPLC reward relabel --dataset "$S/data" --column "$name" --normalise zscore \
+    --model "$S/reward-$name/reward_model.pt" --out "$S/data"
+}
+V="--validation-fraction 0.1 --steps $REWARD_STEPS"
+reward w-auc $V --selection auc                         # world-frame actions, kept by the label-free AUC
+reward w-val $V --selection validation --patience 5     # kept by validation accuracy (the paper size's rule)
+reward w-last $V --selection last                       # no early stop: the last state
+reward q300 --selection last --steps 300                # the quick size's recipe: 300 steps, no split
+reward g-auc $V --selection auc --action-frame goal     # goal-frame actions, by AUC
+reward g-val $V --selection validation --patience 5 --action-frame goal
+for c in w-val w-auc w-last q300 g-auc g-val; do
+  step "iql-$c" "$S/iql-$c/policy/policy.pt" $SPLC train --dataset "$S/data" --reward "$c" --algo iql --encoder deepsets \
+    --steps "$RL_STEPS" --reward-scale 0.1 --actor-lr 0.001 --seed "$SEED" --perception truth --eval-perception truth \
+    --eval-every 4000 --eval-episodes 200 --keep-best --out "$S/iql-$c/policy"
+  step "eval-$c" "$S/iql-$c/eval" $SPLC evaluate "$S/iql-$c/policy/policy.pt" --episodes 500 --label "iql-$c" --out "$S/iql-$c/eval"
+done
+"$PY" -m services.report.reward_study "$S"
