@@ -5,6 +5,8 @@
 # and the plot (services/report/reward_study.py). Resumable: a step whose output exists is skipped, so the same
 # command continues a stopped study. About 2 h on 2 cores.
 #   deploy/reward_study.sh OUT            (RL_STEPS=24000, REWARD_STEPS=3000, SEED=0 by default)
+# Beside another job (a compare, `splc up`) give it a hub of its own, SPLC_HUB=tcp/127.0.0.1:PORT: the launcher refuses
+# services whose names a live one on the bus holds. One training at a time on a 2-core machine.
 set -uo pipefail
 cd "$(dirname "$0")/.."
 [ $# -eq 1 ] || { echo "usage: deploy/reward_study.sh OUT" >&2; exit 2; }
