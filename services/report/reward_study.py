@@ -76,13 +76,28 @@ def study_markdown(rows: Sequence[dict[str, Any]]) -> str:
     return "\n".join(lines) + "\n"
 
 
-def study_figure(rows: Sequence[dict[str, Any]], path: Path) -> Path:
-    """One panel per reward metric: the metric (x) against the policy's test success (y), a labelled point per variant."""
-    fig = Figure(figsize=(4.2 * len(METRICS), 3.6), layout="constrained")
+def study_figure(rows: Sequence[dict[str, Any]], path: Path, curves: dict[str, list[list[Any]]] | None = None) -> Path:
+    """One panel per reward metric: the metric (x) against the policy's test success (y), a labelled point per variant;
+    with ``curves`` (variant -> its reward training's history), a last panel of the label-free AUC (solid) and the
+    validation accuracy (dashed) over the reward's training steps."""
+    panels = len(METRICS) + (1 if curves else 0)
+    fig = Figure(figsize=(4.2 * panels, 3.6), layout="constrained")
     FigureCanvasAgg(fig)
     done = [r for r in rows if r["success"] is not None]
+    if curves:
+        ax = fig.add_subplot(1, panels, panels)
+        for k, (name, history) in enumerate(sorted(curves.items())):
+            logged = [h for h in history if len(h) > 5]
+            colour = f"C{k % 10}"
+            ax.plot([h[0] for h in logged], [h[5] for h in logged], color=colour, label=name)
+            ax.plot([h[0] for h in logged if h[3] is not None], [h[3] for h in logged if h[3] is not None], color=colour,
+                    linestyle="--")
+        ax.set_xlabel("reward training step")
+        ax.set_ylabel("AUC (solid), validation accuracy (dashed)")
+        ax.legend(fontsize=7)
+        ax.grid(alpha=0.3)
     for i, (key, label) in enumerate(METRICS):
-        ax = fig.add_subplot(1, len(METRICS), i + 1)
+        ax = fig.add_subplot(1, panels, i + 1)
         points = [(r[key], 100 * r["success"], r["variant"]) for r in done if r[key] is not None]
         ax.scatter([p[0] for p in points], [p[1] for p in points], color="tab:blue")
         for x, y, name in points:
@@ -101,7 +116,9 @@ def write_study(study: Path) -> dict[str, Path]:
         raise FileNotFoundError(f"{study}: no reward-* variant directory")
     (study / "study.json").write_text(json.dumps(rows, indent=2))
     (study / "study.md").write_text(study_markdown(rows))
-    return {"json": study / "study.json", "markdown": study / "study.md", "figure": study_figure(rows, study / "study.png")}
+    curves = {r["variant"]: (_read(study / f"reward-{r['variant']}" / "report.json") or {}).get("history", []) for r in rows}
+    figure = study_figure(rows, study / "study.png", {k: v for k, v in curves.items() if any(len(h) > 5 for h in v)})
+    return {"json": study / "study.json", "markdown": study / "study.md", "figure": figure}
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -14,7 +14,8 @@ pytestmark = pytest.mark.unit
 def _variant(study: Path, name: str, held: float, auc: float, success: float | None) -> None:
     (study / f"reward-{name}").mkdir(parents=True)
     report = {"config": {"action_frame": "world"}, "selection": "auc", "steps": 3000, "selected_step": 700,
-              "heldout_accuracy": held, "validation_accuracy": 0.8, "selected_auc": auc - 0.01, "auc_collision_vs_goal": auc}
+              "heldout_accuracy": held, "validation_accuracy": 0.8, "selected_auc": auc - 0.01, "auc_collision_vs_goal": auc,
+              "history": [[100, 0.6, 0.7, 0.75, 0.6, auc - 0.02], [200, 0.5, 0.8, 0.8, 0.55, auc - 0.01]]}
     (study / f"reward-{name}" / "report.json").write_text(json.dumps(report))
     if success is not None:
         (study / f"iql-{name}.json").write_text(json.dumps({"metrics": {"selected_step": 20000.0, "selected_success": 0.9}}))
