@@ -513,7 +513,7 @@ def _log_scores(model: nn.Module, val_q: PreferenceQueries | None, label_free: C
     if label_free is not None:
         auc = float(label_free(model))  # relabel restores training mode and draws no random number
         row.append(auc)
-    if cfg.selection == "auc":
+    if cfg.selection == "auc" and auc is not None:  # train_reward refuses "auc" without a score
         return auc, (-(v["loss"] or 0.0) if v is not None else 0.0)
     if cfg.selection == "validation" and v is not None:
         return (v["accuracy"] if v["accuracy"] is not None else 0.0), -(v["loss"] or 0.0)
