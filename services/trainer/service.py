@@ -48,8 +48,9 @@ AUGMENTATION = {"truth": "truth", "tracker": "tracker", "tracker-replay": "truth
 class TrainerConfig(JobConfig):
     dataset: str = ""
     """Dataset directory (relabelled datasets carry reward_<column>.npy)."""
-    reward: str = opt("splc", choices=("env", "hr", "hpr", "rpr", "splc", "human"))
-    """Reward column: env (the simulator's), hr (handcrafted), hpr, rpr, splc (learned; the project's method)."""
+    reward: str = "splc"
+    """Reward column: env (the simulator's) or one the dataset was relabelled with: hr (handcrafted), hpr, rpr, human,
+    splc (learned; the project's method), or any name given to ``splc reward relabel --column``."""
     algo: str = opt("iql", choices=("iql", "cql", "td3bc"))
     """Offline RL algorithm (CORL defaults)."""
     encoder: str = opt("attention", choices=("attention", "deepsets", "mlp"))
@@ -110,6 +111,10 @@ class TrainerConfig(JobConfig):
     def validate(self) -> None:
         if not self.dataset or not (Path(self.dataset) / "meta.json").exists():
             raise ConfigError(f"dataset: {self.dataset!r} is not a dataset directory")
+        columns = ["env", *sorted(_meta(self.dataset).get("reward_columns", {}))]
+        if self.reward not in columns:
+            raise ConfigError(f"reward: {self.dataset} has no reward column {self.reward!r} (has: {', '.join(columns)}; "
+                              "`splc reward relabel --column NAME` adds one)")
         if self.perception == "tracker-replay" and TRACKER_VIEW not in _meta(self.dataset).get("observation_views", {}):
             raise ConfigError(f"perception: tracker-replay reads the dataset's {TRACKER_VIEW!r} view, which {self.dataset} "
                               "lacks (`splc perceive --dataset D --out D` adds it)")
