@@ -116,11 +116,12 @@ class RewardTrainConfig:
     """Share of the *training* queries set aside to score the model: every ``log_every`` steps the ensemble
     is scored on them (logged), and with ``selection`` "validation" the state with the best validation accuracy
     (ties: lower loss) is kept. The held-out split is never used for any choice."""
-    selection: Literal["validation", "auc", "last"] = "validation"
-    """Which logged state is kept. "validation": the best validation accuracy (ties: lower loss), when there is a
-    validation split (``validation_fraction``), else the last state; "auc": the best label-free score that
-    ``train_reward``'s ``label_free`` gives (the collision-vs-goal AUC on the dataset's episodes,
-    ``adapters.learning.reward_selection``; ties: the earlier); "last": the last state."""
+    selection: Literal["validation", "auc", "last"] = "last"
+    """Which logged state is kept. "last": the last state (Table II gives no selection; the reward-selection study,
+    docs/experiments.md, "Which reward state to keep", found it gave the best policy); "validation": the best
+    validation accuracy (ties: lower loss), when there is a validation split (``validation_fraction``), else the last
+    state; "auc": the best label-free score that ``train_reward``'s ``label_free`` gives (the collision-vs-goal AUC on
+    the dataset's episodes, ``adapters.learning.reward_selection``; ties: the earlier)."""
     patience: int | None = None
     """With a selection score (a validation split, or ``selection`` "auc"): stop once this many log steps in a row
     have not improved on the kept state (``steps`` stays the cap). None: train all ``steps`` (the reward learner's 0,

@@ -98,13 +98,12 @@ SIZES = {
     # 7.4 IQL steps/s here (100k steps: ~3.8 h) and cloned the behaviour far worse (docs/experiments.md). About 2.6 h of
     # reward training (1.05 steps/s in the pipeline) plus ~60 min of IQL on 2 cores; --resume continues an
     # interrupted run, the reward from its last resume point (every 100 steps).
-    # 10k steps at batch 256 are ~1,400 passes over 1,800 training queries, so the reward model keeps the
-    # state that does best on a tenth of them (the reference code stops early at 96.8% training accuracy).
-    # It stops once 2,000 steps have not improved on that state: in the first paper run validation peaked at
-    # step 300 and its loss rose from step 500 while training accuracy went to 0.99 (1,300 steps).
+    # The reward model trains all 10k steps and keeps the last state, as Table II (no selection given). Keeping the
+    # state that did best on a validation tenth of the training queries (the first paper runs: kept at step 300,
+    # stopped by patience at 2,300) gave IQL a worse policy on the paper's labels: 86.4% against 96.0% for the last
+    # state and 93.6% for the best label-free AUC (one seed each; docs/experiments.md, "Which reward state to keep").
     "paper": PipelineSizes(transitions=500_000, queries=2000, reward_steps=10_000, rl_steps=100_000,
-                           encoder="deepsets", eval_every=5000, periodic_episodes=200, keep_best=True,
-                           reward_validation=0.1, reward_patience=20),
+                           encoder="deepsets", eval_every=5000, periodic_episodes=200, keep_best=True),
 }
 
 WORLD_TRANSITION_FACTOR = {"turtlebot4": 3}

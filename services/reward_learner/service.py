@@ -48,11 +48,13 @@ class RewardLearnerConfig(JobConfig):
     heldout_fraction: float = opt(0.1, ge=0, lt=1)
     """Share of queries held out for accuracy and loss."""
     validation_fraction: float = opt(0.0, ge=0, lt=1)
-    """Share of the training queries that picks the best logged state (0: keep the last); never the held-out ones."""
-    selection: str = opt("validation", choices=("validation", "auc", "last"))
-    """Which logged state (every 100 steps) is kept: "validation", the best accuracy on the validation split (the
-    last state without one); "auc", the best collision-vs-goal AUC on a sample of ``dataset``'s episodes (label-free,
-    needs ``dataset``); "last", the last state."""
+    """Share of the training queries set aside to score each logged state (what selection "validation" keeps by);
+    never the held-out ones."""
+    selection: str = opt("last", choices=("last", "validation", "auc"))
+    """Which logged state (every 100 steps) is kept: "last", the last state; "validation", the best accuracy on the
+    validation split (the last state without one); "auc", the best collision-vs-goal AUC on a sample of ``dataset``'s
+    episodes (label-free, needs ``dataset``). On the paper's labels the last state gave IQL 96.0% where the validation
+    rule's gave 86.4% and the AUC's 93.6% (one seed each; docs/experiments.md, "Which reward state to keep")."""
     patience: int = opt(0, ge=0)
     """With a selection score (a validation split, or selection "auc"): stop after this many log steps (100 steps
     each) without a better score; ``steps`` stays the cap. 0: train all steps."""

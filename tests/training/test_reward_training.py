@@ -186,7 +186,7 @@ def test_row_permutation_training_learns_a_row_invariant_preference() -> None:
 
 def test_validation_split_picks_the_best_logged_state() -> None:
     data = synthetic()
-    cfg = small_mlp(steps=200, log_every=20, validation_fraction=0.25)
+    cfg = small_mlp(steps=200, log_every=20, validation_fraction=0.25, selection="validation")
     model, report = train_reward(cfg, data)
     c = report["counts"]
     assert (c["train"], c["validation"], c["heldout"]) == (270, 90, 40)
@@ -255,7 +255,7 @@ def _kill_at(step: int):  # type: ignore[no-untyped-def]
     return progress
 
 
-@pytest.mark.parametrize("cfg", [small_pt(steps=90, log_every=10, validation_fraction=0.2, ensemble=2),
+@pytest.mark.parametrize("cfg", [small_pt(steps=90, log_every=10, validation_fraction=0.2, selection="validation", ensemble=2),
                                  small_mlp(steps=60, log_every=10, mixup=True, permute_peds=True, ped_features=3)],
                          ids=["pt-dropout-validation-ensemble", "mlp-mixup-permute"])
 def test_an_interrupted_training_resumes_bit_identically(tmp_path: Path, cfg: RewardTrainConfig) -> None:
@@ -326,7 +326,7 @@ def test_a_resume_point_from_before_a_new_config_field_still_resumes(tmp_path: P
 
 def test_patience_stops_once_validation_has_not_improved_for_that_many_log_steps() -> None:
     data = synthetic(200)
-    cfg = small_mlp(steps=400, log_every=10, validation_fraction=0.25, lr=3e-2)  # a high rate: validation peaks early
+    cfg = small_mlp(steps=400, log_every=10, validation_fraction=0.25, selection="validation", lr=3e-2)  # a high rate: validation peaks early
     _, full = train_reward(cfg, data)
     _, short = train_reward(replace(cfg, patience=3), data)
     assert short["early_stopped"] and short["steps"] == short["selected_step"] + 30 < 400
@@ -339,7 +339,7 @@ def test_patience_stops_once_validation_has_not_improved_for_that_many_log_steps
 
 def test_patience_can_be_added_when_resuming(tmp_path: Path) -> None:
     data = synthetic(200)
-    cfg = small_mlp(steps=400, log_every=10, validation_fraction=0.25, lr=3e-2)
+    cfg = small_mlp(steps=400, log_every=10, validation_fraction=0.25, selection="validation", lr=3e-2)
     point = tmp_path / "resume.pt"
     with pytest.raises(_Killed):
         train_reward(cfg, data, _kill_at(60), resume=point, resume_every=10)
@@ -371,7 +371,7 @@ def _feature0_score(data: PreferenceQueries) -> Callable[[torch.nn.Module], floa
 
 def test_label_free_selection_keeps_the_best_scored_state_of_the_same_trajectory() -> None:
     data = synthetic(200)
-    cfg = small_mlp(steps=300, log_every=10, validation_fraction=0.25, lr=3e-2)
+    cfg = small_mlp(steps=300, log_every=10, validation_fraction=0.25, selection="validation", lr=3e-2)
     calls: list[int] = []
     inner = _feature0_score(data)
 

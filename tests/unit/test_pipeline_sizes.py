@@ -12,6 +12,7 @@ from adapters.bus import BusConfig
 from services.jobs import pipeline
 from services.jobs.pipeline import shared_data
 from services.jobs.run_dir import Run
+from services.reward_learner.service import RewardLearnerConfig
 from services.jobs.sizes import LEARNED_REWARD_SCALE, REWARD_NORMALISATION, SIZES
 
 RELABELLED = '{"reward_columns": {"hr": {}, "hpr": {}, "rpr": {}, "splc": {}}}'
@@ -24,7 +25,8 @@ def test_the_paper_size_has_the_papers_sizes() -> None:
     paper = SIZES["paper"]
     assert (paper.transitions, paper.queries, paper.reward_steps, paper.reward_batch, paper.rl_steps) == (
         500_000, 2000, 10_000, 256, 100_000)
-    assert paper.eval_episodes == 500 and paper.keep_best and (paper.reward_validation, paper.reward_patience) == (0.1, 20)
+    assert paper.eval_episodes == 500 and paper.keep_best and (paper.reward_validation, paper.reward_patience) == (0.0, 0)
+    assert RewardLearnerConfig.selection == "last"  # all 10k steps, the last state: what the reward study supports
     quick = SIZES["quick"]
     assert quick.eval_episodes == 500 and (quick.reward_validation, quick.reward_patience) == (0.0, 0)  # the measured 90.8% recipe
     assert {s.reward_action_frame for s in SIZES.values()} == {"world"}
@@ -67,8 +69,8 @@ def test_each_reward_step_gets_the_sizes_settings(tmp_path: Path, monkeypatch: p
     run = Run(tmp_path, resume=False, say=lambda _: None)
     shared_data(run, SIZES["paper"], "reference", ["splc", "hr"], seed=3, bus_config=BusConfig())
     (reward,) = calls["reward"]
-    asked = {"method": "splc", "steps": 10_000, "ensemble": 1, "batch_size": 256, "validation_fraction": 0.1,
-             "action_frame": "world", "patience": 20, "seed": 3, "device": "cpu",
+    asked = {"method": "splc", "steps": 10_000, "ensemble": 1, "batch_size": 256, "validation_fraction": 0.0,
+             "action_frame": "world", "patience": 0, "seed": 3, "device": "cpu",
              "labels": str(tmp_path / "labels" / "splc"), "dataset": str(tmp_path / "collect" / "dataset")}
     assert reward == dataclasses.replace(RewardLearnerConfig(), **asked)  # every other setting is the service's default
     columns = {c.column: c for c in calls["relabel"]}
