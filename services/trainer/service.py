@@ -111,7 +111,9 @@ class TrainerConfig(JobConfig):
     def validate(self) -> None:
         if not self.dataset or not (Path(self.dataset) / "meta.json").exists():
             raise ConfigError(f"dataset: {self.dataset!r} is not a dataset directory")
-        columns = ["env", *sorted(_meta(self.dataset).get("reward_columns", {}))]
+        # the column files, as the dataset store reads them (a directory that several relabellings wrote into keeps
+        # every column's file, while its meta.json lists the last relabelling's)
+        columns = ["env", *sorted(f.name[len("reward_"):-len(".npy")] for f in Path(self.dataset).glob("reward_*.npy"))]
         if self.reward not in columns:
             raise ConfigError(f"reward: {self.dataset} has no reward column {self.reward!r} (has: {', '.join(columns)}; "
                               "`splc reward relabel --column NAME` adds one)")

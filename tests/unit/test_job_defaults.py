@@ -30,7 +30,8 @@ REPO = Path(__file__).resolve().parents[2]
 
 def _dataset(root: Path) -> Path:
     (root / "d").mkdir()
-    (root / "d" / "meta.json").write_text('{"reward_columns": {"splc": {}}}')  # relabelled: the trainer's default column
+    (root / "d" / "meta.json").write_text("{}")
+    (root / "d" / "reward_splc.npy").write_bytes(b"")  # relabelled: the trainer's default column is there
     return root / "d"
 
 
@@ -131,19 +132,19 @@ def test_tracker_replay_needs_the_datasets_tracker_view(tmp_path: Path) -> None:
     d = _dataset(tmp_path)
     with pytest.raises(ConfigError, match=r"^perception: .*splc perceive"):
         build_config(TrainerConfig, {"dataset": str(d), "perception": "tracker-replay"})
-    (d / "meta.json").write_text(json.dumps({"observation_views": {"tracker": {}}, "reward_columns": {"splc": {}}}))
+    (d / "meta.json").write_text(json.dumps({"observation_views": {"tracker": {}}}))
     cfg = build_config(TrainerConfig, {"dataset": str(d), "perception": "tracker-replay"})
     assert cfg.rl_config().perception == "truth"  # its observations are the tracker's already: no augmentation on top
 
 
 def test_the_trainer_learns_from_any_column_the_dataset_has_and_refuses_one_it_lacks(tmp_path: Path) -> None:
-    import json
-
     from services.runtime import ConfigError, build_config
     from services.trainer.service import TrainerConfig
 
     d = _dataset(tmp_path)
-    (d / "meta.json").write_text(json.dumps({"reward_columns": {"hr": {}, "w-auc": {}}}))
+    (d / "reward_splc.npy").unlink()
+    for column in ("hr", "w-auc"):  # the column files, as several relabellings into one directory leave them
+        (d / f"reward_{column}.npy").write_bytes(b"")
     assert build_config(TrainerConfig, {"dataset": str(d), "reward": "w-auc"}).reward == "w-auc"  # a name relabel gave
     assert build_config(TrainerConfig, {"dataset": str(d), "reward": "env"}).reward == "env"  # the simulator's, always there
     with pytest.raises(ConfigError, match=r"^reward: .* has no reward column 'splc' \(has: env, hr, w-auc; `splc reward relabel"):

@@ -15,8 +15,14 @@ from services.jobs.run_dir import Run
 from services.reward_learner.service import RewardLearnerConfig
 from services.jobs.sizes import LEARNED_REWARD_SCALE, REWARD_NORMALISATION, SIZES
 
-RELABELLED = '{"reward_columns": {"hr": {}, "hpr": {}, "rpr": {}, "splc": {}}}'
-"""A fake relabelled dataset's meta.json: the trainer's config checks that the reward column is there."""
+
+
+def fake_relabelled(d: Path, meta: str = "{}") -> None:
+    """A fake relabelled dataset in ``d``: a meta.json and the reward columns' files the trainer's config checks for."""
+    d.mkdir(parents=True, exist_ok=True)
+    (d / "meta.json").write_text(meta)
+    for column in ("hr", "hpr", "rpr", "splc"):
+        (d / f"reward_{column}.npy").write_bytes(b"")
 
 pytestmark = pytest.mark.unit
 
@@ -44,7 +50,7 @@ def test_each_reward_step_gets_the_sizes_settings(tmp_path: Path, monkeypatch: p
     # The fakes leave the files each step's config is checked against: a dataset, labels, a model.
     def collected(world: str, n: int, out: Path, progress: bool, bus_config: BusConfig) -> dict[str, Any]:
         (out / "dataset").mkdir(parents=True)
-        (out / "dataset" / "meta.json").write_text(RELABELLED)
+        fake_relabelled(out / "dataset")
         return {"transitions": n, "dataset": str(out / "dataset")}
 
     def labelled(dataset: Path, ls: str, n: int, out: Path, seed: int, bus_config: BusConfig) -> dict[str, Any]:
@@ -82,7 +88,7 @@ def test_each_reward_step_gets_the_sizes_settings(tmp_path: Path, monkeypatch: p
 def test_each_training_gets_the_sizes_settings(tmp_path: Path) -> None:
     from services.trainer.service import TrainerConfig
 
-    (tmp_path / "meta.json").write_text(RELABELLED)
+    fake_relabelled(tmp_path)
     quick = SIZES["quick"]
     cfg = quick.trainer_config(tmp_path, "splc", "td3bc", 2, "paper", threads=1)
     asked = {"dataset": str(tmp_path), "reward": "splc", "algo": "td3bc", "seed": 2, "eval_profile": "paper",
@@ -96,7 +102,7 @@ def test_each_training_gets_the_sizes_settings(tmp_path: Path) -> None:
     assert robust == dataclasses.replace(quick.trainer_config(tmp_path, "splc", "iql", 0, "reference"), perception="tracker",
                                          eval_perception="tracker")  # chosen on what the robot will see
     assert robust.rl_config().perception == "tracker" and cfg.rl_config().perception == "truth"
-    (tmp_path / "meta.json").write_text('{"observation_views": {"tracker": {}}, "reward_columns": {"splc": {}}}')  # what splc perceive adds
+    fake_relabelled(tmp_path, '{"observation_views": {"tracker": {}}}')  # what splc perceive adds
     replayed = quick.trainer_config(tmp_path, "splc", "iql", 0, "reference", perception="tracker-replay")
     assert (replayed.perception, replayed.eval_perception) == ("tracker-replay", "tracker")
 
@@ -104,7 +110,7 @@ def test_each_training_gets_the_sizes_settings(tmp_path: Path) -> None:
 def test_a_turtlebot4_policy_learns_in_its_robots_box_and_crowd(tmp_path: Path) -> None:
     from services.jobs.sizes import sizes_for
 
-    (tmp_path / "meta.json").write_text(RELABELLED)
+    fake_relabelled(tmp_path)
     rl = SIZES["quick"].trainer_config(tmp_path, "splc", "iql", 0, "turtlebot4").rl_config()
     assert (rl.kinematics, rl.world_profile, rl.obs_dim, rl.num_peds) == ("unicycle", "turtlebot4", 65, 5)
     # Its episodes are three times longer in steps: three times the transitions for the same episodes.
@@ -113,7 +119,7 @@ def test_a_turtlebot4_policy_learns_in_its_robots_box_and_crowd(tmp_path: Path) 
 
 
 def test_a_cells_library_config_is_the_trainer_jobs(tmp_path: Path) -> None:
-    (tmp_path / "meta.json").write_text(RELABELLED)
+    fake_relabelled(tmp_path)
     paper = SIZES["paper"]
     assert paper.rl_config("splc", "cql", 1) == paper.trainer_config(tmp_path, "splc", "cql", 1, "reference").rl_config()
     reward = paper.reward_train_config("hpr")
@@ -170,7 +176,7 @@ def test_results_show_every_policy_evaluated_in_the_directory(tmp_path: Path, mo
 
     panels: list[list[tuple[str, Path]]] = []
     (tmp_path / "data").mkdir()
-    (tmp_path / "data" / "meta.json").write_text(RELABELLED)  # the relabelled dataset the trainer's config names
+    fake_relabelled(tmp_path / "data")  # the relabelled dataset the trainer's config names
     monkeypatch.setattr(pipeline, "shared_data", lambda *a, **kw: {"data": str(tmp_path / "data")})
     monkeypatch.setattr(pipeline, "train_and_evaluate", train_and_evaluate)
     monkeypatch.setattr(services.report.figures, "comparison_figures", lambda out, p: panels.append(p))
@@ -196,7 +202,7 @@ def test_each_step_reads_the_paths_the_steps_before_it_returned(tmp_path: Path, 
 
     # The steps' outputs lie elsewhere than the run directory, with the files each next config is checked against.
     (elsewhere / "dataset").mkdir(parents=True)
-    (elsewhere / "dataset" / "meta.json").write_text(RELABELLED)
+    fake_relabelled(elsewhere / "dataset")
     (elsewhere / "labels").mkdir()
     (elsewhere / "labels" / "preferences.npz").write_bytes(b"")
     (elsewhere / "model.pt").write_bytes(b"")
@@ -230,9 +236,8 @@ def test_the_reference_worlds_policy_learns_on_the_replayed_tracker_view(tmp_pat
 
     assert pipeline_perception("reference") == "tracker-replay" and pipeline_perception("turtlebot4") == "tracker"
     relabelled, viewed = tmp_path / "data", tmp_path / "viewed"
-    for d, meta in ((relabelled, RELABELLED), (viewed, '{"observation_views": {"tracker": {}}, "reward_columns": {"splc": {}}}')):
-        d.mkdir()
-        (d / "meta.json").write_text(meta)
+    for d, meta in ((relabelled, "{}"), (viewed, '{"observation_views": {"tracker": {}}}')):
+        fake_relabelled(d, meta)
     asked: dict[str, Any] = {}
 
     def perceive(cfg: Any, out: Path, bus_config: BusConfig) -> SimpleNamespace:
