@@ -72,8 +72,8 @@ class Dataset:
             return np.asarray(self.arrays["rewards"], dtype=np.float32)
         f = self.root / f"reward_{name}.npy"
         if not f.exists():
-            have = ["env", *sorted(self.meta.get("reward_columns", {}))]
-            raise DatasetError(f"dataset {self.root} has no reward column {name!r} (has: {', '.join(have)})")
+            raise DatasetError(f"dataset {self.root} has no reward column {name!r} "
+                               f"(has: {', '.join(reward_columns(self.root))})")
         return np.load(f, mmap_mode="r")
 
     def observation_view(self, name: str) -> dict[str, np.ndarray]:
@@ -84,6 +84,14 @@ class Dataset:
             raise DatasetError(f"dataset {self.root} has no observation view {name!r} (has: {have}; `splc perceive` adds "
                                "the tracker's)")
         return {k: np.load(f, mmap_mode="r") for k, f in files.items()}
+
+
+def reward_columns(path: str | Path) -> list[str]:
+    """The reward columns of the dataset at ``path``, read from its files as :meth:`Dataset.reward_column` reads them:
+    ``env`` first, then the relabelled names, sorted. Not meta.json's ``reward_columns``, which keeps only the last
+    writer's entry when relabellings into one directory overlap."""
+    names = (f.name[len("reward_"):-len(".npy")] for f in Path(path).glob("reward_*.npy"))
+    return ["env", *sorted(names)]
 
 
 def rows_of(msg: TransitionBatch) -> dict[str, np.ndarray]:
@@ -165,13 +173,17 @@ def build(recordings: Iterable[str | Path], out: str | Path, capacity: int | Non
 
 
 def linked_copy(src: str | Path, dst: str | Path) -> Path:
-    """A new dataset directory sharing the arrays of ``src`` (hard links, copies across filesystems)."""
+    """A new dataset directory sharing the arrays of ``src`` (hard links, copies across filesystems).
+
+    ``dst`` may already hold the same dataset (a second relabelling into one directory): the columns and views it
+    gained there stay listed in its meta.json. One holding another dataset is refused, not overwritten."""
     import os
     import shutil
 
     s, d = Path(src), Path(dst)
     if s.resolve() == d.resolve():
         return d
+    kept = _derived_entries(s, d)
     d.mkdir(parents=True, exist_ok=True)
     for f in s.iterdir():
         if f.is_dir():  # a job's own directory (its run logs): not the dataset's
@@ -186,7 +198,30 @@ def linked_copy(src: str | Path, dst: str | Path) -> Path:
             except OSError:
                 pass
         shutil.copyfile(f, target)
+    if any(kept.values()):
+        meta = json.loads((d / "meta.json").read_text())
+        for key, entries in kept.items():
+            meta[key] = {**entries, **meta.get(key, {})}  # the source's own entries describe the files just linked
+        (d / "meta.json").write_text(json.dumps(meta, indent=2, sort_keys=True))
     return d
+
+
+_DERIVED = {"reward_columns": ("reward_{}.npy",), "observation_views": ("observations_{}.npy", "next_observations_{}.npy")}
+"""meta.json's lists of arrays added after recording, and the files each entry names."""
+
+
+def _derived_entries(src: Path, dst: Path) -> dict[str, dict[str, Any]]:
+    """The columns and views ``dst`` holds (listed in its meta.json, files present), when it holds ``src``'s dataset."""
+    if not (dst / "meta.json").exists():
+        return {}
+    theirs = json.loads((dst / "meta.json").read_text())
+    ours = json.loads((src / "meta.json").read_text())
+    if theirs.get("content_sha256") != ours.get("content_sha256"):
+        raise DatasetError(f"{dst} holds another dataset (id {str(theirs.get('content_sha256'))[:16]}, not "
+                           f"{str(ours.get('content_sha256'))[:16]} of {src}): choose another output directory")
+    return {key: {name: info for name, info in theirs.get(key, {}).items()
+                  if all((dst / pattern.format(name)).exists() for pattern in files)}
+            for key, files in _DERIVED.items()}
 
 
 def _save_new(path: Path, array: np.ndarray) -> None:

@@ -26,6 +26,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from adapters.dataset_store import reward_columns
 from services.runtime.job_service import JobConfig, JobService
 from services.perceive.service import VIEW as TRACKER_VIEW
 from services.runtime import ConfigError, opt
@@ -111,9 +112,7 @@ class TrainerConfig(JobConfig):
     def validate(self) -> None:
         if not self.dataset or not (Path(self.dataset) / "meta.json").exists():
             raise ConfigError(f"dataset: {self.dataset!r} is not a dataset directory")
-        # the column files, as the dataset store reads them (a directory that several relabellings wrote into keeps
-        # every column's file, while its meta.json lists the last relabelling's)
-        columns = ["env", *sorted(f.name[len("reward_"):-len(".npy")] for f in Path(self.dataset).glob("reward_*.npy"))]
+        columns = reward_columns(self.dataset)
         if self.reward not in columns:
             raise ConfigError(f"reward: {self.dataset} has no reward column {self.reward!r} (has: {', '.join(columns)}; "
                               "`splc reward relabel --column NAME` adds one)")

@@ -79,6 +79,37 @@ def test_a_linked_copys_new_columns_leave_the_source_as_it_was(tmp_path: Path) -
     assert dataset_store.load(dst).reward_column("hr").tolist() == [5.0] * 6
 
 
+def test_a_second_relabelling_into_one_directory_keeps_the_first_ones_column(tmp_path: Path) -> None:
+    src = tiny(tmp_path / "src", dt=0.25)
+    dst = dataset_store.linked_copy(src, tmp_path / "dst")
+    dataset_store.add_reward_column(dst, "hr", np.full(6, 1.0), {"source": "hr"})
+    dataset_store.add_observation_view(dst, "tracker", np.ones((6, 78)), np.ones((6, 78)), {"source": "tracker"})
+    dataset_store.linked_copy(src, dst)  # the next relabelling starts from the source again
+    dataset_store.add_reward_column(dst, "splc", np.full(6, 2.0), {"source": "splc"})
+    data = dataset_store.load(dst)
+    assert data.meta["reward_columns"] == {"hr": {"source": "hr"}, "splc": {"source": "splc"}}
+    assert data.meta["observation_views"] == {"tracker": {"source": "tracker"}}
+    assert dataset_store.reward_columns(dst) == ["env", "hr", "splc"] and data.reward_column("hr").tolist() == [1.0] * 6
+
+
+def test_reward_columns_are_read_from_the_files(tmp_path: Path) -> None:
+    root = tiny(tmp_path / "d", dt=0.25)
+    np.save(root / "reward_w-auc.npy", np.zeros(6, np.float32))  # a column meta.json does not list
+    assert dataset_store.reward_columns(root) == ["env", "w-auc"]
+    with pytest.raises(DatasetError, match=r"no reward column 'splc' \(has: env, w-auc\)"):
+        dataset_store.load(root).reward_column("splc")
+
+
+def test_a_linked_copy_over_another_dataset_is_refused_and_leaves_it(tmp_path: Path) -> None:
+    src = tiny(tmp_path / "src", dt=0.25)
+    other = tmp_path / "other"
+    dataset_store.save(other, {"rewards": np.ones(3, np.float32)}, {"dt": 0.25})
+    before = (other / "meta.json").read_text()
+    with pytest.raises(DatasetError, match=r"holds another dataset .*choose another output directory"):
+        dataset_store.linked_copy(src, other)
+    assert (other / "meta.json").read_text() == before and dataset_store.load(other).transitions == 3
+
+
 def test_a_directory_that_is_not_a_dataset_is_a_dataset_error(tmp_path: Path) -> None:
     with pytest.raises(DatasetError, match="is not a dataset") as caught:
         dataset_store.load(tmp_path)
