@@ -16,13 +16,15 @@ from services.jobs.sizes import PipelineSizes
 LEARNED_METHODS = ("splc", "hpr", "rpr")
 
 
-def cell_hours(steps_per_s: float, eval_episodes_per_s: float, sizes: PipelineSizes) -> float:
-    """Wall hours of one cell trained and evaluated at ``sizes``."""
+def cell_hours(steps_per_s: float, eval_episodes_per_s: float, sizes: PipelineSizes, algo: str = "") -> float:
+    """Wall hours of one cell of ``algo`` (its ``sizes.rl_steps_of``; none given: ``rl_steps``) trained and
+    evaluated at ``sizes``."""
     if steps_per_s <= 0 or eval_episodes_per_s <= 0:
         raise ValueError(f"rates must be positive, got {steps_per_s} steps/s and {eval_episodes_per_s} episodes/s")
-    periodic = sizes.rl_steps // sizes.eval_every if sizes.eval_every else 0
+    steps = sizes.rl_steps_of(algo)
+    periodic = steps // sizes.eval_every if sizes.eval_every else 0
     episodes = periodic * sizes.periodic_episodes + sizes.eval_episodes
-    return (sizes.rl_steps / steps_per_s + episodes / eval_episodes_per_s) / 3600.0
+    return (steps / steps_per_s + episodes / eval_episodes_per_s) / 3600.0
 
 
 def matrix_estimate(steps_per_s: Mapping[str, float], eval_episodes_per_s: float,
@@ -33,7 +35,7 @@ def matrix_estimate(steps_per_s: Mapping[str, float], eval_episodes_per_s: float
     steps_per_s: gradient steps/s of one cell of each algorithm; reward_steps_per_s: steps/s of each learned
     method's reward training (its whole ensemble).
     """
-    per_cell = {algo: cell_hours(rate, eval_episodes_per_s, sizes) for algo, rate in steps_per_s.items()}
+    per_cell = {algo: cell_hours(rate, eval_episodes_per_s, sizes, algo) for algo, rate in steps_per_s.items()}
     cells = len(methods) * seeds
     train_hours = {algo: cells * h for algo, h in per_cell.items()}
     learned = [m for m in methods if m in LEARNED_METHODS]
@@ -42,6 +44,6 @@ def matrix_estimate(steps_per_s: Mapping[str, float], eval_episodes_per_s: float
     return {"cells_per_hour": {algo: 1.0 / h for algo, h in per_cell.items()},
             "matrix_hours": total,
             "matrix": {"cells": cells * len(per_cell), "methods": list(methods), "algos": list(per_cell), "seeds": seeds,
-                       "rl_steps": sizes.rl_steps, "reward_steps": sizes.reward_steps,
+                       "rl_steps": {algo: sizes.rl_steps_of(algo) for algo in per_cell}, "reward_steps": sizes.reward_steps,
                        "hours_per_algo": train_hours, "reward_hours": reward_hours,
                        "left_out": "the shared data steps (collect, label) and relabelling: minutes"}}

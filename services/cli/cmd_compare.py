@@ -13,6 +13,17 @@ def _names(text: str) -> tuple[str, ...]:
     return tuple(t.strip() for t in text.split(",") if t.strip())
 
 
+def _algo_steps(text: str) -> dict[str, int]:
+    """``cql=25000,td3bc=50000`` -> {"cql": 25000, "td3bc": 50000}."""
+    steps: dict[str, int] = {}
+    for item in _names(text):
+        algo, _, n = item.partition("=")
+        if not n.strip().isdigit() or int(n) < 1:
+            raise argparse.ArgumentTypeError(f"{item!r}: give ALGO=STEPS, STEPS a positive whole number")
+        steps[algo.strip()] = int(n)
+    return steps
+
+
 def add_compare_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--methods", type=_names, default=("hr", "hpr", "rpr", "splc"), help="comma-separated rewards: hr,hpr,rpr,splc (and human, with --human-labels)")
     p.add_argument("--human-labels", type=Path,
@@ -24,6 +35,8 @@ def add_compare_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--queries", type=int, help="override: preference queries per label set")
     p.add_argument("--reward-steps", type=int, help="override: reward-model gradient steps")
     p.add_argument("--rl-steps", type=int, help="override: offline RL gradient steps per cell")
+    p.add_argument("--algo-rl-steps", type=_algo_steps, metavar="ALGO=STEPS,...",
+                   help="override: RL steps of some algorithms (e.g. cql=25000: CQL runs about 8x slower per step)")
     p.add_argument("--encoder", choices=("attention", "deepsets", "mlp"), help="override: policy encoder")
     p.add_argument("--episodes", type=int, help="override: test episodes per cell (the paper: 500)")
     p.add_argument("--eval-every", type=int,
@@ -47,7 +60,7 @@ def run_compare(args: argparse.Namespace) -> int:
     from services.jobs.sizes import SIZES
 
     overrides = {k: v for k, v in {"transitions": args.transitions, "queries": args.queries, "reward_steps": args.reward_steps,
-                                   "rl_steps": args.rl_steps, "encoder": args.encoder, "eval_episodes": args.episodes,
+                                   "rl_steps": args.rl_steps, "algo_rl_steps": args.algo_rl_steps, "encoder": args.encoder, "eval_episodes": args.episodes,
                                    "eval_every": args.eval_every, "resume_every": args.resume_every}.items() if v is not None}
     try:
         spec = CompareSpec(methods=args.methods, algos=args.algos, seeds=args.seeds, world=args.world, workers=args.workers,

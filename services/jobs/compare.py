@@ -28,11 +28,11 @@ from services.jobs.cells import evaluate_cell
 from services.jobs.pipeline import shared_data, train_and_evaluate
 from services.jobs.run_dir import Run, manifest, run_config
 from services.jobs.sizes import SIZES, PipelineSizes
+from services.trainer.service import ALGOS
 from services.report import aggregate, plain, table_markdown
 
 METHODS = ("hr", "hpr", "rpr", "splc", "human")
 """Every reward a comparison can hold; human (people's labels from splc label-ui, HPR's model) needs human_labels."""
-ALGOS = ("iql", "cql", "td3bc")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -117,7 +117,9 @@ def compare(spec: CompareSpec, out: Path, resume: bool = False, say: Callable[[s
                "rewards": rewards, "cells": [{k: c[k] for k in ("method", "algo", "seed", "label", "policy")} | {"eval": c["eval"]} for c in cells],
                "failed": failed, "behaviour": behaviour}
     (out / "compare.json").write_text(json.dumps(plain(results), indent=2, default=str))
+    steps = ", ".join(f"{a.upper()} {sizes.rl_steps_of(a):,}" for a in spec.algos)
     (out / "compare.md").write_text(f"# splc compare ({spec.world}, {len(cells)} runs, {wall / 60:.1f} min)\n\n"
+                                    f"RL steps per cell: {steps}; reward steps {sizes.reward_steps:,}.\n\n"
                                     + table_markdown(rows, rewards, behaviour)
                                     + (f"\nFailed cells: {failed}\n" if failed else ""))
     (out / "manifest.json").write_text(json.dumps(manifest(run, {"compare": results["spec"]}, ex), indent=2, default=str))

@@ -97,6 +97,7 @@ def manifest(run: Run, config: dict[str, Any], executor: Any = None) -> dict[str
 
 def run_config(sizes: PipelineSizes, world: str, data_seed: int) -> dict[str, Any]:
     """What a run directory's steps depend on besides the method, algorithm and RL seed (in the step names).
-    How often resume points are written decides no number, so a directory may be resumed with another."""
-    numbers = {k: v for k, v in sizes.as_dict().items() if k != "resume_every"}
+    How often resume points are written decides no number, so a directory may be resumed with another. Per-algorithm
+    RL steps are left out when there are none, so that a directory made before they existed still resumes."""
+    numbers = {k: v for k, v in sizes.as_dict().items() if k != "resume_every" and not (k == "algo_rl_steps" and not v)}
     return {"sizes": numbers, "world": world, "data_seed": data_seed}

@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Mapping
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -9,7 +10,7 @@ from services.jobs.learning import trainer_world
 from services.relabel.service import RelabelConfig
 from services.reward_learner.service import RewardLearnerConfig
 from services.runtime import build_config
-from services.trainer.service import TrainerConfig
+from services.trainer.service import ALGOS, TrainerConfig
 
 if TYPE_CHECKING:
     from adapters.learning.offline_rl.config import OfflineRLConfig
@@ -41,6 +42,20 @@ class PipelineSizes:
     reward_action_frame: str = RewardLearnerConfig.action_frame
     """Frame of the actions the reward models read. Goal-frame actions rank the labels better but gave the quick
     size a worse policy (82.6% against 90.8%, one seed each; docs/experiments.md, "What limits the reward's held-out accuracy")."""
+
+    algo_rl_steps: Mapping[str, int] = dataclasses.field(default_factory=dict)
+    """RL steps of the algorithms that depart from ``rl_steps`` (``splc compare --algo-rl-steps cql=25000``). Table III
+    lets CQL take fewer where the matrix cannot afford 100k: about 8 h per cell on 2 cores, at 72% of the CPU's
+    matmul roofline (docs/experiments.md, "What the Table III matrix costs")."""
+
+    def __post_init__(self) -> None:
+        bad = {a: n for a, n in self.algo_rl_steps.items() if a not in ALGOS or not isinstance(n, int) or n < 1}
+        if bad:
+            raise ValueError(f"algo_rl_steps: {bad} (each an algorithm of {', '.join(ALGOS)} and a positive step count)")
+
+    def rl_steps_of(self, algo: str) -> int:
+        """The RL steps a cell of ``algo`` trains for."""
+        return int(self.algo_rl_steps.get(algo, self.rl_steps))
 
     def as_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
@@ -75,7 +90,7 @@ class PipelineSizes:
     def _trainer_values(self, dataset: str, reward: str, algo: str, seed: int, world: str, threads: int,
                         device: str) -> dict[str, Any]:
         return {"dataset": dataset, "reward": reward, "algo": algo, "seed": seed, **trainer_world(world),
-                "steps": self.rl_steps, "encoder": self.encoder, "eval_every": self.eval_every,
+                "steps": self.rl_steps_of(algo), "encoder": self.encoder, "eval_every": self.eval_every,
                 "eval_episodes": self.periodic_episodes, "keep_best": self.keep_best and self.eval_every > 0,
                 "reward_scale": 1.0 if reward in ("hr", "env") else LEARNED_REWARD_SCALE, "threads": threads,
                 "actor_lr": ACTOR_LR.get(algo, TrainerConfig.actor_lr),

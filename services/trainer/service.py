@@ -43,6 +43,8 @@ PERCEPTIONS = ("truth", "tracker", "tracker-replay")
 """What a policy can learn on (``TrainerConfig.perception``)."""
 AUGMENTATION = {"truth": "truth", "tracker": "tracker", "tracker-replay": "truth"}
 """The training library's perception per trainer perception: tracker-replay's observations are the tracker's already."""
+ALGOS = ("iql", "cql", "td3bc")
+"""The offline RL algorithms a trainer runs (adapters.learning.offline_rl.registry has their agents)."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -52,7 +54,7 @@ class TrainerConfig(JobConfig):
     reward: str = "splc"
     """Reward column: env (the simulator's) or one the dataset was relabelled with: hr (handcrafted), hpr, rpr, human,
     splc (learned; the project's method), or any name given to ``splc reward relabel --column``."""
-    algo: str = opt("iql", choices=("iql", "cql", "td3bc"))
+    algo: str = opt("iql", choices=ALGOS)
     """Offline RL algorithm (CORL defaults)."""
     encoder: str = opt("attention", choices=("attention", "deepsets", "mlp"))
     """Network encoder: the reference's per-pedestrian attention, a per-pedestrian MLP with mean pooling (DeepSets), or a plain MLP."""

@@ -48,3 +48,14 @@ def test_rows_group_by_method_and_carry_the_papers_figures() -> None:
 def test_bad_specs_name_the_field(kwargs: dict, field: str) -> None:
     with pytest.raises(ValueError, match=field):
         CompareSpec(**kwargs)
+
+
+def test_algo_rl_steps_on_the_command_line(capsys: pytest.CaptureFixture[str]) -> None:
+    from services.cli.main import build_parser
+
+    args = build_parser().parse_args(["compare", "--algo-rl-steps", "cql=25000, td3bc=50000"])
+    assert args.algo_rl_steps == {"cql": 25_000, "td3bc": 50_000}
+    for bad in ("cql", "cql=0", "cql=1e4"):
+        with pytest.raises(SystemExit) as caught:
+            build_parser().parse_args(["compare", "--algo-rl-steps", bad])
+        assert caught.value.code == 2 and "give ALGO=STEPS" in capsys.readouterr().err

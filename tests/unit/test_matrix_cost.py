@@ -32,6 +32,15 @@ def test_the_matrix_is_every_cell_and_every_learned_reward() -> None:
     assert hr_only["matrix_hours"] == pytest.approx(0.5) and hr_only["matrix"]["reward_hours"] == {}
 
 
+def test_an_algorithm_with_fewer_steps_costs_its_own_steps() -> None:
+    sizes = dataclasses.replace(PAPER, rl_steps=3600, eval_every=1200, periodic_episodes=100, eval_episodes=300,
+                                algo_rl_steps={"cql": 1200})
+    assert cell_hours(1.0, 1.0, sizes, "cql") == pytest.approx((1200 + 100 + 300) / 3600)
+    assert cell_hours(1.0, 1.0, sizes, "iql") == pytest.approx((3600 + 600) / 3600)
+    est = matrix_estimate({"iql": 1.0, "cql": 1.0}, 1.0, {}, sizes, methods=("hr",), seeds=1)
+    assert est["matrix"]["rl_steps"] == {"iql": 3600, "cql": 1200}
+
+
 def test_rates_must_be_positive() -> None:
     with pytest.raises(ValueError, match="positive"):
         cell_hours(0.0, 1.0, PAPER)

@@ -144,6 +144,27 @@ def test_resume_reuses_a_directory_only_with_the_same_sizes_world_and_data_seed(
     Run(tmp_path, resume=True, say=quiet, config=run_config(SIZES["quick"], "reference", 1))
 
 
+def test_an_algorithm_may_train_for_fewer_steps_than_the_size_gives(tmp_path: Path) -> None:
+    from services.jobs.run_dir import RunConfigError, run_config
+
+    fake_relabelled(tmp_path / "data")
+    paper = SIZES["paper"]
+    cheaper = dataclasses.replace(paper, algo_rl_steps={"cql": 25_000})
+    steps = {a: cheaper.trainer_config(tmp_path / "data", "splc", a, 0, "reference").steps for a in ("iql", "cql", "td3bc")}
+    assert steps == {"iql": 100_000, "cql": 25_000, "td3bc": 100_000}
+    assert cheaper.rl_config("hr", "cql").max_steps == 25_000 and paper.rl_steps_of("cql") == 100_000
+    for bad in ({"sac": 10}, {"cql": 0}):
+        with pytest.raises(ValueError, match=r"algo_rl_steps: .* positive step count"):
+            dataclasses.replace(paper, algo_rl_steps=bad)
+    # a directory made before per-algorithm steps existed resumes with none, and refuses a run that gives some
+    quiet = lambda _: None  # noqa: E731
+    assert "algo_rl_steps" not in run_config(paper, "reference", 0)["sizes"]
+    Run(tmp_path / "run", resume=False, say=quiet, config=run_config(paper, "reference", 0))
+    Run(tmp_path / "run", resume=True, say=quiet, config=run_config(paper, "reference", 0))
+    with pytest.raises(RunConfigError, match="another config"):
+        Run(tmp_path / "run", resume=True, say=quiet, config=run_config(cheaper, "reference", 0))
+
+
 def test_a_directory_from_before_run_json_is_resumed_as_it_is(tmp_path: Path) -> None:
     from services.jobs.run_dir import run_config
 
