@@ -112,15 +112,31 @@ def compare(spec: CompareSpec, out: Path, resume: bool = False, say: Callable[[s
     order = {(m, a): i for i, (m, a) in enumerate((m, a) for a in spec.algos for m in spec.methods)}
     cells.sort(key=lambda c: (order[(c["method"], c["algo"])], c["seed"]))
     rows = aggregate(cells)
+    figures = _case_figures(out, cells, behaviour)
     wall = time.perf_counter() - t0
     results = {"spec": {**dataclasses.asdict(spec), "sizes": sizes.as_dict()}, "wall_s": wall, "table": rows,
                "rewards": rewards, "cells": [{k: c[k] for k in ("method", "algo", "seed", "label", "policy")} | {"eval": c["eval"]} for c in cells],
-               "failed": failed, "behaviour": behaviour}
+               "failed": failed, "behaviour": behaviour, "figures": figures}
     (out / "compare.json").write_text(json.dumps(plain(results), indent=2, default=str))
     steps = ", ".join(f"{a.upper()} {sizes.rl_steps_of(a):,}" for a in spec.algos)
     (out / "compare.md").write_text(f"# splc compare ({spec.world}, {len(cells)} runs, {wall / 60:.1f} min)\n\n"
                                     f"RL steps per cell: {steps}; reward steps {sizes.reward_steps:,}.\n\n"
                                     + table_markdown(rows, rewards, behaviour)
-                                    + (f"\nFailed cells: {failed}\n" if failed else ""))
+                                    + (f"\nFailed cells: {failed}\n" if failed else "")
+                                    + "".join(f"\n![{Path(f).stem}]({f})\n" for f in figures))
     (out / "manifest.json").write_text(json.dumps(manifest(run, {"compare": results["spec"]}, ex), indent=2, default=str))
     return results
+
+
+def _case_figures(out: Path, cells: list[dict[str, Any]], behaviour: dict[str, Any]) -> list[str]:
+    """Fig. 4: every method (its lowest seed's policy) and the behaviour policy on the same test cases, in
+    ``out/figures``; the paths written, relative to ``out``. ``cells`` are in the table's order."""
+    from services.report.figures import comparison_figures
+
+    first: dict[str, dict[str, Any]] = {}
+    for c in sorted(cells, key=lambda c: c["seed"]):
+        first.setdefault(c["label"], c)
+    panels = [(label, Path(c["eval"]["out"]) / "trajectories") for label, c in first.items()]
+    panels.append((str(behaviour.get("method", "behaviour")), Path(behaviour["out"]) / "trajectories"))
+    comparison_figures(out, panels)
+    return sorted(str(p.relative_to(out)) for p in (out / "figures").glob("test_case_*.png"))

@@ -47,6 +47,9 @@ def test_compare_runs_the_matrix_on_shared_data(matrix: tuple[Path, subprocess.C
     assert {k for k in steps if k.startswith("reward-")} == {"reward-rpr", "reward-splc"}
     assert set(res["rewards"]) == {"hr", "rpr", "splc"} and "auc_collision_vs_goal" in res["rewards"]["hr"]
     assert "SPLC-IQL | 2 |" in (out / "compare.md").read_text()
+    # Fig. 4: every method and the behaviour policy on the same test cases
+    assert res["figures"] == [f"figures/test_case_{i}.png" for i in range(3)]
+    assert all((out / f).stat().st_size > 10_000 for f in res["figures"])
 
 
 def test_compare_gives_peoples_labels_a_row(matrix: tuple[Path, subprocess.CompletedProcess[str]], tmp_path: Path) -> None:
