@@ -18,6 +18,8 @@ PAPER_TABLE_III: dict[str, tuple[float, float, float, float]] = {  # success, co
 }
 PAPER_BEHAVIOUR = (0.762, 0.236, 0.002, 11.70)  # the paper's behaviour policy: success, collision, timeout, time s
 METRICS = ("success", "collision", "timeout", "nav_time_s", "discomfort", "min_separation_m")
+_RATES = ("success", "collision", "timeout")  # shown as percentages
+_FINE = ("discomfort", "min_separation_m")  # shown to 3 decimals
 
 
 def plain(value: Any) -> Any:
@@ -79,26 +81,33 @@ def aggregate(cells: list[dict[str, Any]]) -> list[dict[str, Any]]:
     return rows
 
 
-def _pm(mean: float, half: float, pct: bool) -> str:
+def _pm(mean: float, half: float, pct: bool, digits: int = 2) -> str:
+    """``mean ± half`` (a percentage to one decimal, else ``digits`` decimals); "-" for no value, no ± for one seed."""
     if not math.isfinite(mean):
         return "-"
-    scale, unit = (100.0, "%") if pct else (1.0, "")
-    text = f"{mean * scale:.1f}{unit}" if pct else f"{mean:.2f}"
-    return text + (f" ± {half * scale:.1f}" if pct and math.isfinite(half) else f" ± {half:.2f}" if math.isfinite(half) else "")
+    if pct:
+        return f"{mean * 100:.1f}%" + (f" ± {half * 100:.1f}" if math.isfinite(half) else "")
+    return f"{mean:.{digits}f}" + (f" ± {half:.{digits}f}" if math.isfinite(half) else "")
 
 
 def table_markdown(rows: list[dict[str, Any]], rewards: dict[str, dict[str, float]], behaviour: dict[str, Any] | None) -> str:
-    out = ["| method | seeds | success | collision | timeout | time (s) | paper success | paper coll. | paper timeout | paper time (s) |",
-           "|---|---|---|---|---|---|---|---|---|---|"]
+    out = ["| method | seeds | success | collision | timeout | time (s) | discomfort | min sep. (m) "
+           "| paper success | paper coll. | paper timeout | paper time (s) |",
+           "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
         p = r.get("paper")
         paper = (f"{p['success']:.1%} | {p['collision']:.1%} | {p['timeout']:.1%} | {p['nav_time_s']:.2f}" if p else "- | - | - | -")
-        out.append(f"| {r['method']} | {r['n']} | {_pm(r['success'], r['success_ci95'], True)} | {_pm(r['collision'], r['collision_ci95'], True)} | "
-                   f"{_pm(r['timeout'], r['timeout_ci95'], True)} | {_pm(r['nav_time_s'], r['nav_time_s_ci95'], False)} | {paper} |")
+        ours = " | ".join(_pm(r.get(m, float("nan")), r.get(f"{m}_ci95", float("nan")), m in _RATES, 3 if m in _FINE else 2)
+                          for m in METRICS)
+        out.append(f"| {r['method']} | {r['n']} | {ours} | {paper} |")
     if behaviour:
-        out.append(f"| behaviour (dataset policy) | - | {behaviour['success']:.1%} | {behaviour['collision']:.1%} | {behaviour['timeout']:.1%} | "
-                   f"{behaviour.get('nav_time_s') or float('nan'):.2f} | " + " | ".join(f"{v:.1%}" for v in PAPER_BEHAVIOUR[:3]) + f" | {PAPER_BEHAVIOUR[3]:.2f} |")
-    text = "\n".join(out) + "\n\nMeans over seeds ± the half-width of the 95% confidence interval (Student's t); paper: Table III (one run).\n"
+        ours = " | ".join(_pm(float("nan") if behaviour.get(m) is None else float(behaviour[m]), float("nan"), m in _RATES,
+                              3 if m in _FINE else 2) for m in METRICS)
+        out.append(f"| behaviour (dataset policy) | - | {ours} | "
+                   + " | ".join(f"{v:.1%}" for v in PAPER_BEHAVIOUR[:3]) + f" | {PAPER_BEHAVIOUR[3]:.2f} |")
+    text = "\n".join(out) + ("\n\nMeans over seeds ± the half-width of the 95% confidence interval (Student's t); paper: "
+                             "Table III (one run; it gives no discomfort or separation). Discomfort: the share of time a "
+                             "pedestrian is within the danger distance; min sep.: the smallest clearance (boundary to boundary) of an episode, mean over episodes.\n")
     if rewards:
         text += "\n| reward | held-out accuracy | AUC collision vs goal | mean r, last 1 s before goal | mean r, last 1 s before collision |\n|---|---|---|---|---|\n"
         for m, info in rewards.items():

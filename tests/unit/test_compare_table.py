@@ -43,6 +43,22 @@ def test_rows_group_by_method_and_carry_the_papers_figures() -> None:
     assert "| HR | - | 0.800 |" in md and "nan" not in md
 
 
+
+def test_the_table_shows_discomfort_and_separation_with_their_intervals() -> None:
+    cells = [_cell("splc", "iql", 0, 0.9), _cell("splc", "iql", 1, 0.8), _cell("hr", "iql", 0, 0.7)]
+    cells[1]["eval"] |= {"discomfort": 0.03, "min_separation_m": 0.5}
+    behaviour = {"success": 0.75, "collision": 0.25, "timeout": 0.0, "nav_time_s": 11.7, "discomfort": 0.2,
+                 "min_separation_m": 0.05}
+    md = table_markdown(aggregate(cells), {}, behaviour)
+    head, _, *lines = md.splitlines()
+    assert "| discomfort | min sep. (m) |" in head
+    splc = next(line for line in lines if line.startswith("| SPLC-IQL"))
+    t = 12.706205  # t(0.975, 1 dof); s / sqrt(2) is 0.01 for (0.01, 0.03) and 0.1 for (0.3, 0.5)
+    assert f"| 0.020 ± {t * 0.01:.3f} | 0.400 ± {t * 0.1:.3f} |" in splc
+    assert "| 0.010 | 0.300 | 93.4%" in next(line for line in lines if line.startswith("| HR-IQL"))  # one seed: no ±
+    assert "| 11.70 | 0.200 | 0.050 | 76.2%" in next(line for line in lines if line.startswith("| behaviour"))
+
+
 @pytest.mark.parametrize("kwargs, field", [({"methods": ("splc", "xyz")}, "methods"), ({"algos": ()}, "algos"),
                                            ({"seeds": (1, 1)}, "seeds"), ({"workers": 0}, "workers")])
 def test_bad_specs_name_the_field(kwargs: dict, field: str) -> None:
