@@ -24,12 +24,26 @@ def _algo_steps(text: str) -> dict[str, int]:
     return steps
 
 
+def _method_seeds(text: str) -> dict[str, tuple[int, ...]]:
+    """``hpr=0,rpr=0/1`` -> {"hpr": (0,), "rpr": (0, 1)}."""
+    seeds: dict[str, tuple[int, ...]] = {}
+    for item in _names(text):
+        method, _, values = item.partition("=")
+        parts = [v.strip() for v in values.split("/")]
+        if not all(p.isdigit() for p in parts):
+            raise argparse.ArgumentTypeError(f"{item!r}: give METHOD=SEED[/SEED...], seeds whole numbers")
+        seeds[method.strip()] = tuple(int(p) for p in parts)
+    return seeds
+
+
 def add_compare_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--methods", type=_names, default=("hr", "hpr", "rpr", "splc"), help="comma-separated rewards: hr,hpr,rpr,splc (and human, with --human-labels)")
     p.add_argument("--human-labels", type=Path,
                    help="method human: people's labels of this run's dataset (a splc label-ui --out directory or its human_labels.jsonl)")
     p.add_argument("--algos", type=_names, default=("iql", "td3bc"), help="comma-separated algorithms: iql,cql,td3bc")
     p.add_argument("--seeds", type=lambda t: tuple(int(x) for x in _names(t)), default=(0, 1, 2), help="comma-separated RL seeds")
+    p.add_argument("--method-seeds", type=_method_seeds, default={}, metavar="METHOD=SEED[/SEED...],...",
+                   help="seeds of some methods instead of --seeds (e.g. hpr=0,rpr=0: one seed each)")
     p.add_argument("--size", choices=("quick", "paper"), default="quick", help="base sizes (see splc pipeline)")
     p.add_argument("--transitions", type=int, help="override: dataset transitions")
     p.add_argument("--queries", type=int, help="override: preference queries per label set")
@@ -63,7 +77,7 @@ def run_compare(args: argparse.Namespace) -> int:
                                    "rl_steps": args.rl_steps, "algo_rl_steps": args.algo_rl_steps, "encoder": args.encoder, "eval_episodes": args.episodes,
                                    "eval_every": args.eval_every, "resume_every": args.resume_every}.items() if v is not None}
     try:
-        spec = CompareSpec(methods=args.methods, algos=args.algos, seeds=args.seeds, world=args.world, workers=args.workers,
+        spec = CompareSpec(methods=args.methods, algos=args.algos, seeds=args.seeds, method_seeds=args.method_seeds, world=args.world, workers=args.workers,
                            threads=args.threads, device=args.device, human_labels=str(args.human_labels.resolve()) if args.human_labels else "", sizes=dataclasses.replace(SIZES[args.size], **overrides))
     except ValueError as exc:
         print(f"splc compare: {exc}")

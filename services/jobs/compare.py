@@ -20,6 +20,7 @@ import json
 import time
 from concurrent.futures import ThreadPoolExecutor, as_completed
 from pathlib import Path
+from collections.abc import Mapping
 from typing import Any, Callable
 
 from adapters.bus import BusConfig
@@ -40,6 +41,8 @@ class CompareSpec:
     methods: tuple[str, ...] = ("hr", "hpr", "rpr", "splc")
     algos: tuple[str, ...] = ("iql", "td3bc")
     seeds: tuple[int, ...] = (0, 1, 2)
+    method_seeds: Mapping[str, tuple[int, ...]] = dataclasses.field(default_factory=dict)
+    """Seeds of the methods that depart from ``seeds`` (Table III: HPR and RPR over one seed where three do not fit)."""
     sizes: PipelineSizes = SIZES["quick"]
     world: str = "reference"
     workers: int = 1
@@ -54,12 +57,19 @@ class CompareSpec:
             bad = [v for v in values if v not in allowed]
             if bad or not values:
                 raise ValueError(f"{name}: {bad or 'empty'} not in {allowed}")
-        if not self.seeds or len(set(self.seeds)) != len(self.seeds):
-            raise ValueError(f"seeds: need distinct seeds, got {self.seeds}")
+        for name, seeds in (("seeds", self.seeds), *((f"method_seeds[{m}]", s) for m, s in self.method_seeds.items())):
+            if not seeds or len(set(seeds)) != len(seeds):
+                raise ValueError(f"{name}: need distinct seeds, got {seeds}")
+        if set(self.method_seeds) - set(self.methods):
+            raise ValueError(f"method_seeds: {sorted(set(self.method_seeds) - set(self.methods))} not among the methods")
         if ("human" in self.methods) != bool(self.human_labels):
             raise ValueError("human_labels: method human needs --human-labels, and --human-labels needs method human")
         if self.workers < 1:
             raise ValueError(f"workers: at least 1, got {self.workers}")
+
+    def seeds_of(self, method: str) -> tuple[int, ...]:
+        """The RL seeds of ``method``'s cells."""
+        return tuple(self.method_seeds.get(method, self.seeds))
 
 
 def compare(spec: CompareSpec, out: Path, resume: bool = False, say: Callable[[str], None] = print, *,
@@ -82,7 +92,7 @@ def compare(spec: CompareSpec, out: Path, resume: bool = False, say: Callable[[s
             metrics["heldout_accuracy"] = run.steps[f"reward-{m}"]["metrics"].get("heldout_accuracy", float("nan"))
         rewards[m] = {k: float(v) for k, v in metrics.items() if isinstance(v, (int, float))}
     threads = spec.threads or ex.threads
-    plan = [(m, a, s) for a in spec.algos for m in spec.methods for s in spec.seeds]
+    plan = [(m, a, s) for a in spec.algos for m in spec.methods for s in spec.seeds_of(m)]
     cells: list[dict[str, Any]] = []
     failed: list[dict[str, str]] = []
     with ThreadPoolExecutor(max_workers=min(ex.workers, len(plan))) as pool:

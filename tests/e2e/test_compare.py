@@ -25,7 +25,8 @@ def matrix(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, subprocess.C
     """One small comparison; the test of people's labels adds its row to the same run with --resume."""
     tmp = tmp_path_factory.mktemp("compare")
     out = tmp / "cmp"
-    cmd = [sys.executable, "-m", "services.cli.main", "compare", "--methods", "hr,rpr,splc", *SETTINGS, "--out", str(out), "--json"]
+    cmd = [sys.executable, "-m", "services.cli.main", "compare", "--methods", "hr,rpr,splc", "--method-seeds", "rpr=1",
+           *SETTINGS, "--out", str(out), "--json"]
     return out, subprocess.run(cmd, capture_output=True, text=True, cwd=tmp, timeout=900, env=ENV)
 
 
@@ -36,10 +37,12 @@ def test_compare_runs_the_matrix_on_shared_data(matrix: tuple[Path, subprocess.C
     assert not res["failed"]
     rows = {r["method"]: r for r in res["table"]}
     assert set(rows) == {"HR-IQL", "RPR-IQL", "SPLC-IQL"}
-    for r in rows.values():
+    for label in ("HR-IQL", "SPLC-IQL"):
+        r = rows[label]
         assert r["n"] == 2 and r["seeds"] == [0, 1] and 0.0 <= r["success"] <= 1.0 and "paper" in r
         assert math.isfinite(r["collision_ci95"])  # two seeds give an interval
-    assert len(res["cells"]) == 6 and all(c["eval"]["episodes"] == 6 for c in res["cells"])
+    assert rows["RPR-IQL"]["seeds"] == [1] and math.isnan(rows["RPR-IQL"]["collision_ci95"])  # --method-seeds rpr=1
+    assert len(res["cells"]) == 5 and all(c["eval"]["episodes"] == 6 for c in res["cells"])
     # one dataset and one relabelled copy for every cell, one label set per labelling method
     steps = json.loads((out / "steps.json").read_text())
     assert [k for k in steps if k.startswith("collect")] == ["collect"]

@@ -60,7 +60,9 @@ def test_the_table_shows_discomfort_and_separation_with_their_intervals() -> Non
 
 
 @pytest.mark.parametrize("kwargs, field", [({"methods": ("splc", "xyz")}, "methods"), ({"algos": ()}, "algos"),
-                                           ({"seeds": (1, 1)}, "seeds"), ({"workers": 0}, "workers")])
+                                           ({"seeds": (1, 1)}, "seeds"), ({"workers": 0}, "workers"),
+                                           ({"method_seeds": {"hpr": ()}}, r"method_seeds\[hpr\]"),
+                                           ({"method_seeds": {"human": (0,)}}, "method_seeds: .*human.* not among")])
 def test_bad_specs_name_the_field(kwargs: dict, field: str) -> None:
     with pytest.raises(ValueError, match=field):
         CompareSpec(**kwargs)
@@ -75,3 +77,16 @@ def test_algo_rl_steps_on_the_command_line(capsys: pytest.CaptureFixture[str]) -
         with pytest.raises(SystemExit) as caught:
             build_parser().parse_args(["compare", "--algo-rl-steps", bad])
         assert caught.value.code == 2 and "give ALGO=STEPS" in capsys.readouterr().err
+
+
+def test_a_method_may_have_its_own_seeds(capsys: pytest.CaptureFixture[str]) -> None:
+    from services.cli.main import build_parser
+
+    spec = CompareSpec(methods=("hr", "hpr", "splc"), seeds=(0, 1, 2), method_seeds={"hpr": (0,)})
+    assert [spec.seeds_of(m) for m in spec.methods] == [(0, 1, 2), (0,), (0, 1, 2)]
+    args = build_parser().parse_args(["compare", "--method-seeds", "hpr=0, rpr=1/2"])
+    assert args.method_seeds == {"hpr": (0,), "rpr": (1, 2)}
+    assert build_parser().parse_args(["compare"]).method_seeds == {}
+    with pytest.raises(SystemExit) as caught:
+        build_parser().parse_args(["compare", "--method-seeds", "hpr=a"])
+    assert caught.value.code == 2 and "METHOD=SEED" in capsys.readouterr().err
