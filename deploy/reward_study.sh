@@ -1,9 +1,9 @@
 #!/usr/bin/env bash
 # The reward-selection study (issue 14, section 2; docs/experiments.md, "Which reward state to keep"): the paper's
-# data and labels (500k transitions, 2,000 SPLC queries), six reward variants trained by `splc reward train`, each
+# data and labels (500k transitions, 2,000 SPLC queries), eight reward variants trained by `splc reward train`, each
 # relabelled into one dataset and given to IQL with the same seed and steps, then 500 test cases; finally the table
 # and the plot (services/report/reward_study.py). Resumable: a step whose output exists is skipped, so the same
-# command continues a stopped study. About 2 h on 2 cores.
+# command continues a stopped study. About 3.5 h on 2 cores.
 #   deploy/reward_study.sh OUT            (RL_STEPS=24000, REWARD_STEPS=3000, SEED=0 by default)
 # Beside another job (a compare, `splc up`) give it a hub of its own, SPLC_HUB=tcp/127.0.0.1:PORT: the launcher refuses
 # services whose names a live one on the bus holds. One training at a time on a 2-core machine.
@@ -36,7 +36,9 @@ reward w-last $V --selection last                       # no early stop: the las
 reward q300 --selection last --steps 300                # the quick size's recipe: 300 steps, no split
 reward g-auc $V --selection auc --action-frame goal     # goal-frame actions, by AUC
 reward g-val $V --selection validation --patience 5 --action-frame goal
-for c in w-val w-auc w-last q300 g-auc g-val; do
+reward g-t2 $V --selection validation --patience 20 --batch-size 256 --action-frame goal  # Table II's batch, goal frame: the 0.905 recipe
+reward e3-last $V --selection last --ensemble 3          # an ensemble of three (the reference's), the last state
+for c in w-val w-auc w-last q300 g-auc g-val g-t2 e3-last; do
   step "iql-$c" "$S/iql-$c/policy/policy.pt" $SPLC train --dataset "$S/data" --reward "$c" --algo iql --encoder deepsets \
     --steps "$RL_STEPS" --reward-scale 0.1 --actor-lr 0.001 --seed "$SEED" --perception truth --eval-perception truth \
     --eval-every 4000 --eval-episodes 200 --keep-best --out "$S/iql-$c/policy"
