@@ -4,7 +4,8 @@
 # relabelled into one dataset and given to IQL with the same seed and steps, then 500 test cases; finally the table
 # and the plot (services/report/reward_study.py). Resumable: a step whose output exists is skipped, so the same
 # command continues a stopped study. About 3.5 h on 2 cores.
-#   deploy/reward_study.sh OUT            (RL_STEPS=24000, REWARD_STEPS=3000, SEED=0 by default)
+#   deploy/reward_study.sh OUT            (RL_STEPS=24000, REWARD_STEPS=3000, SEED=0 by default; IQL_SEEDS="1 2":
+#                                          more IQL seeds on the same rewards, as iql-s1-NAME, eval-s1-NAME.json)
 # Beside another job (a compare, `splc up`) give it a hub of its own, SPLC_HUB=tcp/127.0.0.1:PORT: the launcher refuses
 # services whose names a live one on the bus holds. One training at a time on a 2-core machine.
 set -uo pipefail
@@ -12,7 +13,7 @@ cd "$(dirname "$0")/.."
 [ $# -eq 1 ] || { echo "usage: deploy/reward_study.sh OUT" >&2; exit 2; }
 S=$(mkdir -p "$1" && cd "$1" && pwd)
 if [ -x .venv/bin/splc ]; then SPLC=.venv/bin/splc; PY=.venv/bin/python; else SPLC=splc; PY=python3; fi
-RL_STEPS=${RL_STEPS:-24000}; REWARD_STEPS=${REWARD_STEPS:-3000}; SEED=${SEED:-0}
+RL_STEPS=${RL_STEPS:-24000}; REWARD_STEPS=${REWARD_STEPS:-3000}; SEED=${SEED:-0}; IQL_SEEDS=${IQL_SEEDS:-}
 log() { echo "$(date +%T) $*" | tee -a "$S/study.log"; }
 step() {  # step NAME OUTPUT command...: runs the command unless OUTPUT exists; its JSON goes to NAME.json
   local name=$1 output=$2; shift 2
@@ -38,10 +39,15 @@ reward g-auc $V --selection auc --action-frame goal     # goal-frame actions, by
 reward g-val $V --selection validation --patience 5 --action-frame goal
 reward g-t2 $V --selection validation --patience 20 --batch-size 256 --action-frame goal  # Table II's batch, goal frame: the 0.905 recipe
 reward e3-last $V --selection last --ensemble 3          # an ensemble of three (the reference's), the last state
-for c in w-val w-auc w-last q300 g-auc g-val g-t2 e3-last; do
-  step "iql-$c" "$S/iql-$c/policy/policy.pt" $SPLC train --dataset "$S/data" --reward "$c" --algo iql --encoder deepsets \
-    --steps "$RL_STEPS" --reward-scale 0.1 --actor-lr 0.001 --seed "$SEED" --perception truth --eval-perception truth \
-    --eval-every 4000 --eval-episodes 200 --keep-best --out "$S/iql-$c/policy"
-  step "eval-$c" "$S/iql-$c/eval" $SPLC evaluate "$S/iql-$c/policy/policy.pt" --episodes 500 --label "iql-$c" --out "$S/iql-$c/eval"
-done
+VARIANTS="w-val w-auc w-last q300 g-auc g-val g-t2 e3-last"
+policy() {  # policy NAME COLUMN RL_SEED: IQL on the column, then its 500 test cases
+  local name=$1 column=$2 seed=$3
+  step "iql-$name" "$S/iql-$name/policy/policy.pt" $SPLC train --dataset "$S/data" --reward "$column" --algo iql \
+    --encoder deepsets --steps "$RL_STEPS" --reward-scale 0.1 --actor-lr 0.001 --seed "$seed" --perception truth \
+    --eval-perception truth --eval-every 4000 --eval-episodes 200 --keep-best --out "$S/iql-$name/policy"
+  step "eval-$name" "$S/iql-$name/eval" $SPLC evaluate "$S/iql-$name/policy/policy.pt" --episodes 500 --label "iql-$name" \
+    --out "$S/iql-$name/eval"
+}
+for c in $VARIANTS; do policy "$c" "$c" "$SEED"; done
+for k in $IQL_SEEDS; do for c in $VARIANTS; do policy "s$k-$c" "$c" "$k"; done; done  # the same rewards, other RL seeds
 "$PY" -m services.report.reward_study "$S"

@@ -5,12 +5,15 @@ the IQL policy trained on it, and a plot of each metric against that success.
     python -m services.report.reward_study STUDY_DIR     # writes study.json, study.md, study.png there
 
 A variant is a ``reward-NAME`` directory (its ``report.json``) with the JSON results of its policy's training and test,
-``iql-NAME.json`` and ``eval-NAME.json`` (what the script's ``splc train`` and ``splc evaluate`` print). Variants whose
+``iql-NAME.json`` and ``eval-NAME.json`` (what the script's ``splc train`` and ``splc evaluate`` print), and
+``eval-sK-NAME.json`` for each further IQL seed K on the same reward (the script's ``IQL_SEEDS``). Variants whose
 policy has not been evaluated yet are listed without a success, so the table can be read while the study runs.
 """
 from __future__ import annotations
 
 import json
+import re
+import statistics
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -42,12 +45,22 @@ def variant_row(study: Path, name: str) -> dict[str, Any]:
     config = report.get("config", {})
     train = (_read(study / f"iql-{name}.json") or {}).get("metrics", {})
     test = _read(study / f"eval-{name}.json") or {}
+    others = {}
+    for f in study.glob(f"eval-s*-{name}.json"):
+        seed = re.fullmatch(rf"eval-s(\d+)-{re.escape(name)}\.json", f.name)
+        result = _read(f) if seed else None
+        if result is not None and result.get("success") is not None:
+            others[int(seed.group(1))] = result["success"]
+    successes = [test["success"], *others.values()] if test.get("success") is not None else []
     return {"variant": name, "action_frame": config.get("action_frame"), "selection": report.get("selection"),
+            "batch_size": config.get("batch_size"), "ensemble": config.get("ensemble"),
             "reward_steps": report.get("steps"), "selected_step": report.get("selected_step"),
             "heldout_accuracy": report.get("heldout_accuracy"), "validation_accuracy": report.get("validation_accuracy"),
             "selected_auc": report.get("selected_auc"), "auc_collision_vs_goal": report.get("auc_collision_vs_goal"),
             "policy_kept_step": _int(train.get("selected_step")), "validation_success": train.get("selected_success"),
-            "success": test.get("success"), "collision": test.get("collision"), "timeout": test.get("timeout")}
+            "success": test.get("success"), "collision": test.get("collision"), "timeout": test.get("timeout"),
+            "other_seeds": dict(sorted(others.items())),
+            "mean_success": statistics.fmean(successes) if successes else None}
 
 
 def study_rows(study: Path) -> list[dict[str, Any]]:
@@ -65,14 +78,17 @@ def _fmt(value: Any, pct: bool = False) -> str:
 
 
 def study_markdown(rows: Sequence[dict[str, Any]]) -> str:
-    head = ("| variant | actions | kept by | reward steps (kept) | held-out acc. | validation acc. | AUC (dataset) |"
-            " IQL kept step | test success | collision |")
+    head = ("| variant | actions | batch (members) | kept by | reward steps (kept) | held-out acc. | validation acc. |"
+            " AUC (dataset) | IQL kept step | test success | collision | other IQL seeds | mean success |")
     lines = [head, "|" + "---|" * (head.count("|") - 1)]
     for r in rows:
-        lines.append(f"| {r['variant']} | {_fmt(r['action_frame'])} | {_fmt(r['selection'])} | "
-                     f"{_fmt(r['reward_steps'])} ({_fmt(r['selected_step'])}) | {_fmt(r['heldout_accuracy'])} | "
-                     f"{_fmt(r['validation_accuracy'])} | {_fmt(r['auc_collision_vs_goal'])} | "
-                     f"{_fmt(r['policy_kept_step'])} | {_fmt(r['success'], True)} | {_fmt(r['collision'], True)} |")
+        others = ", ".join(f"s{k} {_fmt(v, True)}" for k, v in r["other_seeds"].items()) or "-"
+        mean = _fmt(r["mean_success"], True) if r["other_seeds"] else "-"
+        lines.append(f"| {r['variant']} | {_fmt(r['action_frame'])} | {_fmt(r['batch_size'])} ({_fmt(r['ensemble'])}) | "
+                     f"{_fmt(r['selection'])} | {_fmt(r['reward_steps'])} ({_fmt(r['selected_step'])}) | "
+                     f"{_fmt(r['heldout_accuracy'])} | {_fmt(r['validation_accuracy'])} | {_fmt(r['auc_collision_vs_goal'])} | "
+                     f"{_fmt(r['policy_kept_step'])} | {_fmt(r['success'], True)} | {_fmt(r['collision'], True)} | "
+                     f"{others} | {mean} |")
     return "\n".join(lines) + "\n"
 
 
