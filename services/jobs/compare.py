@@ -129,7 +129,10 @@ def compare(spec: CompareSpec, out: Path, resume: bool = False, say: Callable[[s
                "failed": failed, "behaviour": behaviour, "figures": figures}
     (out / "compare.json").write_text(json.dumps(plain(results), indent=2, default=str))
     steps = ", ".join(f"{a.upper()} {sizes.rl_steps_of(a):,}" for a in spec.algos)
-    (out / "compare.md").write_text(f"# splc compare ({spec.world}, {len(cells)} runs, {wall / 60:.1f} min)\n\n"
+    steps_s = sum(v.get("wall_s", 0.0) for v in run.steps.values())  # over every run that added to the directory
+    (out / "compare.md").write_text(f"# splc compare ({spec.world}, {len(cells)} runs)\n\n"
+                                    f"Wall time: {wall / 60:.1f} min for this run; the directory's steps took "
+                                    f"{steps_s / 60:.1f} min (over every --resume, several at once with --workers).\n\n"
                                     f"RL steps per cell: {steps}; reward steps {sizes.reward_steps:,}.\n\n"
                                     + table_markdown(rows, rewards, behaviour)
                                     + (f"\nFailed cells: {failed}\n" if failed else "")
