@@ -4,8 +4,8 @@
 # relabelled into one dataset and given to IQL with the same seed and steps, then 500 test cases; finally the table
 # and the plot (services/report/reward_study.py). Resumable: a step whose output exists is skipped, so the same
 # command continues a stopped study. About 3.5 h on 2 cores.
-#   deploy/reward_study.sh OUT            (RL_STEPS=24000, REWARD_STEPS=3000, SEED=0 by default; IQL_SEEDS="1 2":
-#                                          more IQL seeds on the same rewards, as iql-s1-NAME, eval-s1-NAME.json)
+#   deploy/reward_study.sh OUT            (RL_STEPS=24000, REWARD_STEPS=3000, SEED=0 by default; IQL_SEEDS, e.g.
+#                                          "1 2": more IQL seeds on the same rewards, as iql-s1-NAME, eval-s1-NAME.json)
 # Beside another job (a compare, `splc up`) give it a hub of its own, SPLC_HUB=tcp/127.0.0.1:PORT: the launcher refuses
 # services whose names a live one on the bus holds. One training at a time on a 2-core machine.
 set -uo pipefail
@@ -49,5 +49,8 @@ policy() {  # policy NAME COLUMN RL_SEED: IQL on the column, then its 500 test c
     --out "$S/iql-$name/eval"
 }
 for c in $VARIANTS; do policy "$c" "$c" "$SEED"; done
-for k in $IQL_SEEDS; do for c in $VARIANTS; do policy "s$k-$c" "$c" "$k"; done; done  # the same rewards, other RL seeds
+for k in $IQL_SEEDS; do  # the same rewards, other RL seeds
+  [ "$k" = "$SEED" ] && continue
+  for c in $VARIANTS; do policy "s$k-$c" "$c" "$k"; done
+done
 "$PY" -m services.report.reward_study "$S"

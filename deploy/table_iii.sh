@@ -9,13 +9,13 @@
 #   5-table    HR, SPLC over seeds 0,1,2 and HPR, RPR over seed 0, each with IQL, TD3+BC and CQL: the whole table
 #   deploy/table_iii.sh OUT [WORLD]      (WORLD: reference by default; paper: its stages 1-2 only, as the issue asks)
 # Resumable: the same command continues after a stop (finished steps and cells are reused, a finished stage is
-# skipped). Each stage's compare.json and compare.md are kept in OUT/stages/. The settings that decide numbers
+# skipped). Each stage's compare.json, compare.md and Fig. 4 panels are kept in OUT/stages/. The settings that decide numbers
 # (size, world, CQL_STEPS) must stay the same over one directory: compare refuses a --resume that changes them.
 # Beside other jobs give it a hub of its own (SPLC_HUB=tcp/127.0.0.1:PORT), and pause it (kill -STOP) while measuring.
 set -uo pipefail
 cd "$(dirname "$0")/.."
 [ $# -ge 1 ] && [ $# -le 2 ] || { echo "usage: deploy/table_iii.sh OUT [WORLD]" >&2; exit 2; }
-OUT=$(mkdir -p "$1/stages" && cd "$1" && pwd)
+OUT=$(mkdir -p "$1/stages" && cd "$1" && pwd) || exit 1
 WORLD=${2:-reference}
 CQL_STEPS=${CQL_STEPS:-20000}
 if [ -z "${SPLC:-}" ]; then if [ -x .venv/bin/splc ]; then SPLC=.venv/bin/splc; else SPLC=splc; fi; fi
@@ -25,7 +25,10 @@ stage() {  # stage NAME compare-flags...: one `splc compare --resume` into OUT; 
   echo "$(date +%T) $name ..." >> "$OUT/stages/stages.log"
   if $SPLC compare --size paper --world "$WORLD" --algo-rl-steps "cql=$CQL_STEPS" --resume --out "$OUT" "$@" \
       >> "$OUT/stages/$name.log" 2>&1; then
-    cp "$OUT/compare.md" "$OUT/stages/$name.md" && cp "$OUT/compare.json" "$OUT/stages/$name.json"
+    # the stage's own Fig. 4 panels beside its table (a later stage draws its own into OUT/figures)
+    rm -rf "$OUT/stages/$name-figures" && cp -r "$OUT/figures" "$OUT/stages/$name-figures"
+    sed "s#](figures/#]($name-figures/#" "$OUT/compare.md" > "$OUT/stages/$name.md" \
+      && cp "$OUT/compare.json" "$OUT/stages/$name.json"
     echo "$(date +%T) $name done" >> "$OUT/stages/stages.log"
   else
     echo "$(date +%T) $name failed (see $OUT/stages/$name.log)" | tee -a "$OUT/stages/stages.log" >&2

@@ -20,6 +20,8 @@ def _algo_steps(text: str) -> dict[str, int]:
         algo, _, n = item.partition("=")
         if not n.strip().isdigit() or int(n) < 1:
             raise argparse.ArgumentTypeError(f"{item!r}: give ALGO=STEPS, STEPS a positive whole number")
+        if algo.strip() in steps:
+            raise argparse.ArgumentTypeError(f"{algo.strip()!r} given twice")
         steps[algo.strip()] = int(n)
     return steps
 
@@ -32,6 +34,8 @@ def _method_seeds(text: str) -> dict[str, tuple[int, ...]]:
         parts = [v.strip() for v in values.split("/")]
         if not all(p.isdigit() for p in parts):
             raise argparse.ArgumentTypeError(f"{item!r}: give METHOD=SEED[/SEED...], seeds whole numbers")
+        if method.strip() in seeds:
+            raise argparse.ArgumentTypeError(f"{method.strip()!r} given twice")
         seeds[method.strip()] = tuple(int(p) for p in parts)
     return seeds
 

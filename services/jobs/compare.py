@@ -122,7 +122,11 @@ def compare(spec: CompareSpec, out: Path, resume: bool = False, say: Callable[[s
     order = {(m, a): i for i, (m, a) in enumerate((m, a) for a in spec.algos for m in spec.methods)}
     cells.sort(key=lambda c: (order[(c["method"], c["algo"])], c["seed"]))
     rows = aggregate(cells)
-    figures = _case_figures(out, cells, behaviour)
+    try:
+        figures = _case_figures(out, cells, behaviour)
+    except Exception as exc:  # a figure is not worth the table: compare.json and compare.md are still written
+        say(f"the Fig. 4 panels were not drawn: {exc}")
+        figures = []
     wall = time.perf_counter() - t0
     results = {"spec": {**dataclasses.asdict(spec), "sizes": sizes.as_dict()}, "wall_s": wall, "table": rows,
                "rewards": rewards, "cells": [{k: c[k] for k in ("method", "algo", "seed", "label", "policy")} | {"eval": c["eval"]} for c in cells],
@@ -151,5 +155,7 @@ def _case_figures(out: Path, cells: list[dict[str, Any]], behaviour: dict[str, A
         first.setdefault(c["label"], c)
     panels = [(label, Path(c["eval"]["out"]) / "trajectories") for label, c in first.items()]
     panels.append((str(behaviour.get("method", "behaviour")), Path(behaviour["out"]) / "trajectories"))
+    for old in (out / "figures").glob("test_case_*.png"):  # an earlier run's (other methods): not this table's
+        old.unlink()
     comparison_figures(out, panels)
     return sorted(str(p.relative_to(out)) for p in (out / "figures").glob("test_case_*.png"))

@@ -59,8 +59,7 @@ class Run:
             if resume and config_file.exists():
                 saved = json.loads(config_file.read_text())
                 if saved != config:
-                    changed = sorted(k for k in set(saved) | set(config) if saved.get(k) != config.get(k))
-                    detail = ", ".join(f"{k}: {saved.get(k)!r} there, {config.get(k)!r} now" for k in changed)
+                    detail = ", ".join(f"{k}: {there!r} there, {now!r} now" for k, there, now in _differences(saved, config))
                     raise RunConfigError(f"--resume: {root} was made with another config ({detail}); "
                                          "use another --out or the same settings")
         if resume and self.state_file.exists():
@@ -95,9 +94,25 @@ def manifest(run: Run, config: dict[str, Any], executor: Any = None) -> dict[str
             "created": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()), **where}
 
 
+def _differences(saved: dict[str, Any], config: dict[str, Any], prefix: str = "") -> list[tuple[str, Any, Any]]:
+    """(dotted key, there, now) for each setting that differs, nested dicts (the sizes) by their own keys."""
+    out = []
+    for k in sorted(set(saved) | set(config)):
+        there, now = saved.get(k), config.get(k)
+        if isinstance(there, dict) and isinstance(now, dict) and k == "sizes":
+            out += _differences(there, now, f"{prefix}{k}.")
+        elif there != now:
+            out.append((f"{prefix}{k}", there, now))
+    return out
+
+
 def run_config(sizes: PipelineSizes, world: str, data_seed: int) -> dict[str, Any]:
     """What a run directory's steps depend on besides the method, algorithm and RL seed (in the step names).
     How often resume points are written decides no number, so a directory may be resumed with another. Per-algorithm
-    RL steps are left out when there are none, so that a directory made before they existed still resumes."""
-    numbers = {k: v for k, v in sizes.as_dict().items() if k != "resume_every" and not (k == "algo_rl_steps" and not v)}
+    RL steps are kept only where they differ from ``rl_steps``, and left out when none do, so that a directory made
+    before they existed still resumes."""
+    numbers = {k: v for k, v in sizes.as_dict().items() if k not in ("resume_every", "algo_rl_steps")}
+    own = {a: n for a, n in sorted(sizes.algo_rl_steps.items()) if n != sizes.rl_steps}
+    if own:
+        numbers["algo_rl_steps"] = own
     return {"sizes": numbers, "world": world, "data_seed": data_seed}

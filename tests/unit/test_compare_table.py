@@ -73,10 +73,10 @@ def test_algo_rl_steps_on_the_command_line(capsys: pytest.CaptureFixture[str]) -
 
     args = build_parser().parse_args(["compare", "--algo-rl-steps", "cql=25000, td3bc=50000"])
     assert args.algo_rl_steps == {"cql": 25_000, "td3bc": 50_000}
-    for bad in ("cql", "cql=0", "cql=1e4"):
+    for bad in ("cql", "cql=0", "cql=1e4", "cql=1,cql=2"):
         with pytest.raises(SystemExit) as caught:
             build_parser().parse_args(["compare", "--algo-rl-steps", bad])
-        assert caught.value.code == 2 and "give ALGO=STEPS" in capsys.readouterr().err
+        assert caught.value.code == 2 and ("give ALGO=STEPS" in (err := capsys.readouterr().err) or "twice" in err)
 
 
 def test_a_method_may_have_its_own_seeds(capsys: pytest.CaptureFixture[str]) -> None:

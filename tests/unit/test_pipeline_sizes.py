@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import dataclasses
+import json
 from pathlib import Path
 from types import SimpleNamespace
 from typing import Any
@@ -135,7 +136,8 @@ def test_resume_reuses_a_directory_only_with_the_same_sizes_world_and_data_seed(
     run.step("collect", lambda: {"out": "c"})
     again = Run(tmp_path, resume=True, say=quiet, config=run_config(SIZES["paper"], "reference", 0))
     assert again.step("collect", lambda: pytest.fail("a finished step ran again"))["out"] == "c"
-    with pytest.raises(RunConfigError, match=r"another config \(sizes: .*transitions"):
+    with pytest.raises(RunConfigError, match=r"another config \(sizes\.eval_every: 5000 there, 4000 now, .*"
+                                             r"sizes\.transitions: 500000 there, 200000 now\)"):
         Run(tmp_path, resume=True, say=quiet, config=run_config(SIZES["quick"], "reference", 0))
     with pytest.raises(RunConfigError, match="data_seed: 0 there, 1 now"):
         Run(tmp_path, resume=True, say=quiet, config=run_config(SIZES["paper"], "reference", 1))
@@ -156,12 +158,17 @@ def test_an_algorithm_may_train_for_fewer_steps_than_the_size_gives(tmp_path: Pa
     for bad in ({"sac": 10}, {"cql": 0}):
         with pytest.raises(ValueError, match=r"algo_rl_steps: .* positive step count"):
             dataclasses.replace(paper, algo_rl_steps=bad)
-    # a directory made before per-algorithm steps existed resumes with none, and refuses a run that gives some
+    # a directory made before per-algorithm steps existed (its run.json as that code wrote it) resumes with none, and
+    # with steps equal to the size's; it refuses steps that differ, naming the setting
     quiet = lambda _: None  # noqa: E731
-    assert "algo_rl_steps" not in run_config(paper, "reference", 0)["sizes"]
-    Run(tmp_path / "run", resume=False, say=quiet, config=run_config(paper, "reference", 0))
+    old = {"sizes": {k: v for k, v in dataclasses.asdict(paper).items() if k not in ("resume_every", "algo_rl_steps")},
+           "world": "reference", "data_seed": 0}
+    (tmp_path / "run").mkdir()
+    (tmp_path / "run" / "run.json").write_text(json.dumps(old))
     Run(tmp_path / "run", resume=True, say=quiet, config=run_config(paper, "reference", 0))
-    with pytest.raises(RunConfigError, match="another config"):
+    same = dataclasses.replace(paper, algo_rl_steps={"cql": 100_000})
+    Run(tmp_path / "run", resume=True, say=quiet, config=run_config(same, "reference", 0))
+    with pytest.raises(RunConfigError, match=r"another config \(sizes\.algo_rl_steps: None there, \{'cql': 25000\} now\)"):
         Run(tmp_path / "run", resume=True, say=quiet, config=run_config(cheaper, "reference", 0))
 
 

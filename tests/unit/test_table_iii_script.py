@@ -18,7 +18,8 @@ echo "$*" >> "$CALLS"
 out=""; prev=""
 for a in "$@"; do [ "$prev" = --out ] && out=$a; prev=$a; done
 [ -n "${FAIL_ON:-}" ] && [[ "$*" == *"$FAIL_ON"* ]] && { echo "cell failed" >&2; exit 1; }
-echo "{\\"args\\": \\"$*\\"}" > "$out/compare.json"; echo "# table" > "$out/compare.md"
+echo "{\\"args\\": \\"$*\\"}" > "$out/compare.json"; printf '# table\\n![case](figures/test_case_0.png)\\n' > "$out/compare.md"
+mkdir -p "$out/figures"; echo "$*" > "$out/figures/test_case_0.png"
 """
 
 
@@ -44,6 +45,10 @@ def test_the_stages_fill_one_directory_cheapest_first(tmp_path: Path) -> None:
     assert calls[-1].endswith("--methods hr,hpr,rpr,splc --method-seeds hpr=0,rpr=0 --algos iql,td3bc,cql --seeds 0,1,2")
     assert sorted(p.name for p in (out / "stages").glob("*.json")) == [
         "1-iql-s0.json", "2-iql.json", "3-td3bc.json", "4-cql.json", "5-table.json"]
+    # each stage keeps its own panels, and its table links to them
+    assert "![case](1-iql-s0-figures/test_case_0.png)" in (out / "stages" / "1-iql-s0.md").read_text()
+    assert (out / "stages" / "1-iql-s0-figures" / "test_case_0.png").read_text().strip() == calls[0]
+    assert (out / "stages" / "5-table-figures" / "test_case_0.png").read_text().strip() == calls[-1]
     # run again: every stage is finished, nothing runs
     assert _run(tmp_path, str(out)).returncode == 0 and len(_calls(tmp_path)) == 5
 
