@@ -11,7 +11,8 @@
 # Resumable: the same command continues after a stop (finished steps and cells are reused, a finished stage is
 # skipped). Each stage's compare.json, compare.md and Fig. 4 panels are kept in OUT/stages/. The settings that decide numbers
 # (size, world, CQL_STEPS) must stay the same over one directory: compare refuses a --resume that changes them.
-# Beside other jobs give it a hub of its own (SPLC_HUB=tcp/127.0.0.1:PORT), and pause it (kill -STOP) while measuring.
+# Beside other jobs give it a hub of its own (SPLC_HUB=tcp/127.0.0.1:PORT). To free the cores for a while, stop it
+# (SIGTERM to its process group; the reward model loses at most 100 steps, a policy at most resume_every) and run it again.
 set -uo pipefail
 cd "$(dirname "$0")/.."
 [ $# -ge 1 ] && [ $# -le 2 ] || { echo "usage: deploy/table_iii.sh OUT [WORLD]" >&2; exit 2; }
