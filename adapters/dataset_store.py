@@ -28,6 +28,10 @@ from contracts.errors import SplcError
 
 FORMAT = "splc-dataset/1"
 DEFAULT_WORLD = "reference"
+_REWARD_FILE = "reward_{}.npy"
+"""A relabelled reward column's file, by the column's name."""
+_VIEW_FILES = {"observations": "observations_{}.npy", "next_observations": "next_observations_{}.npy"}
+"""An observation view's files, by field, by the view's name."""
 """The world profile of a dataset whose meta.json names none (``splc dataset build`` before it recorded one)."""
 
 
@@ -70,7 +74,7 @@ class Dataset:
         """The reward to learn from: ``env`` (the simulator's) or a relabelled column."""
         if name == "env":
             return np.asarray(self.arrays["rewards"], dtype=np.float32)
-        f = self.root / f"reward_{name}.npy"
+        f = self.root / _REWARD_FILE.format(name)
         if not f.exists():
             raise DatasetError(f"dataset {self.root} has no reward column {name!r} "
                                f"(has: {', '.join(reward_columns(self.root))})")
@@ -78,7 +82,7 @@ class Dataset:
 
     def observation_view(self, name: str) -> dict[str, np.ndarray]:
         """``observations`` and ``next_observations`` as the view ``name`` saw them (``add_observation_view``)."""
-        files = {k: self.root / f"{k}_{name}.npy" for k in ("observations", "next_observations")}
+        files = {k: self.root / pattern.format(name) for k, pattern in _VIEW_FILES.items()}
         if not all(f.exists() for f in files.values()):
             have = ", ".join(sorted(self.meta.get("observation_views", {}))) or "none"
             raise DatasetError(f"dataset {self.root} has no observation view {name!r} (has: {have}; `splc perceive` adds "
@@ -90,7 +94,8 @@ def reward_columns(path: str | Path) -> list[str]:
     """The reward columns of the dataset at ``path``, read from its files as :meth:`Dataset.reward_column` reads them:
     ``env`` first, then the relabelled names, sorted. Not meta.json's ``reward_columns``, which keeps only the last
     writer's entry when relabellings into one directory overlap."""
-    names = (f.name[len("reward_"):-len(".npy")] for f in Path(path).glob("reward_*.npy"))
+    prefix, suffix = _REWARD_FILE.split("{}")
+    names = (f.name[len(prefix):-len(suffix)] for f in Path(path).glob(_REWARD_FILE.format("*")))
     return ["env", *sorted(names)]
 
 
@@ -206,7 +211,7 @@ def linked_copy(src: str | Path, dst: str | Path) -> Path:
     return d
 
 
-_DERIVED = {"reward_columns": ("reward_{}.npy",), "observation_views": ("observations_{}.npy", "next_observations_{}.npy")}
+_DERIVED = {"reward_columns": (_REWARD_FILE,), "observation_views": tuple(_VIEW_FILES.values())}
 """meta.json's lists of arrays added after recording, and the files each entry names."""
 
 
@@ -241,7 +246,7 @@ def add_reward_column(path: str | Path, name: str, rewards: np.ndarray, info: di
         raise DatasetError(f"reward column {name!r} has shape {r.shape}, the dataset has {n} transitions")
     if not np.isfinite(r).all():
         raise DatasetError(f"reward column {name!r} holds NaN or Inf")
-    _save_new(root / f"reward_{name}.npy", r)
+    _save_new(root / _REWARD_FILE.format(name), r)
     meta.setdefault("reward_columns", {})[name] = info
     (root / "meta.json").write_text(json.dumps(meta, indent=2, sort_keys=True))
     return root
@@ -263,7 +268,7 @@ def add_observation_view(path: str | Path, name: str, observations: np.ndarray, 
             raise DatasetError(f"observation view {name!r}: {field} holds NaN or Inf")
         views[field] = a
     for field, a in views.items():
-        _save_new(root / f"{field}_{name}.npy", a)
+        _save_new(root / _VIEW_FILES[field].format(name), a)
     meta.setdefault("observation_views", {})[name] = info
     (root / "meta.json").write_text(json.dumps(meta, indent=2, sort_keys=True))
     return root

@@ -4,6 +4,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 from pathlib import Path
+from typing import Callable
 
 from services.cli.common import WORLDS, InputError, add_json_flag, print_json
 from services.cli.executor_flags import add_executor_arguments, make_executor
@@ -13,31 +14,43 @@ def _names(text: str) -> tuple[str, ...]:
     return tuple(t.strip() for t in text.split(",") if t.strip())
 
 
+def _assignments(text: str, parse_value: Callable[[str], object], form: str) -> dict[str, object]:
+    """``a=1,b=2`` -> {"a": parse_value("1"), ...}; a bad value or a name given twice is refused, naming ``form``."""
+    values: dict[str, object] = {}
+    for item in _names(text):
+        name, _, value = item.partition("=")
+        name = name.strip()
+        try:
+            parsed = parse_value(value.strip())
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{item!r}: give {form}") from None
+        if name in values:
+            raise argparse.ArgumentTypeError(f"{name!r} given twice")
+        values[name] = parsed
+    return values
+
+
+def _positive_int(text: str) -> int:
+    if not text.isdigit() or int(text) < 1:
+        raise ValueError(text)
+    return int(text)
+
+
+def _seed_list(text: str) -> tuple[int, ...]:
+    parts = [p.strip() for p in text.split("/")]
+    if not all(p.isdigit() for p in parts):
+        raise ValueError(text)
+    return tuple(int(p) for p in parts)
+
+
 def _algo_steps(text: str) -> dict[str, int]:
     """``cql=25000,td3bc=50000`` -> {"cql": 25000, "td3bc": 50000}."""
-    steps: dict[str, int] = {}
-    for item in _names(text):
-        algo, _, n = item.partition("=")
-        if not n.strip().isdigit() or int(n) < 1:
-            raise argparse.ArgumentTypeError(f"{item!r}: give ALGO=STEPS, STEPS a positive whole number")
-        if algo.strip() in steps:
-            raise argparse.ArgumentTypeError(f"{algo.strip()!r} given twice")
-        steps[algo.strip()] = int(n)
-    return steps
+    return _assignments(text, _positive_int, "ALGO=STEPS, STEPS a positive whole number")  # type: ignore[return-value]
 
 
 def _method_seeds(text: str) -> dict[str, tuple[int, ...]]:
     """``hpr=0,rpr=0/1`` -> {"hpr": (0,), "rpr": (0, 1)}."""
-    seeds: dict[str, tuple[int, ...]] = {}
-    for item in _names(text):
-        method, _, values = item.partition("=")
-        parts = [v.strip() for v in values.split("/")]
-        if not all(p.isdigit() for p in parts):
-            raise argparse.ArgumentTypeError(f"{item!r}: give METHOD=SEED[/SEED...], seeds whole numbers")
-        if method.strip() in seeds:
-            raise argparse.ArgumentTypeError(f"{method.strip()!r} given twice")
-        seeds[method.strip()] = tuple(int(p) for p in parts)
-    return seeds
+    return _assignments(text, _seed_list, "METHOD=SEED[/SEED...], seeds whole numbers")  # type: ignore[return-value]
 
 
 def add_compare_arguments(p: argparse.ArgumentParser) -> None:
