@@ -54,3 +54,17 @@ def load_checked(path: Path, fmt: str, wanted: dict[str, Any], fingerprint: str,
     if blob["fingerprint"] != fingerprint:
         return None, f"resume point {path} was made on {what_differs}"
     return blob, ""
+
+
+def progress_of(path: Path) -> tuple[int, int, float] | None:
+    """(steps done, steps in all, seconds the run has trained) of a reward learner's or a trainer's resume point
+    (they name the length ``steps`` and ``max_steps``, the clock ``train_s`` and ``time_s``); None when the file
+    cannot be read as one. Only for reports: nothing here checks that the point fits a run."""
+    try:
+        blob = torch.load(Path(path), map_location="cpu", weights_only=True)
+        config = blob["config"]
+        total = config.get("steps", config.get("max_steps"))
+        seconds = blob.get("train_s", blob.get("time_s"))
+        return int(blob["step"]), int(total), float(seconds)
+    except Exception:  # a file being replaced, truncated or foreign: the report says so rather than fails
+        return None

@@ -20,6 +20,7 @@ EXIT_ERROR = 2
 COMMANDS: dict[str, tuple[str, str]] = {
     "pipeline": ("services.cli.cmd_pipeline", "the main job: collect, label, reward, relabel, train, evaluate, each as service processes"),
     "compare": ("services.cli.cmd_compare", "Table III: {HR, HPR, RPR, SPLC} x {IQL, CQL, TD3+BC} x seeds, shared data, mean and 95-percent interval over seeds"),
+    "progress": ("services.cli.cmd_progress", "what a run directory has finished and how far its trainings under way are (steps, rate, hours to go)"),
     "up": ("services.cli.cmd_up", "start a deploy profile's services and supervise them"),
     "status": ("services.cli.cmd_status", "list running services and their health"),
     "recover": ("services.cli.cmd_recordings", "salvage an MCAP file left by a killed recorder"),

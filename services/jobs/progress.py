@@ -1,0 +1,100 @@
+"""Where a run directory stands: the steps it finished (``steps.json``) and those under way (their resume points).
+
+A paper-size ``splc compare`` runs for days and over several sessions; this says, without the bus and without
+touching the run, what is done, how far each unfinished training got and at what rate, so a user knows how
+long the rest takes and whether a run is still moving (the age of its last resume point)."""
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from contracts.errors import SplcError
+
+RESUMABLE = {"reward": "reward-", "policy": "train-"}
+"""A run directory's folders of resumable trainings, and the prefix of their step names (``services.jobs.cells``)."""
+
+
+class RunDirectoryError(SplcError, ValueError):
+    """The directory is not a run directory (no steps.json, run.json or resumable training in it)."""
+
+
+@dataclass(frozen=True)
+class UnderWay:
+    """A training with a resume point and no entry in steps.json."""
+
+    step: str
+    done: int
+    total: int
+    train_s: float
+    age_s: float
+    """Seconds since its last resume point was written."""
+
+    @property
+    def steps_per_s(self) -> float:
+        return self.done / self.train_s if self.train_s > 0 else float("nan")
+
+    @property
+    def remaining_s(self) -> float:
+        """The rest of the training at the rate so far (periodic evaluations included, the final test not)."""
+        return (self.total - self.done) / self.steps_per_s if self.done else float("nan")
+
+
+def run_progress(root: Path, now: float | None = None) -> dict[str, Any]:
+    """{"root", "config" (run.json, or {}), "finished": [{"step", "wall_s"}], "under_way": [UnderWay],
+    "unreadable": [resume points that could not be read]}."""
+    from adapters.learning.resume_file import progress_of
+
+    root = Path(root)
+    steps_file, config_file = root / "steps.json", root / "run.json"
+    resume_points = sorted(p for folder in RESUMABLE for p in (root / folder).glob("*/resume.pt"))
+    if not (steps_file.exists() or config_file.exists() or resume_points):
+        raise RunDirectoryError(f"{root} is not a run directory (no steps.json, run.json or resume point)")
+    steps, config = _json_or_empty(steps_file), _json_or_empty(config_file)
+    now = time.time() if now is None else now
+    under_way, unreadable = [], []
+    for point in resume_points:
+        name = RESUMABLE[point.parent.parent.name] + point.parent.name
+        if name in steps:
+            continue  # finished after its last resume point (a trainer's is left behind by an older version)
+        read = progress_of(point)
+        if read is None:
+            unreadable.append(str(point))
+            continue
+        done, total, train_s = read
+        under_way.append(UnderWay(name, done, total, train_s, max(0.0, now - point.stat().st_mtime)))
+    finished = [{"step": name, "wall_s": float(s.get("wall_s", float("nan")))} for name, s in steps.items()]
+    return {"root": str(root.resolve()), "config": config, "finished": finished, "under_way": under_way,
+            "unreadable": unreadable}
+
+
+def _json_or_empty(path: Path) -> dict[str, Any]:
+    if not path.exists():
+        return {}
+    try:
+        return dict(json.loads(path.read_text()))
+    except (OSError, ValueError, TypeError) as exc:
+        raise RunDirectoryError(f"{path}: {exc}") from None
+
+
+def progress_markdown(progress: dict[str, Any]) -> str:
+    """The report as text: finished steps with their wall times, then the trainings under way."""
+    lines = [f"run directory {progress['root']}"]
+    config = progress["config"]
+    if config:
+        sizes = config.get("sizes", {})
+        lines.append(f"world {config.get('world', '?')}; " + ", ".join(f"{k} {v:,}" if type(v) is int else f"{k} {v}"
+                                                                    for k, v in sorted(sizes.items())))
+    finished = progress["finished"]
+    lines.append(f"finished ({len(finished)}, {sum(f['wall_s'] for f in finished) / 3600:.1f} h):")
+    width = max([len(f["step"]) for f in finished] + [len(u.step) for u in progress["under_way"]] + [4])
+    lines += [f"  {f['step']:<{width}}  {f['wall_s'] / 60:7.1f} min" for f in finished]
+    lines.append(f"under way ({len(progress['under_way'])}):")
+    for u in progress["under_way"]:
+        lines.append(f"  {u.step:<{width}}  step {u.done:,} of {u.total:,} ({u.done / max(u.total, 1):.0%}), "
+                     f"{u.steps_per_s:.2f} steps/s, {u.remaining_s / 3600:.1f} h to go; "
+                     f"last resume point {u.age_s / 60:.0f} min ago")
+    lines += [f"  unreadable resume point: {p}" for p in progress["unreadable"]]
+    return "\n".join(lines) + "\n"

@@ -1,0 +1,74 @@
+"""``splc progress``: a run directory's finished steps and its trainings under way, from their resume points."""
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+
+import pytest
+import torch
+
+from adapters.learning import reward_resume
+from adapters.learning.offline_rl import resume as rl_resume
+from services.cli.main import main
+from services.jobs.progress import RunDirectoryError, run_progress
+
+
+def _trainer_point(path: Path, step: int, total: int, seconds: float) -> None:
+    point = rl_resume.ResumePoint(step=step, time_s=seconds, agent={}, buffer_generator=torch.zeros(1),
+                                  torch_rng=torch.get_rng_state(), history={"train": [], "eval": []})
+    rl_resume.save(path, point, {"algo": "iql", "max_steps": total}, "f" * 64)
+
+
+def _reward_point(path: Path, step: int, total: int, seconds: float) -> None:
+    point = reward_resume.ResumePoint(step=step, early_stopped=False, train_s=seconds, model={}, optimizers=[], queues=[],
+                                      generators=[], torch_rng=torch.get_rng_state(), history=[], best=None,
+                                      best_state=None, best_step=0)
+    reward_resume.save(path, point, {"model": "pt", "steps": total}, "f" * 64)
+
+
+@pytest.fixture()
+def run_dir(tmp_path: Path) -> Path:
+    root = tmp_path / "run"
+    (root / "policy" / "hr-iql-s0").mkdir(parents=True)
+    (root / "run.json").write_text(json.dumps({"sizes": {"rl_steps": 100_000}, "world": "reference", "data_seed": 0}))
+    (root / "steps.json").write_text(json.dumps({"collect": {"wall_s": 42.0}, "train-hr-iql-s0": {"wall_s": 3600.0}}))
+    _trainer_point(root / "policy" / "hr-iql-s0" / "resume.pt", 100_000, 100_000, 3500.0)  # finished: not under way
+    _trainer_point(root / "policy" / "splc-iql-s0" / "resume.pt", 25_000, 100_000, 1000.0)
+    _reward_point(root / "reward" / "splc" / "resume.pt", 2_000, 10_000, 1000.0)
+    (root / "policy" / "splc-cql-s0").mkdir()
+    (root / "policy" / "splc-cql-s0" / "resume.pt").write_bytes(b"not a torch file")
+    return root
+
+
+def test_finished_steps_and_trainings_under_way_with_their_rates(run_dir: Path) -> None:
+    point = run_dir / "policy" / "splc-iql-s0" / "resume.pt"
+    os.utime(point, (1_000_000.0, 1_000_000.0))
+    progress = run_progress(run_dir, now=1_000_600.0)
+    assert [f["step"] for f in progress["finished"]] == ["collect", "train-hr-iql-s0"]
+    under_way = {u.step: u for u in progress["under_way"]}
+    assert set(under_way) == {"reward-splc", "train-splc-iql-s0"}
+    policy = under_way["train-splc-iql-s0"]
+    assert (policy.done, policy.total, policy.steps_per_s) == (25_000, 100_000, 25.0)
+    assert policy.remaining_s == pytest.approx(3000.0) and policy.age_s == pytest.approx(600.0)
+    reward = under_way["reward-splc"]
+    assert (reward.done, reward.total, reward.remaining_s) == (2_000, 10_000, pytest.approx(4000.0))
+    assert progress["unreadable"] == [str(run_dir / "policy" / "splc-cql-s0" / "resume.pt")]
+
+
+def test_the_command_prints_the_report_and_json(run_dir: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["progress", str(run_dir)]) == 0
+    text = capsys.readouterr().out
+    assert "finished (2, 1.0 h)" in text and "train-splc-iql-s0" in text and "step 25,000 of 100,000 (25%)" in text
+    assert "unreadable resume point" in text
+    assert main(["progress", str(run_dir), "--json"]) == 0
+    report = json.loads(capsys.readouterr().out)
+    assert {u["step"]: u["remaining_s"] for u in report["under_way"]}["reward-splc"] == pytest.approx(4000.0)
+
+
+def test_a_directory_that_is_no_run_is_refused_with_exit_code_2(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    with pytest.raises(RunDirectoryError):
+        run_progress(tmp_path)
+    (tmp_path / "steps.json").write_text("{not json")
+    assert main(["progress", str(tmp_path)]) == 2
+    assert "steps.json" in capsys.readouterr().err
