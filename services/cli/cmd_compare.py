@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import re
 from pathlib import Path
 from typing import Callable
 
@@ -53,6 +54,16 @@ def _method_seeds(text: str) -> dict[str, tuple[int, ...]]:
     return _assignments(text, _seed_list, "METHOD=SEED[/SEED...], seeds whole numbers")  # type: ignore[return-value]
 
 
+def _as_flag(message: str) -> str:
+    """A spec's or the sizes' "field: why" (or "field[item]: why") as the user typed it: "--field: why" ("--field
+    item: why"); every such field is a flag of this command."""
+    m = re.match(r"([a-z_]+)(?:\[(\w+)\])?: ", message)
+    if m is None:
+        return message
+    item = f" {m.group(2)}" if m.group(2) else ""
+    return f"--{m.group(1).replace('_', '-')}{item}: {message[m.end():]}"
+
+
 def add_compare_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--methods", type=_names, default=("hr", "hpr", "rpr", "splc"), help="comma-separated rewards: hr,hpr,rpr,splc (and human, with --human-labels)")
     p.add_argument("--human-labels", type=Path,
@@ -97,7 +108,7 @@ def run_compare(args: argparse.Namespace) -> int:
         spec = CompareSpec(methods=args.methods, algos=args.algos, seeds=args.seeds, method_seeds=args.method_seeds, world=args.world, workers=args.workers,
                            threads=args.threads, device=args.device, human_labels=str(args.human_labels.resolve()) if args.human_labels else "", sizes=dataclasses.replace(SIZES[args.size], **overrides))
     except ValueError as exc:
-        print(f"splc compare: {exc}")
+        print(f"splc compare: {_as_flag(str(exc))}")
         return 2
     out = args.out or default_run_dir("compare", args.size)
     say = lambda s: print(f"compare | {s}", flush=True)  # noqa: E731

@@ -90,3 +90,14 @@ def test_a_method_may_have_its_own_seeds(capsys: pytest.CaptureFixture[str]) -> 
     with pytest.raises(SystemExit) as caught:
         build_parser().parse_args(["compare", "--method-seeds", "hpr=a"])
     assert caught.value.code == 2 and "METHOD=SEED" in capsys.readouterr().err
+
+
+def test_a_refused_setting_is_named_by_its_flag(capsys: pytest.CaptureFixture[str]) -> None:
+    from services.cli.main import main
+
+    for argv, flag in ((["--algo-rl-steps", "xyz=5"], "--algo-rl-steps: {'xyz': 5}"),
+                       (["--methods", "hr", "--method-seeds", "hr=1/1"], "--method-seeds hr: need distinct seeds"),
+                       (["--methods", "hr", "--method-seeds", "rpr=0"], "--method-seeds: ['rpr'] not among the methods"),
+                       (["--algos", "ppo"], "--algos: ['ppo'] not in")):
+        assert main(["compare", *argv]) == 2
+        assert flag in capsys.readouterr().out
