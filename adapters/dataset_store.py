@@ -28,11 +28,11 @@ from contracts.errors import SplcError
 
 FORMAT = "splc-dataset/1"
 DEFAULT_WORLD = "reference"
+"""The world profile of a dataset whose meta.json names none (``splc dataset build`` before it recorded one)."""
 _REWARD_FILE = "reward_{}.npy"
 """A relabelled reward column's file, by the column's name."""
 _VIEW_FILES = {"observations": "observations_{}.npy", "next_observations": "next_observations_{}.npy"}
 """An observation view's files, by field, by the view's name."""
-"""The world profile of a dataset whose meta.json names none (``splc dataset build`` before it recorded one)."""
 
 
 class DatasetError(SplcError, ValueError):
@@ -74,7 +74,7 @@ class Dataset:
         """The reward to learn from: ``env`` (the simulator's) or a relabelled column."""
         if name == "env":
             return np.asarray(self.arrays["rewards"], dtype=np.float32)
-        f = self.root / _REWARD_FILE.format(name)
+        f = reward_column_file(self.root, name)
         if not f.exists():
             raise DatasetError(f"dataset {self.root} has no reward column {name!r} "
                                f"(has: {', '.join(reward_columns(self.root))})")
@@ -88,6 +88,11 @@ class Dataset:
             raise DatasetError(f"dataset {self.root} has no observation view {name!r} (has: {have}; `splc perceive` adds "
                                "the tracker's)")
         return {k: np.load(f, mmap_mode="r") for k, f in files.items()}
+
+
+def reward_column_file(path: str | Path, name: str) -> Path:
+    """Where the dataset at ``path`` keeps its relabelled reward column ``name``."""
+    return Path(path) / _REWARD_FILE.format(name)
 
 
 def reward_columns(path: str | Path) -> list[str]:
@@ -246,7 +251,7 @@ def add_reward_column(path: str | Path, name: str, rewards: np.ndarray, info: di
         raise DatasetError(f"reward column {name!r} has shape {r.shape}, the dataset has {n} transitions")
     if not np.isfinite(r).all():
         raise DatasetError(f"reward column {name!r} holds NaN or Inf")
-    _save_new(root / _REWARD_FILE.format(name), r)
+    _save_new(reward_column_file(root, name), r)
     meta.setdefault("reward_columns", {})[name] = info
     (root / "meta.json").write_text(json.dumps(meta, indent=2, sort_keys=True))
     return root

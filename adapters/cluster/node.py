@@ -26,10 +26,9 @@ from typing import Any
 from adapters.bus import Bus, BusConfig, free_hub_port
 from adapters.cluster.blobs import Entry, Hasher, NodeCache, directories
 from adapters.cluster.rebase import rebase
+from adapters.learning.resume_file import RESUME_FILE
 from contracts import ContractError, ServiceStatus, keys
 
-RESUME_FILE = "resume.pt"
-"""Name of the resume points the reward learner and the trainer write in their output directory."""
 POLL_S = 0.5
 STATUS_EVERY_S = 2.0
 

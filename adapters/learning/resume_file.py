@@ -8,7 +8,9 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import torch
+
+RESUME_FILE = "resume.pt"
+"""Name of the resume points the reward learner and the trainer write in their output directory."""
 
 
 def fingerprint(named: Iterable[tuple[str, np.ndarray]]) -> str:
@@ -22,6 +24,8 @@ def fingerprint(named: Iterable[tuple[str, np.ndarray]]) -> str:
 
 
 def save_atomic(path: Path, blob: dict[str, Any]) -> None:
+    import torch  # here: the cluster node reads RESUME_FILE without torch
+
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(path.name + ".tmp")
@@ -35,6 +39,8 @@ def load_checked(path: Path, fmt: str, wanted: dict[str, Any], fingerprint: str,
 
     ``comparable`` turns the saved config into the form ``wanted`` is in (drops unchecked fields, fills
     defaults); it may raise TypeError or ValueError for a config this version cannot read."""
+    import torch
+
     path = Path(path)
     if not path.exists():
         return None, ""
@@ -60,6 +66,8 @@ def progress_of(path: Path) -> tuple[int, int, float] | None:
     """(steps done, steps in all, seconds the run has trained) of a reward learner's or a trainer's resume point
     (they name the length ``steps`` and ``max_steps``, the clock ``train_s`` and ``time_s``); None when the file
     cannot be read as one. Only for reports: nothing here checks that the point fits a run."""
+    import torch
+
     try:
         blob = torch.load(Path(path), map_location="cpu", weights_only=True)
         config = blob["config"]

@@ -25,7 +25,7 @@ from typing import Any, Callable
 
 from adapters.bus import BusConfig
 from adapters.cluster import Executor, LocalExecutor
-from services.jobs.cells import evaluate_cell
+from services.jobs.cells import evaluate_cell, reward_step
 from services.jobs.pipeline import shared_data, train_and_evaluate
 from services.jobs.run_dir import Run, manifest, run_config
 from services.jobs.sizes import SIZES, PipelineSizes
@@ -89,7 +89,7 @@ def compare(spec: CompareSpec, out: Path, resume: bool = False, say: Callable[[s
     for m in spec.methods:
         metrics = dict(shared["columns"][m]["metrics"])
         if m != "hr":
-            metrics["heldout_accuracy"] = run.steps[f"reward-{m}"]["metrics"].get("heldout_accuracy", float("nan"))
+            metrics["heldout_accuracy"] = run.steps[reward_step(m)]["metrics"].get("heldout_accuracy", float("nan"))
         rewards[m] = {k: float(v) for k, v in metrics.items() if isinstance(v, (int, float))}
     threads = spec.threads or ex.threads
     plan = [(m, a, s) for a in spec.algos for m in spec.methods for s in spec.seeds_of(m)]

@@ -48,7 +48,7 @@ def shared_data(run: Run, sizes: PipelineSizes, world: str, methods: list[str], 
             columns[m] = run.step("relabel-hr", lambda: ex.execute(cells.relabel_cell(root, "hr", relabel_config(dataset, "hr"))))
             continue
         label_set, reward_method = METHOD_LABELS[m]
-        rw = run.step(f"reward-{m}", lambda lbl=label_set, rm=reward_method, m=m: ex.execute(cells.reward_cell(
+        rw = run.step(cells.reward_step(m), lambda lbl=label_set, rm=reward_method, m=m: ex.execute(cells.reward_cell(
             root, m, sizes.reward_config(Path(labels[lbl]["out"]), rm, dataset, seed, device))))
         # A Bradley-Terry model on equal-length segments cannot see a constant added to every step's reward,
         # yet the offline RL return depends on it through episode ends (a positive offset rewards surviving
@@ -70,7 +70,7 @@ def train_and_evaluate(run: Run, sizes: PipelineSizes, trainer: TrainerConfig, i
     robust = trainer.perception != "truth"
     tag = f"{method}-{algo}-s{seed}" + (f"-{trainer.perception}" if robust else "")
     root = run.root
-    tr = run.step(f"train-{tag}", lambda: ex.execute(cells.train_cell(root, tag, trainer, instance)))
+    tr = run.step(cells.train_step(tag), lambda: ex.execute(cells.train_cell(root, tag, trainer, instance)))
     label = f"{method.upper()}-{algo.upper()}" + (" (trained for the tracker)" if robust else "")
     ev = run.step(f"evaluate-{tag}", lambda: ex.execute(cells.evaluate_cell(
         root, tag, tr["out"], sizes.eval_episodes, world, label, instance)))

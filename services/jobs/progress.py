@@ -13,10 +13,6 @@ from typing import Any
 
 from contracts.errors import SplcError
 
-RESUMABLE = {"reward": "reward-", "policy": "train-"}
-"""A run directory's folders of resumable trainings, and the prefix of their step names (``services.jobs.cells``)."""
-
-
 class RunDirectoryError(SplcError, ValueError):
     """The directory is not a run directory (no steps.json, run.json or resumable training in it)."""
 
@@ -45,11 +41,12 @@ class UnderWay:
 def run_progress(root: Path, now: float | None = None) -> dict[str, Any]:
     """{"root", "config" (run.json, or {}), "finished": [{"step", "wall_s"}], "under_way": [UnderWay],
     "unreadable": [resume points that could not be read]}."""
-    from adapters.learning.resume_file import progress_of
+    from adapters.learning.resume_file import RESUME_FILE, progress_of
+    from services.jobs.cells import RESUMABLE
 
     root = Path(root)
     steps_file, config_file = root / "steps.json", root / "run.json"
-    resume_points = sorted(p for folder in RESUMABLE for p in (root / folder).glob("*/resume.pt"))
+    resume_points = sorted(p for folder in RESUMABLE for p in (root / folder).glob(f"*/{RESUME_FILE}"))
     if not (steps_file.exists() or config_file.exists() or resume_points):
         raise RunDirectoryError(f"{root} is not a run directory (no steps.json, run.json or resume point)")
     steps, config = _json_or_empty(steps_file), _json_or_empty(config_file)

@@ -16,6 +16,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from splc_domain.learning.metrics import collision_vs_goal_report
+from adapters.learning.resume_file import RESUME_FILE
 from services.runtime.job_service import JobConfig, JobService
 from services.runtime import ConfigError, opt
 
@@ -157,7 +158,7 @@ class RewardLearnerService(JobService):
                     bar.reset()  # restart the clock; from ``initial`` the rate counts this run's steps only
                     bar.initial = bar.n = bar.last_print_n = step
 
-        resume = Path(cfg.out_dir) / "resume.pt" if cfg.resume_every else None
+        resume = Path(cfg.out_dir) / RESUME_FILE if cfg.resume_every else None
         # the label-free score is logged whenever the dataset is given: any run's report shows both curves
         scorer = approach_auc_scorer(data.arrays, data.dt, tcfg.action_frame, length, cfg.device) if data is not None else None
         if scorer is None and cfg.selection == "auc":

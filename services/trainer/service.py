@@ -27,6 +27,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from adapters.dataset_store import reward_columns
+from adapters.learning.resume_file import RESUME_FILE
 from services.runtime.job_service import JobConfig, JobService
 from services.perceive.service import VIEW as TRACKER_VIEW
 from services.runtime import ConfigError, opt
@@ -227,7 +228,7 @@ class TrainerService(JobService):
             run_config = {"algo": cfg.algo, **dataclasses.asdict(rl), "eval_every": cfg.eval_every,
                           "eval_episodes": cfg.eval_episodes, "keep_best": cfg.keep_best, "eval_profile": cfg.eval_profile,
                           "eval_perception": cfg.eval_perception}
-            resume = ResumeFile(out / "resume.pt", cfg.resume_every, run_config, data_fingerprint(arrays, rewards), on_load)
+            resume = ResumeFile(out / RESUME_FILE, cfg.resume_every, run_config, data_fingerprint(arrays, rewards), on_load)
 
         def progress(step: int, record: dict[str, Any]) -> None:
             if "eval" in record:

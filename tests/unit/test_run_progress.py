@@ -13,6 +13,8 @@ from adapters.learning.offline_rl import resume as rl_resume
 from services.cli.main import main
 from services.jobs.progress import RunDirectoryError, run_progress
 
+pytestmark = pytest.mark.unit
+
 
 def _trainer_point(path: Path, step: int, total: int, seconds: float) -> None:
     point = rl_resume.ResumePoint(step=step, time_s=seconds, agent={}, buffer_generator=torch.zeros(1),
