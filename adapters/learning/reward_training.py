@@ -365,7 +365,7 @@ def _member_step(member: nn.Module, opt: torch.optim.Optimizer, data: Mapping[st
 
 def train_reward(cfg: RewardTrainConfig, queries: PreferenceQueries | Mapping[str, np.ndarray],
                  progress: Progress | None = None, resume: str | Path | None = None,
-                 resume_every: int = 500, should_stop: Callable[[], bool] | None = None,
+                 resume_every: int = 0, should_stop: Callable[[], bool] | None = None,
                  on_resume: Callable[[int, str], None] | None = None,
                  label_free: Callable[[nn.Module], float] | None = None) -> tuple[Ensemble, dict[str, Any]]:
     """Train ``cfg.ensemble`` members for ``cfg.steps`` steps each; returns (model in eval mode, report).
@@ -373,7 +373,7 @@ def train_reward(cfg: RewardTrainConfig, queries: PreferenceQueries | Mapping[st
     ``progress(step, loss, acc)`` is called every ``log_every`` steps with that interval's
     mean minibatch loss and accuracy (over members; accuracy on the unmixed pairs).
     ``resume``: a file for resume points (``adapters.learning.reward_resume``), written at the first log
-    step ``resume_every`` steps after the last one and at the end. If it holds a point of this config
+    step ``resume_every`` steps after the last one (0: at every log step) and at the end. If it holds a point of this config
     and these queries, training continues from there; the report's ``resumed_from_step`` says where
     (0: from scratch) and ``resume_note`` why a file there was not used. ``should_stop`` is asked before
     every step; when it says yes, :class:`TrainingStopped` is raised (the last resume point stays).

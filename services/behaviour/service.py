@@ -10,14 +10,15 @@ from services.runtime import Service, opt
 from services.sim.client import policy_input
 from services.sim.world_options import WorldOptions, config_id
 from splc_domain.crowd import OrcaPolicy
+from splc_domain.crowd.behaviour import BEHAVIOUR_PRESETS
 
 
 @dataclasses.dataclass(frozen=True)
 class BehaviourConfig(WorldOptions):
-    noise_std: float = opt(0.1, ge=0)
-    """Std of the Gaussian noise added to each action component before clamping (the reference: 0.1)."""
-    safety_space: float = opt(0.05, ge=0)
-    """Extra radius in the robot's ORCA, m (the reference dataset: 0.05)."""
+    noise_std: float = opt(BEHAVIOUR_PRESETS["reference"]["noise_std"], ge=0)
+    """Std of the Gaussian noise added to each action component before clamping (default: the reference's)."""
+    safety_space: float = opt(BEHAVIOUR_PRESETS["reference"]["safety_space"], ge=0)
+    """Extra radius in the robot's ORCA, m (default: the reference dataset's)."""
 
 
 class BehaviourService(Service[BehaviourConfig]):

@@ -5,7 +5,12 @@ import argparse
 import json
 from pathlib import Path
 
-from services.cli.common import WORLDS, add_json_flag, add_old_spelling, print_json
+from services.cli.common import WORLDS, InputError, add_json_flag, add_old_spelling, print_json
+from splc_domain.crowd.behaviour import BEHAVIOUR_PRESETS
+
+
+def _presets(key: str) -> str:
+    return ", ".join(f"{world} {preset[key]:g}" for world, preset in BEHAVIOUR_PRESETS.items())
 
 
 def add_collect_arguments(p: argparse.ArgumentParser) -> None:
@@ -14,8 +19,8 @@ def add_collect_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--transitions", type=int, default=20_000, help="dataset size (the paper: 500000)")
     p.add_argument("--out", type=Path, help="directory for recordings/ and dataset/ (default runs/collect/<world>__<time>)")
     p.add_argument("--worlds", type=int, default=64, help="worlds stepped together")
-    p.add_argument("--noise", type=float, help="behaviour policy action noise std (default: the world's preset, 0.1)")
-    p.add_argument("--safety-space", type=float, help="behaviour policy ORCA safety space, m (default: reference 0.05, paper 0.2)")
+    p.add_argument("--noise", type=float, help=f"behaviour policy action noise std (default: the world's, {_presets('noise_std')})")
+    p.add_argument("--safety-space", type=float, help=f"behaviour policy ORCA safety space, m (default: the world's, {_presets('safety_space')})")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     add_json_flag(p)
 
@@ -26,8 +31,7 @@ def run_collect(args: argparse.Namespace) -> int:
     from services.jobs.collect import CollectError, collect
 
     if args.transitions < 1:
-        print("splc collect: --transitions must be >= 1")
-        return 2
+        raise InputError("--transitions must be >= 1")
     out = args.out or default_run_dir("collect", args.world)
     knobs = {k: v for k, v in (("noise_std", args.noise), ("safety_space", args.safety_space)) if v is not None}
     try:

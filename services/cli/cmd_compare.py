@@ -78,7 +78,7 @@ def add_compare_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--reward-steps", type=int, help="override: reward-model gradient steps")
     p.add_argument("--rl-steps", type=int, help="override: offline RL gradient steps per cell")
     p.add_argument("--algo-rl-steps", type=_algo_steps, metavar="ALGO=STEPS,...",
-                   help="override: RL steps of some algorithms (e.g. cql=25000: CQL runs about 8x slower per step)")
+                   help="override: RL steps of some algorithms (e.g. cql=20000, as deploy/table_iii.sh: CQL runs about 8x slower per step)")
     p.add_argument("--encoder", choices=("attention", "deepsets", "mlp"), help="override: policy encoder")
     p.add_argument("--episodes", type=int, help="override: test episodes per cell (the paper: 500)")
     p.add_argument("--eval-every", type=int,
@@ -108,15 +108,10 @@ def run_compare(args: argparse.Namespace) -> int:
         spec = CompareSpec(methods=args.methods, algos=args.algos, seeds=args.seeds, method_seeds=args.method_seeds, world=args.world, workers=args.workers,
                            threads=args.threads, device=args.device, human_labels=str(args.human_labels.resolve()) if args.human_labels else "", sizes=dataclasses.replace(SIZES[args.size], **overrides))
     except ValueError as exc:
-        print(f"splc compare: {_as_flag(str(exc))}")
-        return 2
+        raise InputError(_as_flag(str(exc))) from None
     out = args.out or default_run_dir("compare", args.size)
     say = lambda s: print(f"compare | {s}", flush=True)  # noqa: E731
-    try:
-        executor = make_executor(args, say)
-    except InputError as exc:
-        print(f"splc compare: {exc}")
-        return 2
+    executor = make_executor(args, say)  # a bad --executor setting: InputError, one line from main
     try:
         results = compare(spec, out, args.resume, say=say, bus_config=args.bus_config, executor=executor)
     except (JobError, CellError) as exc:  # a step failed: its logs are in the run directory (any other error is the CLI's to report)

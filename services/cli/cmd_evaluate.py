@@ -4,15 +4,16 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from services.cli.common import WORLDS, add_json_flag, add_old_spelling, print_json
+from services.cli.common import WORLDS, InputError, add_json_flag, add_old_spelling, print_json
+from splc_domain.crowd.seeds import TEST_SEED_OFFSET, TEST_SIZE
 
 
 def add_evaluate_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("policy", help="policy checkpoint (.pt), or behaviour (the dataset's noisy ORCA) or orca")
-    p.add_argument("--episodes", type=int, default=500, help="test episodes, seeds 1000+k (the paper: 500)")
+    p.add_argument("--episodes", type=int, default=TEST_SIZE, help=f"test episodes, seeds {TEST_SEED_OFFSET}+k (the paper: 500)")
     world = p.add_argument("--world", choices=WORLDS, default="reference", help="world profile")
     add_old_spelling(p, "--profile", world)  # deprecated: PROFILE names deploy profiles (splc up)
-    p.add_argument("--worlds", type=int, default=500, help="worlds stepped in parallel")
+    p.add_argument("--worlds", type=int, default=TEST_SIZE, help="worlds stepped in parallel")
     p.add_argument("--label", default="", help="method name in the results")
     p.add_argument("--out", type=Path, help="results directory (default runs/eval/<label>__<time>)")
     p.add_argument("--device", default="cpu", help="torch device of a learned policy")
@@ -34,8 +35,7 @@ def run_evaluate(args: argparse.Namespace) -> int:
     from services.jobs.runner import JobError
 
     if args.perception != "truth" and args.policy in ("behaviour", "orca"):
-        print(f"splc evaluate: --perception {args.perception} needs a checkpoint policy ({args.policy} reads the full state)")
-        return 2
+        raise InputError(f"--perception {args.perception} needs a checkpoint policy ({args.policy} reads the full state)")
     out = args.out or default_run_dir("eval", args.label or Path(args.policy).stem)
     try:
         result = evaluate(args.policy, out, args.episodes, args.world, args.worlds, args.label, device=args.device,

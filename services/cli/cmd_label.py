@@ -4,7 +4,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from services.cli.common import add_json_flag, print_json
+from services.cli.common import InputError, add_json_flag, print_json
 
 
 def add_label_arguments(p: argparse.ArgumentParser) -> None:
@@ -29,8 +29,7 @@ def run_label(args: argparse.Namespace) -> int:
 
     dataset = resolve_dataset(args.dataset)
     if not (dataset / "meta.json").exists():
-        print(f"splc label: {args.dataset} is not a dataset")
-        return 2
+        raise InputError(f"{args.dataset} is not a dataset")
     out = args.out or default_run_dir("label", args.method)
     opts = {"sampling": args.sampling, "rules": args.rules, "length": args.length, "seed": args.seed}
     if args.human_labels:

@@ -7,7 +7,6 @@ from pathlib import Path
 from services.cli.common import add_json_flag, print_job_result
 from services.cli.config_flags import ConfigFlags
 from services.perceive.service import PerceiveConfig
-from services.runtime import ConfigError
 
 PERCEIVE_FLAGS = ConfigFlags(PerceiveConfig, required=("dataset",))
 
@@ -24,11 +23,7 @@ def run_perceive(args: argparse.Namespace) -> int:
     from services.jobs.learning import perceive
     from services.jobs.runner import JobError
 
-    try:
-        cfg = PERCEIVE_FLAGS.build(with_dataset_resolved(PERCEIVE_FLAGS.given(args)))
-    except ConfigError as exc:
-        print(f"splc perceive: {exc}")
-        return 2
+    cfg = PERCEIVE_FLAGS.build(with_dataset_resolved(PERCEIVE_FLAGS.given(args)))  # ConfigError: one line from main
     try:
         msg = perceive(cfg, args.out, args.bus_config)
     except JobError as exc:

@@ -4,7 +4,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from services.cli.common import WORLDS, InputError, add_json_flag, add_old_spelling, print_json
+from services.cli.common import WORLDS, add_json_flag, add_old_spelling, print_json
 from services.cli.executor_flags import add_executor_arguments, make_executor
 
 
@@ -41,11 +41,7 @@ def run_pipeline(args: argparse.Namespace) -> int:
 
     out = args.out or default_run_dir("pipeline", args.size)
     say = lambda s: print(f"pipeline | {s}", flush=True)  # noqa: E731
-    try:
-        executor = make_executor(args, say)
-    except InputError as exc:
-        print(f"splc pipeline: {exc}")
-        return 2
+    executor = make_executor(args, say)  # a bad --executor setting: InputError, one line from main
     try:
         results = pipeline(args.size, out, args.world, args.algo, args.method, args.seed, args.resume, say=say,
                            device=args.device, perception=args.perception, bus_config=args.bus_config, executor=executor)

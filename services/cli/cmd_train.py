@@ -6,7 +6,6 @@ from pathlib import Path
 
 from services.cli.common import add_json_flag, print_json
 from services.cli.config_flags import ConfigFlags, field_choices
-from services.runtime import ConfigError
 from services.trainer.service import TrainerConfig
 
 TRAIN_FLAGS = ConfigFlags(TrainerConfig, required=("dataset",), excluded={
@@ -30,11 +29,7 @@ def run_train(args: argparse.Namespace) -> int:
     from services.jobs.learning import train_policy, trainer_world
     from services.jobs.runner import JobError
 
-    try:
-        cfg = TRAIN_FLAGS.build({**with_dataset_resolved(TRAIN_FLAGS.given(args)), **trainer_world(args.world)})
-    except ConfigError as exc:
-        print(f"splc train: {exc}")
-        return 2
+    cfg = TRAIN_FLAGS.build({**with_dataset_resolved(TRAIN_FLAGS.given(args)), **trainer_world(args.world)})  # ConfigError: one line
     out = args.out or default_run_dir("train", f"{cfg.reward}-{cfg.algo}")
     try:
         msg = train_policy(cfg, out, args.bus_config)

@@ -8,6 +8,7 @@ from pathlib import Path
 from typing import Any
 
 from services.cli.common import InputError, add_json_flag, default_run_dir, parse_sets, print_json
+from splc_domain.crowd.seeds import TEST_SEED_OFFSET
 
 REPORT = "trial.json"
 
@@ -16,7 +17,7 @@ def add_trial_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("profile", help="deploy profile with an emulator and a policy service (turtlebot-emulated)")
     p.add_argument("--policy", default="goal", help="goal (the built-in heuristic), a checkpoint (.pt) or artifact:<sha256>")
     p.add_argument("--episodes", type=int, default=10, help="episodes, one after the other, in real time")
-    p.add_argument("--seed-start", type=int, default=1000, help="episode k's crowd comes from seed SEED_START + k")
+    p.add_argument("--seed-start", type=int, default=TEST_SEED_OFFSET, help="episode k's crowd comes from seed SEED_START + k")
     p.add_argument("--set", action="append", metavar="SERVICE.KEY=VALUE",
                    help="override one service setting, as splc up (e.g. emulator.ros_mapping=bridge)")
     p.add_argument("--out", type=Path, help=f"directory for {REPORT}, logs and configs (default runs/trial/<profile>__<time>)")

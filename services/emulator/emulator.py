@@ -57,6 +57,7 @@ from services.emulator.drive import BaseLimits, CommandAudit, DiffDrive
 from services.emulator.episodes import EpisodeRecord, EpisodeTally, GoalRecord, RunPlan
 from splc_domain.crowd import CrowdConfig, CrowdWorld, Outcome, WorldStep, get_profile
 from splc_domain.robot_port import OdometryReading, PedestrianReading, ScanReading, Twist2D
+from splc_domain.crowd.seeds import TEST_SEED_OFFSET
 
 TruthCallback = Callable[[PedestrianReading], None]
 EpisodeCallback = Callable[[EpisodeRecord], None]
@@ -85,7 +86,7 @@ class EmulatorSettings:
     odom_hz: float = 20.0
     lidar: LidarConfig = field(default_factory=LidarConfig)
     world: CrowdConfig = field(default_factory=_default_world)
-    seed_start: int = 1000
+    seed_start: int = TEST_SEED_OFFSET
     origin: tuple[float, float, float] | None = None
     odom_frame: str = "odom"
     base_frame: str = "base_link"

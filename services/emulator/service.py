@@ -37,6 +37,7 @@ from services.runtime import ConfigError, Service, opt
 from services.runtime.service import EXIT_BUS
 from services.sim.world_options import WorldOptions
 from splc_domain.robot_port import PedestrianReading
+from splc_domain.crowd.seeds import TEST_SEED_OFFSET
 
 
 @dataclasses.dataclass(frozen=True)
@@ -47,11 +48,11 @@ class EmulatorConfig(RosOptions, WorldOptions):
     """Where the emulated robot's zenoh router listens (empty, with ros_connect empty: publish on the SPLC bus itself)."""
     odom_hz: float = opt(20.0, ge=1, le=100)
     """/odom rate (the Create 3 publishes at 20 Hz)."""
-    lidar_hz: float = opt(5.5, ge=1, le=10)
+    lidar_hz: float = opt(LidarConfig.rate_hz, ge=1, le=10)
     """/scan rate (RPLIDAR A1: 5.5 Hz)."""
     lidar_beams: int = opt(360, ge=1, le=8000)
     """Beams per scan (RPLIDAR A1: ~360)."""
-    lidar_noise_m: float = opt(0.01, ge=0)
+    lidar_noise_m: float = opt(LidarConfig.noise_std, ge=0)
     """LiDAR range noise std, m."""
     max_linear: float = opt(0.306, gt=0, le=0.46)
     """Top speed of the base, m/s (Create 3: 0.306; 0.46 with safety_override full)."""
@@ -61,7 +62,7 @@ class EmulatorConfig(RosOptions, WorldOptions):
     """Wheel acceleration limit, m/s² (Create 3 wheel_accel_limit: 900 mm/s²)."""
     cmd_timeout_s: float = opt(0.5, gt=0, le=10)
     """Without a new /cmd_vel for this long the base brakes to zero (Create 3: ~0.5 s)."""
-    seed_start: int = opt(1000, ge=0)
+    seed_start: int = opt(TEST_SEED_OFFSET, ge=0)
     """Seed of the first crowd episode; episode k uses seed_start + k."""
     start_x: float | None = None
     """The robot's start (the odom origin) in the crowd world, x m (default: the profile's robot start)."""

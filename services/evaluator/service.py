@@ -29,6 +29,7 @@ from services.report import results_markdown
 from services.sim.client import EpisodePlan, RunResult, SimClient, WorldMismatch
 from services.sim.world_options import WorldOptions
 from splc_domain.control import FEATURES
+from splc_domain.crowd.seeds import TEST_SIZE
 
 if TYPE_CHECKING:
     from services.evaluator.perception import TrackedPerception
@@ -42,7 +43,7 @@ class EvaluatorConfig(WorldOptions):
     """Checkpoint file of a trained policy, or behaviour (noisy ORCA, the dataset's policy) or orca (no noise)."""
     label: str = ""
     """Name of the method in the results (default: the policy's name)."""
-    episodes: int = opt(500, ge=1)
+    episodes: int = opt(TEST_SIZE, ge=1)
     """Test episodes (seeds 1000 + k; the paper: 500)."""
     seed_plan: str = opt("test", choices=("test", "val", "train", "custom"))
     """Which seeds: test 1000-1499 (default), val 0-99, train 2000+k, custom seed_start+k."""

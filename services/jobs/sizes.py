@@ -11,6 +11,7 @@ from services.relabel.service import RelabelConfig
 from services.reward_learner.service import RewardLearnerConfig
 from services.runtime import build_config
 from services.trainer.service import ALGOS, TrainerConfig
+from splc_domain.crowd.seeds import TEST_SIZE
 
 if TYPE_CHECKING:
     from adapters.learning.offline_rl.config import OfflineRLConfig
@@ -28,7 +29,7 @@ class PipelineSizes:
     reward_ensemble: int = RewardLearnerConfig.ensemble
     reward_batch: int = RewardLearnerConfig.batch_size
     encoder: str = TrainerConfig.encoder
-    eval_episodes: int = 500
+    eval_episodes: int = TEST_SIZE
     """Test episodes of the final evaluation (the paper's 500)."""
     eval_every: int = TrainerConfig.eval_every
     periodic_episodes: int = TrainerConfig.eval_episodes
@@ -44,9 +45,9 @@ class PipelineSizes:
     size a worse policy (82.6% against 90.8%, one seed each; docs/experiments.md, "What limits the reward's held-out accuracy")."""
 
     algo_rl_steps: Mapping[str, int] = dataclasses.field(default_factory=dict)
-    """RL steps of the algorithms that depart from ``rl_steps`` (``splc compare --algo-rl-steps cql=25000``). Table III
-    lets CQL take fewer where the matrix cannot afford 100k: about 8 h per cell on 2 cores, at 72% of the CPU's
-    matmul roofline (docs/experiments.md, "What the Table III matrix costs")."""
+    """RL steps of the algorithms that depart from ``rl_steps`` (``splc compare --algo-rl-steps cql=20000``, as
+    deploy/table_iii.sh runs it). Table III lets CQL take fewer where the matrix cannot afford 100k: about 8 h per
+    cell on 2 cores, at 72% of the CPU's matmul roofline (docs/experiments.md, "What the Table III matrix costs")."""
 
     def __post_init__(self) -> None:
         bad = {a: n for a, n in self.algo_rl_steps.items() if a not in ALGOS or not isinstance(n, int) or n < 1}

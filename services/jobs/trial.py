@@ -30,6 +30,7 @@ from services.jobs.runner import JobError, run_job
 from services.launcher.profile import Profile, load_profile
 from services.policy.policies import parse_spec
 from services.runtime import build_config
+from splc_domain.crowd.seeds import TEST_SEED_OFFSET
 
 OUTCOMES = ("success", "collision", "timeout")
 STARTUP_S = 180.0
@@ -44,7 +45,7 @@ class TrialSpec:
     policy: str = "goal"
     """goal, a checkpoint path or artifact:<sha256> (the policy service's ``policy``)."""
     episodes: int = 10
-    seed_start: int = 1000
+    seed_start: int = TEST_SEED_OFFSET
     """Episode k's crowd comes from seed seed_start + k."""
     overrides: dict[str, dict[str, Any]] = dataclasses.field(default_factory=dict)
     """``--set`` overrides, by service name."""

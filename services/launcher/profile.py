@@ -24,6 +24,7 @@ from pathlib import Path
 from typing import Any
 
 from adapters.bus.config import BusConfig, BusConfigError, bus_config_from_mapping
+from contracts import keys
 from contracts.errors import SplcError
 
 
@@ -118,7 +119,7 @@ def _raw(path: Path, seen: tuple[Path, ...] = ()) -> dict[str, Any]:
     return merged
 
 
-def with_recorder(profile: Profile, out_dir: Path, key_expressions: tuple[str, ...] = ("splc/**",)) -> Profile:
+def with_recorder(profile: Profile, out_dir: Path, key_expressions: tuple[str, ...] = (keys.EVERYTHING,)) -> Profile:
     """``profile`` plus a recorder of ``key_expressions`` into ``out_dir`` (``splc up PROFILE --record DIR``). It
     comes first: started before the others, so their first messages are recorded, and stopped after them (the
     launcher stops in reverse order), so their last ones are too."""

@@ -15,6 +15,7 @@ from typing import Any
 
 import numpy as np
 
+from adapters.sim.lidar import LidarConfig
 from services.runtime import ConfigError, opt
 from services.runtime.job_service import JobConfig, JobService
 
@@ -29,9 +30,9 @@ VIEW = "tracker"
 class PerceiveConfig(JobConfig):
     dataset: str = ""
     """Input dataset directory (collected by ``splc collect`` with the lockstep simulator)."""
-    lidar_noise_m: float = opt(0.01, ge=0)
+    lidar_noise_m: float = opt(LidarConfig.noise_std, ge=0)
     """LiDAR range noise std, m (the simulator's default, which its evaluations with ``--perception tracker`` use)."""
-    lidar_dropout: float = opt(0.0, ge=0, lt=1)
+    lidar_dropout: float = opt(LidarConfig.dropout, ge=0, lt=1)
     """Share of beams without a return."""
     degraded_share: float = opt(0.0, ge=0, le=1)
     """Share of the episodes replayed with the degraded LiDAR below instead, spread evenly over the dataset, so that the
@@ -53,7 +54,6 @@ class PerceiveConfig(JobConfig):
 def replay_share(dataset: str, episodes: list[int], noise: float, dropout: float, worlds: int) -> dict[str, Any]:
     """One worker's task: the tracker's view of ``episodes`` (indices of the dataset's episode runs) with this LiDAR."""
     from adapters import dataset_store
-    from adapters.sim.lidar import LidarConfig
     from services.perceive.replay import episode_spans, replay_tracker_observations
     from splc_domain.crowd import get_profile
     from splc_domain.episodes import EpisodeScheduler

@@ -25,6 +25,7 @@ import zenoh
 from adapters.bus.stamps import GapCounter, parse_stamp
 from adapters.recording import McapFile
 from contracts import MAX_BYTES
+from contracts.keys import EVERYTHING
 from services.runtime import ConfigError, Service, ServiceConfig, opt
 
 STOP_QUIET_S = 0.1
@@ -35,7 +36,7 @@ STOP_LINGER_S = 1.0
 
 @dataclasses.dataclass(frozen=True)
 class RecorderConfig(ServiceConfig):
-    keys: tuple[str, ...] = ("splc/**",)
+    keys: tuple[str, ...] = (EVERYTHING,)
     """Key expressions to record (comma-separated on the command line)."""
     out_dir: str = "runs/recordings"
     """Directory for the MCAP files."""

@@ -27,6 +27,7 @@ if TYPE_CHECKING:
     from adapters.dataset_store import Dataset
 
 from splc_domain.control.observation import pedestrians_world  # noqa: F401  (re-exported: the figures' geometry)
+from splc_domain.crowd.seeds import TEST_SEED_OFFSET
 
 FEATURES_PER_PED = 13
 # indices inside one pedestrian's 13 features
@@ -367,6 +368,6 @@ def comparison_figures(out: Path, panels: list[tuple[str, Path]]) -> None:
     for case in range(3):
         try:
             render_comparison([(label, str(p), case) for label, p in usable], figs / f"test_case_{case}.png",
-                              title=f"test case {case} (seed {1000 + case})")
+                              title=f"test case {case} (seed {TEST_SEED_OFFSET + case})")
         except ValueError:
             continue

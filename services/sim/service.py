@@ -5,6 +5,7 @@ import dataclasses
 import queue
 import time
 
+from adapters.sim.lidar import LidarConfig
 from contracts import RunRequest, TransitionBatch, WorldsState, keys
 from services.runtime import ConfigError, Service, opt
 from services.sim.lockstep import LockstepRunner, LockstepStreams
@@ -38,11 +39,11 @@ class SimConfig(WorldOptions):
     """Lockstep: idle until a RunRequest arrives, run it, answer RunFinished, repeat (evaluation, periodic checks)."""
     realtime_speed: float = opt(1.0, gt=0, le=100)
     """Realtime mode: simulated seconds per wall second (1 = real time)."""
-    lidar_noise_m: float = opt(0.01, ge=0)
+    lidar_noise_m: float = opt(LidarConfig.noise_std, ge=0)
     """LiDAR range noise std, m (realtime mode, and lockstep runs whose RunRequest asks for lidar)."""
-    lidar_dropout: float = opt(0.0, ge=0, lt=1)
+    lidar_dropout: float = opt(LidarConfig.dropout, ge=0, lt=1)
     """Share of LiDAR beams that return nothing, drawn per beam (0: the default sensor; a harsher one, e.g. 0.1)."""
-    lidar_hz: float = opt(5.5, ge=1, le=10)
+    lidar_hz: float = opt(LidarConfig.rate_hz, ge=1, le=10)
     """Realtime mode: LiDAR scan rate (RPLIDAR A1: 5.5 Hz)."""
 
     def validate(self) -> None:
@@ -83,7 +84,6 @@ class SimService(Service[SimConfig]):
         return True
 
     def _setup_realtime(self) -> None:
-        from adapters.sim.lidar import LidarConfig
         from adapters.sim.robot import SimRobot
         from contracts import EpisodeEvent
         from adapters.bus.robot_bridge import BridgeRates, RobotBridge
@@ -148,8 +148,6 @@ class SimService(Service[SimConfig]):
                 sched = EpisodeScheduler(req.seed_plan, None, req.episodes)
             lidar = None
             if req.lidar:
-                from adapters.sim.lidar import LidarConfig
-
                 # one scan per tick, at the state before the step
                 lidar = LidarConfig(noise_std=cfg.lidar_noise_m, dropout=cfg.lidar_dropout)
             self.runner = LockstepRunner(self.streams, cfg.crowd_config(), min(req.worlds, cfg.worlds), sched, self.log,

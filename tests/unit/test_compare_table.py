@@ -100,4 +100,4 @@ def test_a_refused_setting_is_named_by_its_flag(capsys: pytest.CaptureFixture[st
                        (["--methods", "hr", "--method-seeds", "rpr=0"], "--method-seeds: ['rpr'] not among the methods"),
                        (["--algos", "ppo"], "--algos: ['ppo'] not in")):
         assert main(["compare", *argv]) == 2
-        assert flag in capsys.readouterr().out
+        assert flag in capsys.readouterr().err
