@@ -65,12 +65,12 @@ def _as_flag(message: str) -> str:
 
 
 def add_compare_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--methods", type=_names, default=("hr", "hpr", "rpr", "splc"), help="comma-separated rewards: hr,hpr,rpr,splc (and human, with --human-labels)")
+    p.add_argument("--methods", type=_names, help="comma-separated rewards: hr,hpr,rpr,splc (and human, with --human-labels; default: the four)")
     p.add_argument("--human-labels", type=Path,
                    help="method human: people's labels of this run's dataset (a splc label-ui --out directory or its human_labels.jsonl)")
-    p.add_argument("--algos", type=_names, default=("iql", "td3bc"), help="comma-separated algorithms: iql,cql,td3bc")
-    p.add_argument("--seeds", type=lambda t: tuple(int(x) for x in _names(t)), default=(0, 1, 2), help="comma-separated RL seeds")
-    p.add_argument("--method-seeds", type=_method_seeds, default={}, metavar="METHOD=SEED[/SEED...],...",
+    p.add_argument("--algos", type=_names, help="comma-separated algorithms: iql,cql,td3bc (default: iql,td3bc)")
+    p.add_argument("--seeds", type=lambda t: tuple(int(x) for x in _names(t)), help="comma-separated RL seeds (default: 0,1,2)")
+    p.add_argument("--method-seeds", type=_method_seeds, metavar="METHOD=SEED[/SEED...],...",
                    help="seeds of some methods instead of --seeds (e.g. hpr=0,rpr=0: one seed each)")
     p.add_argument("--size", choices=("quick", "paper"), default="quick", help="base sizes (see splc pipeline)")
     p.add_argument("--transitions", type=int, help="override: dataset transitions")
@@ -84,10 +84,10 @@ def add_compare_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--eval-every", type=int,
                    help="override: periodic evaluation (validation seeds) every N RL steps; with keep-best sizes the best is kept (0: none, the last state)")
     p.add_argument("--resume-every", type=int, help="override: RL steps between a trainer's resume points")
-    p.add_argument("--world", choices=WORLDS, default="reference", help="world profile")
-    p.add_argument("--device", default="cpu", help="torch device of the reward models and the policies (cpu, cuda)")
-    p.add_argument("--workers", type=int, default=1, help="cells trained at once (each its own processes on the bus)")
-    p.add_argument("--threads", type=int, default=0, help="torch threads per trainer (0: 1 with several workers)")
+    p.add_argument("--world", choices=WORLDS, help="world profile (default: reference)")
+    p.add_argument("--device", help="torch device of the reward models and the policies (cpu, cuda)")
+    p.add_argument("--workers", type=int, help="cells trained at once (each its own processes on the bus; default 1)")
+    p.add_argument("--threads", type=int, help="torch threads per trainer (0: 1 with several workers)")
     p.add_argument("--out", type=Path, help="run directory (default runs/compare/<size>__<time>)")
     p.add_argument("--resume", action="store_true", help="reuse the finished steps and cells of an earlier run in --out")
     add_executor_arguments(p)
@@ -105,8 +105,10 @@ def run_compare(args: argparse.Namespace) -> int:
                                    "rl_steps": args.rl_steps, "algo_rl_steps": args.algo_rl_steps, "encoder": args.encoder, "eval_episodes": args.episodes,
                                    "eval_every": args.eval_every, "resume_every": args.resume_every}.items() if v is not None}
     try:
-        spec = CompareSpec(methods=args.methods, algos=args.algos, seeds=args.seeds, method_seeds=args.method_seeds, world=args.world, workers=args.workers,
-                           threads=args.threads, device=args.device, human_labels=str(args.human_labels.resolve()) if args.human_labels else "", sizes=dataclasses.replace(SIZES[args.size], **overrides))
+        given = {k: getattr(args, k) for k in ("methods", "algos", "seeds", "method_seeds", "world", "workers", "threads", "device")
+                 if getattr(args, k) is not None}  # the rest: CompareSpec's defaults, declared there only
+        spec = CompareSpec(**given, human_labels=str(args.human_labels.resolve()) if args.human_labels else "",
+                           sizes=dataclasses.replace(SIZES[args.size], **overrides))
     except ValueError as exc:
         raise InputError(_as_flag(str(exc))) from None
     out = args.out or default_run_dir("compare", args.size)

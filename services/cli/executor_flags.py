@@ -21,11 +21,12 @@ def make_executor(args: argparse.Namespace, say: Callable[[str], None]) -> Any:
     """The executor the flags ask for; ``InputError`` (one line, exit 2) for a combination that cannot run."""
     from adapters.cluster import LocalExecutor
 
+    workers = getattr(args, "workers", None)  # None: not given (or a command without the flag)
     if args.executor == "local":
         if args.ray_address:
             raise InputError("--ray-address: only with --executor ray")
-        return LocalExecutor(args.bus_config, getattr(args, "workers", 1))
-    if getattr(args, "workers", 1) != 1:
+        return LocalExecutor(args.bus_config, workers) if workers is not None else LocalExecutor(args.bus_config)
+    if workers not in (None, 1):
         raise InputError("--workers: the local executor's; with --executor ray the cluster's CPUs decide (see --cpus-per-cell)")
     from adapters.bus import Bus
     from adapters.cluster import CellError

@@ -86,7 +86,7 @@ def test_a_method_may_have_its_own_seeds(capsys: pytest.CaptureFixture[str]) -> 
     assert [spec.seeds_of(m) for m in spec.methods] == [(0, 1, 2), (0,), (0, 1, 2)]
     args = build_parser().parse_args(["compare", "--method-seeds", "hpr=0, rpr=1/2"])
     assert args.method_seeds == {"hpr": (0,), "rpr": (1, 2)}
-    assert build_parser().parse_args(["compare"]).method_seeds == {}
+    assert build_parser().parse_args(["compare"]).method_seeds is None  # CompareSpec's default: none
     with pytest.raises(SystemExit) as caught:
         build_parser().parse_args(["compare", "--method-seeds", "hpr=a"])
     assert caught.value.code == 2 and "METHOD=SEED" in capsys.readouterr().err
