@@ -16,12 +16,13 @@ from typing import Any
 import foxglove
 
 from adapters.foxglove.scene import FoxgloveScene
+from splc_domain.crowd import CrowdConfig
 from adapters.recording import iter_contracts
 from contracts import ContractError, EpisodeEvent, TransitionBatch
 
 
 def export_foxglove(inputs: Iterable[str | Path], out: str | Path, episodes: set[int] | None = None,
-                    robot_radius: float = 0.3) -> dict[str, Any]:
+                    robot_radius: float = CrowdConfig().robot_radius) -> dict[str, Any]:
     """Writes ``out`` (which must not exist) and says how many messages went to each topic and which were skipped."""
     ctx = foxglove.Context()
     scene = FoxgloveScene(ctx, robot_radius)

@@ -34,6 +34,10 @@ from foxglove import messages as fm
 
 from contracts import EpisodeEvent, LaserScan, NavGoal, Odometry, Pedestrians, PolicyAction, TransitionBatch, VelocityCommand
 from splc_domain.control.observation import FEATURES, PED_RADIUS_FEATURE, pedestrians_world
+from splc_domain.crowd import CrowdConfig
+
+_CROWD = CrowdConfig()
+"""The default world, whose robot and pedestrian radii the scene draws unless told otherwise."""
 
 ODOM_FRAME, BASE_FRAME, MAP_FRAME = "odom", "base_link", "map"
 WORLD_SPACING_M = 14.0
@@ -101,7 +105,7 @@ def pedestrian_entities(ids: np.ndarray, position: np.ndarray, velocity: np.ndar
     for i in range(len(ids)):
         x, y = float(position[i, 0]), float(position[i, 1])
         a = arrow(x, y, float(velocity[i, 0]), float(velocity[i, 1]), colour)
-        cylinders = [disc(x, y, float(radius[i]) or 0.3, colour, height=1.0)]
+        cylinders = [disc(x, y, float(radius[i]) or _CROWD.ped_radius, colour, height=1.0)]  # no radius: the crowd's
         if covariance is not None:
             e = covariance_ellipse(x, y, covariance[i])
             if e is not None:
@@ -114,7 +118,7 @@ def pedestrian_entities(ids: np.ndarray, position: np.ndarray, velocity: np.ndar
 class FoxgloveScene:
     """The project's channels on one Foxglove context (a live server's or an MCAP writer's)."""
 
-    def __init__(self, context: foxglove.Context, robot_radius: float = 0.3) -> None:
+    def __init__(self, context: foxglove.Context, robot_radius: float = _CROWD.robot_radius) -> None:
         self.context, self.robot_radius = context, robot_radius
         self._channels: dict[str, Any] = {}
         self._world_slots: set[int] = set()

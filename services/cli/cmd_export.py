@@ -15,7 +15,7 @@ def add_export_arguments(p: argparse.ArgumentParser) -> None:
     f.add_argument("inputs", type=Path, nargs="+", help="recordings: MCAP files or directories")
     f.add_argument("-o", "--out", type=Path, required=True, help="output MCAP file (must not exist)")
     f.add_argument("--episode", type=int, action="append", help="lockstep recordings: only this episode (repeatable)")
-    f.add_argument("--robot-radius", type=float, default=0.3, help="footprint radius drawn for the robot, m")
+    f.add_argument("--robot-radius", type=float, help="footprint radius drawn for the robot, m (default: the simulator's robot)")
     add_json_flag(f)
     r = sub.add_parser("rosbag2", help="a rosbag2 bag (MCAP storage, CDR) of the robot path, for ros2 bag info/play")
     r.add_argument("inputs", type=Path, nargs="+", help="recordings: MCAP files or directories")
@@ -31,7 +31,8 @@ def run_export(args: argparse.Namespace) -> int:
         if args.format == "foxglove":
             from adapters.foxglove.export import export_foxglove
 
-            info = export_foxglove(inputs, out, set(args.episode) if args.episode else None, args.robot_radius)
+            radius = {"robot_radius": args.robot_radius} if args.robot_radius is not None else {}
+            info = export_foxglove(inputs, out, set(args.episode) if args.episode else None, **radius)
         else:
             from adapters.turtlebot.rosbag2 import export_rosbag2
 

@@ -19,6 +19,7 @@ from adapters.bus import RawSample
 from adapters.foxglove.scene import FoxgloveScene
 from contracts import Contract, ContractError, LaserScan, NavGoal, Odometry, Pedestrians, PolicyAction, Qos, VelocityCommand, keys
 from services.runtime import ConfigError, Service, ServiceConfig, opt
+from splc_domain.crowd import CrowdConfig
 
 LOOPBACK = ("127.0.0.1", "::1", "localhost")
 HEALTH_EVERY_S = 1.0
@@ -35,7 +36,7 @@ class ViewConfig(ServiceConfig):
     max_rate_hz: float = opt(15.0, gt=0)
     """Messages shown per second and stream at most: a viewer needs no more, and the view's CPU stays off the robot
     path's (odometry comes at 20 Hz, commands at 50; scans and tracks at 5.5 pass untouched)."""
-    robot_radius: float = opt(0.3, gt=0)
+    robot_radius: float = opt(CrowdConfig().robot_radius, gt=0)
     """Footprint radius drawn for the robot, m (the simulator's robot 0.3; a TurtleBot 4 about 0.17)."""
 
     def validate(self) -> None:
