@@ -5,7 +5,7 @@ import argparse
 import json
 from pathlib import Path
 
-from services.cli.common import WORLDS, InputError, add_json_flag, add_old_spelling, print_json
+from services.cli.common import DEFAULT_WORLD, WORLDS, InputError, add_json_flag, add_old_spelling, print_json
 from splc_domain.crowd.behaviour import BEHAVIOUR_PRESETS
 
 
@@ -14,7 +14,7 @@ def _presets(key: str) -> str:
 
 
 def add_collect_arguments(p: argparse.ArgumentParser) -> None:
-    world = p.add_argument("--world", choices=WORLDS, default="reference", help="world profile")
+    world = p.add_argument("--world", choices=WORLDS, default=DEFAULT_WORLD, help="world profile")
     add_old_spelling(p, "--profile", world)  # deprecated: PROFILE names deploy profiles (splc up)
     p.add_argument("--transitions", type=int, default=20_000, help="dataset size (the paper: 500000)")
     p.add_argument("--out", type=Path, help="directory for recordings/ and dataset/ (default runs/collect/<world>__<time>)")

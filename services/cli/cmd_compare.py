@@ -7,7 +7,7 @@ import re
 from pathlib import Path
 from typing import Callable
 
-from services.cli.common import WORLDS, InputError, add_json_flag, print_json
+from services.cli.common import DEFAULT_WORLD, WORLDS, InputError, add_json_flag, print_json
 from services.cli.executor_flags import add_executor_arguments, make_executor
 
 
@@ -84,7 +84,7 @@ def add_compare_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--eval-every", type=int,
                    help="override: periodic evaluation (validation seeds) every N RL steps; with keep-best sizes the best is kept (0: none, the last state)")
     p.add_argument("--resume-every", type=int, help="override: RL steps between a trainer's resume points")
-    p.add_argument("--world", choices=WORLDS, help="world profile (default: reference)")
+    p.add_argument("--world", choices=WORLDS, help=f"world profile (default: {DEFAULT_WORLD})")
     p.add_argument("--device", help="torch device of the reward models and the policies (cpu, cuda)")
     p.add_argument("--workers", type=int, help="cells trained at once (each its own processes on the bus; default 1)")
     p.add_argument("--threads", type=int, help="torch threads per trainer (0: 1 with several workers)")

@@ -5,7 +5,7 @@ import argparse
 from pathlib import Path
 from typing import Any
 
-from services.cli.common import WORLDS, InputError, add_json_flag, damaged_recordings, mcap_inputs, print_json
+from services.cli.common import DEFAULT_WORLD, WORLDS, InputError, add_json_flag, damaged_recordings, mcap_inputs, print_json
 
 
 def add_dataset_arguments(p: argparse.ArgumentParser) -> None:
@@ -15,7 +15,7 @@ def add_dataset_arguments(p: argparse.ArgumentParser) -> None:
     b.add_argument("recordings", type=Path, nargs="+", help="MCAP files or directories")
     b.add_argument("-o", "--out", type=Path, required=True, help="dataset directory to write")
     b.add_argument("--transitions", type=int, help="keep the first N transitions in episode order (default: all)")
-    b.add_argument("--world", choices=WORLDS, default="reference",
+    b.add_argument("--world", choices=WORLDS, default=DEFAULT_WORLD,
                    help="world profile the recordings were made in (its dt is the dataset's time step)")
     add_json_flag(b)
     s = sub.add_parser("stats", help="Table I figures of a dataset (or of a collection directory)")

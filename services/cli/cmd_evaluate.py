@@ -4,14 +4,14 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from services.cli.common import WORLDS, InputError, add_json_flag, add_old_spelling, print_json
+from services.cli.common import DEFAULT_WORLD, WORLDS, InputError, add_json_flag, add_old_spelling, print_json
 from splc_domain.crowd.seeds import TEST_SEED_OFFSET, TEST_SIZE
 
 
 def add_evaluate_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("policy", help="policy checkpoint (.pt), or behaviour (the dataset's noisy ORCA) or orca")
     p.add_argument("--episodes", type=int, default=TEST_SIZE, help=f"test episodes, seeds {TEST_SEED_OFFSET}+k (the paper: 500)")
-    world = p.add_argument("--world", choices=WORLDS, default="reference", help="world profile")
+    world = p.add_argument("--world", choices=WORLDS, default=DEFAULT_WORLD, help="world profile")
     add_old_spelling(p, "--profile", world)  # deprecated: PROFILE names deploy profiles (splc up)
     p.add_argument("--worlds", type=int, default=TEST_SIZE, help="worlds stepped in parallel")
     p.add_argument("--label", default="", help="method name in the results")

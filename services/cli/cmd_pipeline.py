@@ -4,7 +4,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from services.cli.common import WORLDS, add_json_flag, add_old_spelling, print_json
+from services.cli.common import DEFAULT_WORLD, WORLDS, add_json_flag, add_old_spelling, print_json
 from services.cli.executor_flags import add_executor_arguments, make_executor
 
 
@@ -13,7 +13,7 @@ def add_pipeline_arguments(p: argparse.ArgumentParser) -> None:
                           help="quick: fits 20 min on 2 cores; paper: 500k transitions, 2,000 queries, 10k reward and 100k RL steps")
     add_old_spelling(p, "--profile", size)  # deprecated: PROFILE names deploy profiles (splc up)
     p.add_argument("--out", type=Path, help="run directory (default runs/pipeline/<size>__<time>)")
-    p.add_argument("--world", choices=WORLDS, default="reference", help="world profile")
+    p.add_argument("--world", choices=WORLDS, default=DEFAULT_WORLD, help="world profile")
     p.add_argument("--algo", choices=("iql", "cql", "td3bc"), default="iql", help="offline RL algorithm")
     p.add_argument("--method", choices=("splc", "hr", "hpr", "rpr"), default="splc", help="reward")
     p.add_argument("--seed", type=int, default=0, help="seed of labels, reward and policy")

@@ -10,13 +10,15 @@ from pathlib import Path
 from typing import Any
 
 from contracts.errors import SplcError
-from splc_domain.crowd.config import PROFILES
+from splc_domain.crowd.config import DEFAULT_PROFILE, PROFILES
 
 
 MCAP_MAGIC = b"\x89MCAP0\r\n"
 
 WORLDS = tuple(PROFILES)
 """The world profiles a command's ``--world`` takes."""
+DEFAULT_WORLD = DEFAULT_PROFILE
+"""``--world``'s default."""
 
 
 class InputError(SplcError, ValueError):

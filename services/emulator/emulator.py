@@ -55,7 +55,7 @@ from adapters.turtlebot.link import RosPublisher, RosSubscriber
 from adapters.turtlebot.ros_keys import RmwAttachment, RosMapping
 from services.emulator.drive import BaseLimits, CommandAudit, DiffDrive
 from services.emulator.episodes import EpisodeRecord, EpisodeTally, GoalRecord, RunPlan
-from splc_domain.crowd import CrowdConfig, CrowdWorld, Outcome, WorldStep, get_profile
+from splc_domain.crowd import DEFAULT_PROFILE, CrowdConfig, CrowdWorld, Outcome, WorldStep, get_profile
 from splc_domain.robot_port import OdometryReading, PedestrianReading, ScanReading, Twist2D
 from splc_domain.crowd.seeds import TEST_SEED_OFFSET
 
@@ -70,7 +70,7 @@ GOAL_PERIOD_S = 1.0
 
 
 def _default_world() -> CrowdConfig:
-    return get_profile("reference")
+    return get_profile(DEFAULT_PROFILE)
 
 
 @dataclass(frozen=True)

@@ -7,14 +7,14 @@ are the simulator's own behaviour policy).
 from __future__ import annotations
 
 from splc_domain.control import Policy
-from splc_domain.crowd import CrowdConfig, OrcaPolicy
+from splc_domain.crowd import DEFAULT_PROFILE, CrowdConfig, OrcaPolicy
 from splc_domain.crowd.behaviour import BEHAVIOUR_PRESETS
 
 
-def make_policy(spec: str, world: CrowdConfig, device: str = "cpu", profile: str = "reference") -> Policy:
+def make_policy(spec: str, world: CrowdConfig, device: str = "cpu", profile: str = DEFAULT_PROFILE) -> Policy:
     """``behaviour`` (noisy ORCA, the dataset's: the world ``profile``'s preset), ``orca`` (the same without noise),
     or a checkpoint path."""
-    preset = BEHAVIOUR_PRESETS.get(profile, BEHAVIOUR_PRESETS["reference"])
+    preset = BEHAVIOUR_PRESETS.get(profile, BEHAVIOUR_PRESETS[DEFAULT_PROFILE])
     if spec == "behaviour":
         return OrcaPolicy(world, preset["noise_std"], preset["safety_space"], "behaviour")
     if spec == "orca":

@@ -31,6 +31,7 @@ from services.jobs.run_dir import Run, manifest, run_config
 from services.jobs.sizes import SIZES, PipelineSizes
 from services.trainer.service import ALGOS
 from services.report import aggregate, plain, table_markdown
+from splc_domain.crowd.config import DEFAULT_PROFILE
 
 METHODS = ("hr", "hpr", "rpr", "splc", "human")
 """Every reward a comparison can hold; human (people's labels from splc label-ui, HPR's model) needs human_labels."""
@@ -44,7 +45,7 @@ class CompareSpec:
     method_seeds: Mapping[str, tuple[int, ...]] = dataclasses.field(default_factory=dict)
     """Seeds of the methods that depart from ``seeds`` (Table III: HPR and RPR over one seed where three do not fit)."""
     sizes: PipelineSizes = SIZES["quick"]
-    world: str = "reference"
+    world: str = DEFAULT_PROFILE
     workers: int = 1
     """Cells at once with the local executor (a cluster's executor places them itself)."""
     threads: int = 0   # torch threads per trainer; 0: the executor's (1 with several local workers, else torch's default)

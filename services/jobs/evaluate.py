@@ -9,9 +9,10 @@ from adapters.bus import Bus, BusConfig
 from contracts import EvaluationFinished, keys
 from services.jobs.runner import run_job
 from splc_domain.crowd.seeds import TEST_SIZE
+from splc_domain.crowd.config import DEFAULT_PROFILE
 
 
-def evaluate(policy: str, out: Path, episodes: int = TEST_SIZE, world_profile: str = "reference", worlds: int = TEST_SIZE,
+def evaluate(policy: str, out: Path, episodes: int = TEST_SIZE, world_profile: str = DEFAULT_PROFILE, worlds: int = TEST_SIZE,
              label: str = "", robot: str = "eval0", seed_plan: str = "test", seed_start: int = 0, device: str = "cpu", instance: str = "",
              perception: str = "truth", lidar: dict[str, float] | None = None, *, bus_config: BusConfig) -> dict[str, Any]:
     """The evaluation's results, with ``out`` the directory holding them. ``instance`` runs it under its own

@@ -18,6 +18,7 @@ from services.report import PAPER_TABLE_III, paper_row, results_markdown
 from services.perceive.service import PerceiveConfig
 from services.runtime import build_config
 from services.trainer.service import TrainerConfig
+from splc_domain.crowd.config import DEFAULT_PROFILE
 
 
 def shared_data(run: Run, sizes: PipelineSizes, world: str, methods: list[str], seed: int,
@@ -81,7 +82,7 @@ def train_and_evaluate(run: Run, sizes: PipelineSizes, trainer: TrainerConfig, i
     return {"method": method, "algo": algo, "seed": seed, "label": label, "tag": tag, "policy": tr["out"], "eval": ev}
 
 
-def pipeline(size: str, out: Path, world: str = "reference", algo: str = "iql", method: str = "splc", seed: int = 0,
+def pipeline(size: str, out: Path, world: str = DEFAULT_PROFILE, algo: str = "iql", method: str = "splc", seed: int = 0,
              resume: bool = False, say: Callable[[str], None] = print, device: str = "cpu",
              perception: str = "", *, bus_config: BusConfig,
              executor: Executor | None = None) -> dict[str, Any]:

@@ -12,6 +12,7 @@ from services.reward_learner.service import RewardLearnerConfig
 from services.runtime import build_config
 from services.trainer.service import ALGOS, TrainerConfig
 from splc_domain.crowd.seeds import TEST_SIZE
+from splc_domain.crowd.config import DEFAULT_PROFILE
 
 if TYPE_CHECKING:
     from adapters.learning.offline_rl.config import OfflineRLConfig
@@ -84,7 +85,7 @@ class PipelineSizes:
         return build_config(TrainerConfig, {**values, "perception": perception,
                                             "eval_perception": "truth" if perception == "truth" else "tracker"})
 
-    def rl_config(self, reward: str, algo: str, seed: int = 0, world: str = "reference", device: str = "cpu") -> OfflineRLConfig:
+    def rl_config(self, reward: str, algo: str, seed: int = 0, world: str = DEFAULT_PROFILE, device: str = "cpu") -> OfflineRLConfig:
         """The algorithm's config of one Table III cell at these sizes (no dataset needed: for the benches)."""
         return TrainerConfig(**self._trainer_values("", reward, algo, seed, world, 0, device)).rl_config()
 

@@ -21,7 +21,7 @@ import numpy as np
 
 from splc_domain.control import FEATURES, KINEMATICS, Policy, PolicyInput, observation_for_policy
 from splc_domain.control.observation import PAD_DISTANCE_M
-from splc_domain.crowd.config import CrowdConfig, get_profile
+from splc_domain.crowd.config import DEFAULT_PROFILE, CrowdConfig, get_profile
 
 if TYPE_CHECKING:
     from adapters.learning.offline_rl.policy import AgentPolicy
@@ -57,7 +57,7 @@ def load_checkpoint_policy(path: Path, name: str, device: str = "cpu", torch_thr
 def observation_world(policy: Policy) -> CrowdConfig:
     """The world whose constants go into ``policy``'s observation: a checkpoint's training world, else the
     reference world (the goal heuristic reads no observation)."""
-    return get_profile(getattr(policy, "world_profile", "reference"))
+    return get_profile(getattr(policy, "world_profile", DEFAULT_PROFILE))
 
 
 def live_input(policy: Policy, robot_xy: np.ndarray, robot_vel_xy: np.ndarray, robot_yaw: float, goal_xy: np.ndarray,

@@ -5,12 +5,12 @@ import dataclasses
 import hashlib
 
 from services.runtime import ConfigError, ServiceConfig, opt
-from splc_domain.crowd import PROFILES, CrowdConfig, get_profile
+from splc_domain.crowd import DEFAULT_PROFILE, PROFILES, CrowdConfig, get_profile
 
 
 @dataclasses.dataclass(frozen=True)
 class WorldOptions(ServiceConfig):
-    profile: str = opt("reference", choices=tuple(PROFILES))
+    profile: str = opt(DEFAULT_PROFILE, choices=tuple(PROFILES))
     """Named world profile: reference (holonomic robot, static goals, as the reference code), paper (unicycle, dynamic
     goals) or turtlebot4 (a TurtleBot 4 among five people who see it; docs/robot.md)."""
     num_peds: int | None = None

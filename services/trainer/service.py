@@ -34,7 +34,7 @@ from services.runtime import ConfigError, opt
 from services.sim.client import EpisodePlan, SimClient
 from splc_domain.control import FEATURES, Policy
 from splc_domain.control.action_frame import ACTION_FRAMES
-from splc_domain.crowd import PROFILES, TRAIN_EVAL_SEED_OFFSET, CrowdConfig, get_profile
+from splc_domain.crowd import DEFAULT_PROFILE, PROFILES, TRAIN_EVAL_SEED_OFFSET, CrowdConfig, get_profile
 
 if TYPE_CHECKING:  # torch is imported by the job, not by the config
     from adapters.learning.offline_rl.config import OfflineRLConfig
@@ -100,7 +100,7 @@ class TrainerConfig(JobConfig):
     keep_best: bool = False
     """Keep the checkpoint of the best periodic evaluation as policy.pt (the last as policy_last.pt);
     the evaluations then replay the same validation seeds so that they compare. Needs eval_every > 0."""
-    eval_profile: str = opt("reference", choices=tuple(PROFILES))
+    eval_profile: str = opt(DEFAULT_PROFILE, choices=tuple(PROFILES))
     """World profile of the periodic evaluations."""
     eval_perception: str = opt("truth", choices=("truth", "tracker"))
     """What the policy reads in the periodic evaluations (and so what ``keep_best`` chooses on): the simulator's

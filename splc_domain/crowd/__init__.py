@@ -7,6 +7,7 @@ batches; every episode is a pure function of its seed.
 from .batch import CrowdBatch, Outcome, StepResult
 from .behaviour import BehaviourPolicy
 from .config import (
+    DEFAULT_PROFILE,
     GOAL_MODES,
     HOLONOMIC_MAX,
     KINEMATICS,
@@ -34,7 +35,7 @@ from .seeds import (
 from .world import CrowdWorld, WorldStep
 
 __all__ = [
-    "GOAL_MODES", "HOLONOMIC_MAX", "KINEMATICS", "PROFILES", "RVO_EPSILON",
+    "DEFAULT_PROFILE", "GOAL_MODES", "HOLONOMIC_MAX", "KINEMATICS", "PROFILES", "RVO_EPSILON",
     "TEST_SEED_OFFSET", "TEST_SEEDS", "TEST_SIZE", "TRAIN_EVAL_SEED_OFFSET", "TRAIN_SEED_OFFSET",
     "UNICYCLE_OMEGA_MAX", "UNICYCLE_V_MAX", "VAL_SEED_OFFSET", "VAL_SEEDS", "VAL_SIZE",
     "BehaviourPolicy", "CrowdBatch", "CrowdConfig", "CrowdWorld", "OrcaParams", "OrcaPolicy",

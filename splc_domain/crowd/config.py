@@ -202,6 +202,9 @@ TURTLEBOT4_ROBOT_PATH: dict[str, Any] = {
     "robot_wheel_separation": tb4.WHEEL_SEPARATION, "robot_stop_clearance": GovernorConfig.stop_radius_m,
 }
 
+DEFAULT_PROFILE = "reference"
+"""The world every command and service runs unless told another (``--world``): the reference code's."""
+
 PROFILES: dict[str, CrowdConfig] = {
     # What the paper describes: unicycle robot, pedestrians re-goaled on arrival.
     "paper": CrowdConfig(kinematics="unicycle", goal_mode="dynamic"),

@@ -30,6 +30,7 @@ from adapters.learning.offline_rl.buffer import Batch
 from adapters.learning.offline_rl.config import Kinematics, OfflineRLConfig, action_bounds
 from adapters.learning.offline_rl.encoders import make_encoder
 from splc_domain.control.action_frame import GOAL_FRAME_HALF_RANGE, goal_to_world
+from splc_domain.crowd.config import DEFAULT_PROFILE
 
 
 class ActionSpace:
@@ -42,7 +43,7 @@ class ActionSpace:
     """
 
     def __init__(self, kinematics: Kinematics, device: torch.device | str = "cpu", goal_frame: bool = False,
-                 world_profile: str = "reference") -> None:
+                 world_profile: str = DEFAULT_PROFILE) -> None:
         low, high = action_bounds(kinematics, world_profile)
         if goal_frame and kinematics == "holonomic":
             low, high = (low * GOAL_FRAME_HALF_RANGE).astype(np.float32), (high * GOAL_FRAME_HALF_RANGE).astype(np.float32)

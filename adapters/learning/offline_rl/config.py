@@ -9,7 +9,7 @@ import numpy as np
 
 from adapters.learning.offline_rl.encoders import ENCODERS
 from splc_domain.control.action_frame import ACTION_FRAMES
-from splc_domain.crowd.config import PROFILES, get_profile
+from splc_domain.crowd.config import DEFAULT_PROFILE, PROFILES, get_profile
 
 Kinematics = Literal["holonomic", "unicycle"]
 
@@ -22,7 +22,7 @@ class OfflineRLConfig:
     obs_dim: int = 78                      # 6 pedestrians x 13 features
     action_dim: int = 2
     kinematics: Kinematics = "holonomic"   # holonomic (vx, vy) in [-1,1]^2; unicycle v in [0,1], omega in [-1,1]
-    world_profile: str = "reference"       # the training world (splc_domain.crowd.PROFILES): its robot's action box
+    world_profile: str = DEFAULT_PROFILE   # the training world (splc_domain.crowd.PROFILES): its robot's action box
     #                                        when it has these kinematics (a TurtleBot 4's 0.306 m/s, 1.9 rad/s), and
     #                                        the radii and speed the robot path puts in the policy's observation
     action_frame: Literal["world", "goal"] = "goal"  # holonomic: learn (vx, vy) in the observation's goal frame
@@ -156,7 +156,7 @@ class TD3BCConfig(OfflineRLConfig):
 CONFIGS: dict[str, type[OfflineRLConfig]] = {"iql": IQLConfig, "cql": CQLConfig, "td3bc": TD3BCConfig}
 
 
-def action_bounds(kinematics: Kinematics, world_profile: str = "reference") -> tuple[np.ndarray, np.ndarray]:
+def action_bounds(kinematics: Kinematics, world_profile: str = DEFAULT_PROFILE) -> tuple[np.ndarray, np.ndarray]:
     """(low, high) per action dimension: the world profile's own robot box when its robot has ``kinematics``,
     else the reference and paper worlds' box for them."""
     if kinematics not in ("holonomic", "unicycle"):
