@@ -7,6 +7,8 @@ import sys
 from pathlib import Path
 
 from services.cli.common import add_json_flag, print_json
+from services.cli.config_flags import field_choices
+from services.labeller.service import LabellerConfig
 
 DEFAULT_PORT = 8080
 
@@ -19,10 +21,13 @@ def add_label_ui_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--port", type=int, default=DEFAULT_PORT, help="TCP port (0: any free one, printed at start)")
     p.add_argument("--host", default="127.0.0.1", help="address to listen on (loopback by default; name another to share the page)")
     p.add_argument("--per-pair", type=int, default=1, help="annotators wanted per pair (2 or more to measure their agreement)")
-    p.add_argument("--sampling", choices=("reference", "uniform"), default="reference", help="pair sampling scheme (as splc label)")
-    p.add_argument("--rules", choices=("paper", "reference"), default="paper", help="SPLC rule set of the labels compared against")
-    p.add_argument("--length", type=int, default=15, help="segment length L")
-    p.add_argument("--seed", type=int, default=0, help="pair sampling seed (the same as splc label's: the same pairs)")
+    # the pairs are splc label's: its sampler's settings, with its defaults
+    p.add_argument("--sampling", choices=field_choices(LabellerConfig, "sampling"), default=LabellerConfig.sampling,
+                   help="pair sampling scheme (as splc label)")
+    p.add_argument("--rules", choices=field_choices(LabellerConfig, "rules"), default=LabellerConfig.rules,
+                   help="SPLC rule set of the labels compared against")
+    p.add_argument("--length", type=int, default=LabellerConfig.length, help="segment length L")
+    p.add_argument("--seed", type=int, default=LabellerConfig.seed, help="pair sampling seed (the same as splc label's: the same pairs)")
 
 
 def add_label_agreement_arguments(p: argparse.ArgumentParser) -> None:

@@ -34,7 +34,8 @@ class ConfigFlags(Generic[C]):
 
     @property
     def skipped(self) -> dict[str, str]:
-        return {**JOB_SET, **self.excluded}
+        fields = {f.name for f in dataclasses.fields(self.config)}  # JOB_SET's that this config has (a ServiceConfig lacks some)
+        return {**{k: why for k, why in JOB_SET.items() if k in fields}, **self.excluded}
 
     def flag(self, name: str) -> str:
         return self.renamed.get(name, "--" + name.replace("_", "-"))

@@ -25,6 +25,7 @@ import numpy as np
 from adapters import dataset_store, preference_store
 from contracts.errors import SplcError
 from services.label_ui.scenes import segment_scene
+from services.labeller.service import LabellerConfig
 from splc_domain.crowd.config import get_profile
 from splc_domain.preferences.annotation import CHOICE_LABELS, AnnotationBook
 from splc_domain.preferences.labelling import LabelRequest, label
@@ -43,10 +44,10 @@ class SessionSettings:
     """How the pairs are drawn (as ``splc label``: same sampler, same seed, same pairs) and how often each is wanted."""
 
     queries: int = 100
-    sampling: str = "reference"
-    length: int = 15
-    rules: str = "paper"
-    seed: int = 0
+    sampling: str = LabellerConfig.sampling
+    length: int = LabellerConfig.length
+    rules: str = LabellerConfig.rules
+    seed: int = LabellerConfig.seed
     per_pair: int = 1
 
     def request(self) -> LabelRequest:
