@@ -65,6 +65,8 @@ def _as_flag(message: str) -> str:
 
 
 def add_compare_arguments(p: argparse.ArgumentParser) -> None:
+    from services.jobs.sizes import SIZES
+
     p.add_argument("--methods", type=_names, help="comma-separated rewards: hr,hpr,rpr,splc (and human, with --human-labels; default: the four)")
     p.add_argument("--human-labels", type=Path,
                    help="method human: people's labels of this run's dataset (a splc label-ui --out directory or its human_labels.jsonl)")
@@ -72,7 +74,7 @@ def add_compare_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--seeds", type=lambda t: tuple(int(x) for x in _names(t)), help="comma-separated RL seeds (default: 0,1,2)")
     p.add_argument("--method-seeds", type=_method_seeds, metavar="METHOD=SEED[/SEED...],...",
                    help="seeds of some methods instead of --seeds (e.g. hpr=0,rpr=0: one seed each)")
-    p.add_argument("--size", choices=("quick", "paper"), default="quick", help="base sizes (see splc pipeline)")
+    p.add_argument("--size", choices=tuple(SIZES), default="quick", help="base sizes (see splc pipeline)")
     p.add_argument("--transitions", type=int, help="override: dataset transitions")
     p.add_argument("--queries", type=int, help="override: preference queries per label set")
     p.add_argument("--reward-steps", type=int, help="override: reward-model gradient steps")

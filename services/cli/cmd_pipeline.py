@@ -9,17 +9,22 @@ from services.cli.executor_flags import add_executor_arguments, make_executor
 
 
 def add_pipeline_arguments(p: argparse.ArgumentParser) -> None:
-    size = p.add_argument("--size", choices=("quick", "paper"), default="quick",
-                          help="quick: fits 20 min on 2 cores; paper: 500k transitions, 2,000 queries, 10k reward and 100k RL steps")
+    from services.jobs.sizes import METHOD_LABELS, PIPELINE_PERCEPTION, SIZES
+    from services.trainer.service import ALGOS, PERCEPTIONS
+
+    paper = SIZES["paper"]
+    size = p.add_argument("--size", choices=tuple(SIZES), default="quick",
+                          help=f"quick: fits 20 min on 2 cores; paper: {paper.transitions:,} transitions, {paper.queries:,} "
+                               f"queries, {paper.reward_steps:,} reward and {paper.rl_steps:,} RL steps")
     add_old_spelling(p, "--profile", size)  # deprecated: PROFILE names deploy profiles (splc up)
     p.add_argument("--out", type=Path, help="run directory (default runs/pipeline/<size>__<time>)")
     p.add_argument("--world", choices=WORLDS, default=DEFAULT_WORLD, help="world profile")
-    p.add_argument("--algo", choices=("iql", "cql", "td3bc"), default="iql", help="offline RL algorithm")
-    p.add_argument("--method", choices=("splc", "hr", "hpr", "rpr"), default="splc", help="reward")
+    p.add_argument("--algo", choices=ALGOS, default="iql", help="offline RL algorithm")
+    # every reward but human, whose labels (splc label-ui) only splc compare --human-labels takes
+    p.add_argument("--method", choices=("splc", "hr", *(m for m in METHOD_LABELS if m not in ("splc", "human"))),
+                   default="splc", help="reward")
     p.add_argument("--seed", type=int, default=0, help="seed of labels, reward and policy")
     p.add_argument("--device", default="cpu", help="torch device of the reward model and the policy (cpu, cuda)")
-    from services.jobs.sizes import PIPELINE_PERCEPTION
-    from services.trainer.service import PERCEPTIONS
 
     defaults = ", ".join(f"{v} in the {k} world" for k, v in PIPELINE_PERCEPTION.items())
 
