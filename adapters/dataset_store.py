@@ -90,6 +90,12 @@ class Dataset:
         return {k: np.load(f, mmap_mode="r") for k, f in files.items()}
 
 
+def dataset_root(path: str | Path) -> Path:
+    """The dataset a user names: a dataset directory, or a collection (``splc collect --out``) holding ``dataset/``."""
+    p = Path(path)
+    return p / "dataset" if (p / "dataset" / "meta.json").exists() else p
+
+
 def reward_column_file(path: str | Path, name: str) -> Path:
     """Where the dataset at ``path`` keeps its relabelled reward column ``name``."""
     return Path(path) / _REWARD_FILE.format(name)

@@ -23,21 +23,19 @@ def add_dataset_arguments(p: argparse.ArgumentParser) -> None:
     add_json_flag(s)
 
 
-def resolve_dataset(path: Path) -> Path:
-    return path / "dataset" if (path / "dataset" / "meta.json").exists() else path
-
-
 def with_dataset_resolved(settings: dict[str, Any]) -> dict[str, Any]:
     """A job's settings whose ``dataset`` may name a collection (``splc collect --out``): then its dataset/."""
+    from adapters.dataset_store import dataset_root
+
     given = settings.get("dataset")
-    return {**settings, "dataset": str(resolve_dataset(Path(given)))} if given else settings
+    return {**settings, "dataset": str(dataset_root(given))} if given else settings
 
 
 def dataset_stats(path: Path) -> dict[str, object]:
-    from adapters.dataset_store import load
+    from adapters.dataset_store import dataset_root, load
     from splc_domain.dataset import table_one
 
-    data = load(resolve_dataset(path))
+    data = load(dataset_root(path))
     t1 = table_one(data.arrays["outcome"], data.arrays["episode"], data.arrays["step"], data.dt)
     return {**t1.as_dict(), "capacity": t1.transitions, "profile": data.meta.get("profile", ""),
             "lost_messages": data.meta.get("lost_messages", 0)}

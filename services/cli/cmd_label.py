@@ -27,12 +27,12 @@ def add_label_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run_label(args: argparse.Namespace) -> int:
-    from services.cli.cmd_dataset import resolve_dataset
+    from adapters.dataset_store import dataset_root
     from services.cli.common import default_run_dir
     from services.jobs.runner import JobError
     from services.jobs.label import label
 
-    dataset = resolve_dataset(args.dataset)
+    dataset = dataset_root(args.dataset)
     if not (dataset / "meta.json").exists():
         raise InputError(f"{args.dataset} is not a dataset")
     given = LABEL_FLAGS.given(args)

@@ -36,10 +36,10 @@ def run_render(args: argparse.Namespace) -> int:
         if value is not None and value <= 0:
             return _fail(f"--{name.replace('_', '-')} must be > 0, got {value}")
 
-    from services.cli.cmd_dataset import resolve_dataset
+    from adapters.dataset_store import dataset_root
     from services.report.figures import describe, load_track, render_episode_gif, render_episode_png
 
-    dataset = resolve_dataset(args.dataset)
+    dataset = dataset_root(args.dataset)
     try:
         track = load_track(dataset, args.episode)  # validates the episode before any drawing
         if suffix == ".png":

@@ -43,9 +43,10 @@ def run_progress(root: Path, now: float | None = None) -> dict[str, Any]:
     "unreadable": [resume points that could not be read]}."""
     from adapters.learning.resume_file import RESUME_FILE, progress_of
     from services.jobs.cells import RESUMABLE
+    from services.jobs.run_dir import CONFIG_FILE, STEPS_FILE
 
     root = Path(root)
-    steps_file, config_file = root / "steps.json", root / "run.json"
+    steps_file, config_file = root / STEPS_FILE, root / CONFIG_FILE
     resume_points = sorted(p for folder in RESUMABLE for p in (root / folder).glob(f"*/{RESUME_FILE}"))
     if not (steps_file.exists() or config_file.exists() or resume_points):
         raise RunDirectoryError(f"{root} is not a run directory (no steps.json, run.json or resume point)")

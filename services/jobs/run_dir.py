@@ -34,6 +34,12 @@ def package_versions() -> dict[str, str]:
     return out
 
 
+STEPS_FILE = "steps.json"
+"""A run directory's step log: one entry per finished step, reused by --resume."""
+CONFIG_FILE = "run.json"
+"""A run directory's config: the sizes, world and data seed its steps were made with."""
+
+
 class RunConfigError(SplcError, ValueError):
     """``--resume`` into a run directory made with other sizes, world or data seed."""
 
@@ -52,8 +58,8 @@ class Run:
         self.steps: dict[str, dict[str, Any]] = {}
         self.lock = threading.Lock()  # steps may run in worker threads (splc compare)
         root = self.root
-        self.state_file = root / "steps.json"
-        config_file = root / "run.json"
+        self.state_file = root / STEPS_FILE
+        config_file = root / CONFIG_FILE
         if config is not None:
             config = plain(config)
             if resume and config_file.exists():

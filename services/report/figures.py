@@ -109,16 +109,11 @@ def episode_track(arrays: Mapping[str, np.ndarray], episode: int, dt: float) -> 
                         robot_radius=round(float(first[_R_ROBOT]), 6), ped_radius=round(float(first[_R_PED]), 6))
 
 
-def _dataset_dir(path: str | Path) -> Path:
-    p = Path(path)
-    return p / "dataset" if (p / "dataset" / "meta.json").exists() else p
-
-
 def load_track(dataset_dir: str | Path, episode: int) -> EpisodeTrack:
     """:func:`episode_track` of a dataset directory (or a collection directory holding ``dataset/``)."""
-    from adapters.dataset_store import load
+    from adapters.dataset_store import dataset_root, load
 
-    return dataset_track(load(_dataset_dir(dataset_dir)), episode)
+    return dataset_track(load(dataset_root(dataset_dir)), episode)
 
 
 def dataset_track(data: Dataset, episode: int) -> EpisodeTrack:
