@@ -27,6 +27,8 @@ from splc_domain.dataset import FIELDS, order_and_cut
 from contracts.errors import SplcError
 
 FORMAT = "splc-dataset/1"
+META_FILE = "meta.json"
+"""A dataset directory's description (fields, world, dt, content hash, added columns and views): its mark."""
 DEFAULT_WORLD = "reference"
 """The world profile of a dataset whose meta.json names none (``splc dataset build`` before it recorded one)."""
 _REWARD_FILE = "reward_{}.npy"
@@ -90,10 +92,15 @@ class Dataset:
         return {k: np.load(f, mmap_mode="r") for k, f in files.items()}
 
 
+def is_dataset(path: str | Path) -> bool:
+    """Whether ``path`` is a dataset directory (it holds a meta.json)."""
+    return (Path(path) / META_FILE).exists()
+
+
 def dataset_root(path: str | Path) -> Path:
     """The dataset a user names: a dataset directory, or a collection (``splc collect --out``) holding ``dataset/``."""
     p = Path(path)
-    return p / "dataset" if (p / "dataset" / "meta.json").exists() else p
+    return p / "dataset" if is_dataset(p / "dataset") else p
 
 
 def reward_column_file(path: str | Path, name: str) -> Path:
@@ -152,13 +159,13 @@ def save(path: str | Path, arrays: dict[str, np.ndarray], meta: dict[str, Any]) 
         fields[name] = {"dtype": str(arr.dtype), "shape": list(arr.shape), "meaning": FIELDS.get(name, ("", (), ""))[2]}
     full = {"format": FORMAT, "transitions": int(n.pop()), "fields": fields, **meta,
             "content_sha256": content.hexdigest()}
-    (out / "meta.json").write_text(json.dumps(full, indent=2, sort_keys=True))
+    (out / META_FILE).write_text(json.dumps(full, indent=2, sort_keys=True))
     return out
 
 
 def load(path: str | Path, mmap: bool = True) -> Dataset:
     root = Path(path)
-    meta_path = root / "meta.json"
+    meta_path = root / META_FILE
     if not meta_path.exists():
         raise DatasetError(f"{root} is not a dataset (no meta.json)")
     try:
@@ -215,10 +222,10 @@ def linked_copy(src: str | Path, dst: str | Path) -> Path:
                 pass
         shutil.copyfile(f, target)
     if any(kept.values()):
-        meta = json.loads((d / "meta.json").read_text())
+        meta = json.loads((d / META_FILE).read_text())
         for key, entries in kept.items():
             meta[key] = {**entries, **meta.get(key, {})}  # the source's own entries describe the files just linked
-        (d / "meta.json").write_text(json.dumps(meta, indent=2, sort_keys=True))
+        (d / META_FILE).write_text(json.dumps(meta, indent=2, sort_keys=True))
     return d
 
 
@@ -228,10 +235,10 @@ _DERIVED = {"reward_columns": (_REWARD_FILE,), "observation_views": tuple(_VIEW_
 
 def _derived_entries(src: Path, dst: Path) -> dict[str, dict[str, Any]]:
     """The columns and views ``dst`` holds (listed in its meta.json, files present), when it holds ``src``'s dataset."""
-    if not (dst / "meta.json").exists():
+    if not (dst / META_FILE).exists():
         return {}
-    theirs = json.loads((dst / "meta.json").read_text())
-    ours = json.loads((src / "meta.json").read_text())
+    theirs = json.loads((dst / META_FILE).read_text())
+    ours = json.loads((src / META_FILE).read_text())
     if theirs.get("content_sha256") != ours.get("content_sha256"):
         raise DatasetError(f"{dst} holds another dataset (id {str(theirs.get('content_sha256'))[:16]}, not "
                            f"{str(ours.get('content_sha256'))[:16]} of {src}): choose another output directory")
@@ -250,7 +257,7 @@ def _save_new(path: Path, array: np.ndarray) -> None:
 def add_reward_column(path: str | Path, name: str, rewards: np.ndarray, info: dict[str, Any]) -> Path:
     """Store ``reward_<name>.npy`` next to the dataset's arrays and record it in meta.json."""
     root = Path(path)
-    meta = json.loads((root / "meta.json").read_text())
+    meta = json.loads((root / META_FILE).read_text())
     n = int(meta["transitions"])
     r = np.ascontiguousarray(rewards, dtype=np.float32)
     if r.shape != (n,):
@@ -259,7 +266,7 @@ def add_reward_column(path: str | Path, name: str, rewards: np.ndarray, info: di
         raise DatasetError(f"reward column {name!r} holds NaN or Inf")
     _save_new(reward_column_file(root, name), r)
     meta.setdefault("reward_columns", {})[name] = info
-    (root / "meta.json").write_text(json.dumps(meta, indent=2, sort_keys=True))
+    (root / META_FILE).write_text(json.dumps(meta, indent=2, sort_keys=True))
     return root
 
 
@@ -268,7 +275,7 @@ def add_observation_view(path: str | Path, name: str, observations: np.ndarray, 
     """Store ``observations_<name>.npy`` and ``next_observations_<name>.npy`` (same shape as the dataset's own) next
     to the dataset's arrays and record the view in meta.json."""
     root = Path(path)
-    meta = json.loads((root / "meta.json").read_text())
+    meta = json.loads((root / META_FILE).read_text())
     shape = tuple(meta["fields"]["observations"]["shape"])
     views = {"observations": observations, "next_observations": next_observations}
     for field, value in views.items():
@@ -281,5 +288,5 @@ def add_observation_view(path: str | Path, name: str, observations: np.ndarray, 
     for field, a in views.items():
         _save_new(root / _VIEW_FILES[field].format(name), a)
     meta.setdefault("observation_views", {})[name] = info
-    (root / "meta.json").write_text(json.dumps(meta, indent=2, sort_keys=True))
+    (root / META_FILE).write_text(json.dumps(meta, indent=2, sort_keys=True))
     return root

@@ -27,13 +27,13 @@ def add_label_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run_label(args: argparse.Namespace) -> int:
-    from adapters.dataset_store import dataset_root
+    from adapters.dataset_store import dataset_root, is_dataset
     from services.cli.common import default_run_dir
     from services.jobs.runner import JobError
     from services.jobs.label import label
 
     dataset = dataset_root(args.dataset)
-    if not (dataset / "meta.json").exists():
+    if not is_dataset(dataset):
         raise InputError(f"{args.dataset} is not a dataset")
     given = LABEL_FLAGS.given(args)
     human = {"human_labels": str(args.human_labels.resolve())} if args.human_labels else {}

@@ -56,10 +56,10 @@ def _listen(host: str, port: int) -> socket.socket:
 def run_label_ui(args: argparse.Namespace) -> int:
     if args.queries < 1 or args.per_pair < 1 or args.length < 2 or not 0 <= args.port <= 65535:
         return _fail("--queries and --per-pair must be at least 1, --length at least 2, --port in 0..65535")
-    from adapters.dataset_store import dataset_root
+    from adapters.dataset_store import dataset_root, is_dataset
 
     dataset = dataset_root(args.dataset)
-    if not (dataset / "meta.json").exists():
+    if not is_dataset(dataset):
         return _fail(f"{args.dataset} is not a dataset (no meta.json)")
     try:
         sock = _listen(args.host, args.port)

@@ -9,12 +9,11 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import time
 from pathlib import Path
 
 import numpy as np
 
-from adapters.dataset_store import load
+from adapters.dataset_store import is_dataset, load
 from contracts import LabelSetFinished, PreferenceQuery, keys
 from services.runtime import ConfigError, Service, ServiceConfig, opt
 from splc_domain.preferences import SegmentPairs, Segment, TeacherParams, load_human_labels
@@ -55,7 +54,7 @@ class LabellerConfig(ServiceConfig):
     def validate(self) -> None:
         if not self.dataset:
             raise ConfigError("dataset: give the dataset directory")
-        if not (Path(self.dataset) / "meta.json").exists():
+        if not is_dataset(self.dataset):
             raise ConfigError(f"dataset: {self.dataset!r} is not a dataset directory (no meta.json)")
         if self.method == "human" and not self.human_labels:
             raise ConfigError("human_labels: needed with method = human")

@@ -10,11 +10,11 @@ from __future__ import annotations
 
 import dataclasses
 import time
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from adapters.dataset_store import is_dataset
 from adapters.sim.lidar import LidarConfig
 from services.runtime import ConfigError, opt
 from services.runtime.job_service import JobConfig, JobService
@@ -47,7 +47,7 @@ class PerceiveConfig(JobConfig):
     """Processes replaying a share of the episodes each (the tracker is numpy per scan: one core each)."""
 
     def validate(self) -> None:
-        if not self.dataset or not (Path(self.dataset) / "meta.json").exists():
+        if not self.dataset or not is_dataset(self.dataset):
             raise ConfigError(f"dataset: {self.dataset!r} is not a dataset directory")
 
 

@@ -16,6 +16,7 @@ import dataclasses
 import time
 from pathlib import Path
 
+from adapters.dataset_store import is_dataset
 from services.runtime.job_service import JobConfig, JobService
 from services.runtime import ConfigError, opt
 
@@ -38,7 +39,7 @@ class RelabelConfig(JobConfig):
     """Torch device."""
 
     def validate(self) -> None:
-        if not self.dataset or not (Path(self.dataset) / "meta.json").exists():
+        if not self.dataset or not is_dataset(self.dataset):
             raise ConfigError(f"dataset: {self.dataset!r} is not a dataset directory")
         if self.column != "hr" and not self.reward_model:
             raise ConfigError("reward_model: needed unless column = hr")

@@ -355,9 +355,11 @@ def describe(track: EpisodeTrack) -> dict[str, Any]:
 
 def comparison_figures(out: Path, panels: list[tuple[str, Path]]) -> None:
     """Fig. 4 style: the methods side by side on the first three test cases, in ``out/figures``."""
+    from adapters.dataset_store import is_dataset
+
     figs = out / "figures"
     figs.mkdir(exist_ok=True)
-    usable = [(label, p) for label, p in panels if (p / "meta.json").exists()]
+    usable = [(label, p) for label, p in panels if is_dataset(p)]
     if not usable:
         return
     for case in range(3):

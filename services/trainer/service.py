@@ -26,7 +26,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from adapters.dataset_store import reward_columns
+from adapters.dataset_store import META_FILE, is_dataset, reward_columns
 from adapters.learning.resume_file import RESUME_FILE
 from services.runtime.job_service import JobConfig, JobService
 from services.perceive.service import VIEW as TRACKER_VIEW
@@ -113,7 +113,7 @@ class TrainerConfig(JobConfig):
     step's evaluation). A job started again with the same config and data continues from the last one."""
 
     def validate(self) -> None:
-        if not self.dataset or not (Path(self.dataset) / "meta.json").exists():
+        if not self.dataset or not is_dataset(self.dataset):
             raise ConfigError(f"dataset: {self.dataset!r} is not a dataset directory")
         columns = reward_columns(self.dataset)
         if self.reward not in columns:
@@ -143,7 +143,7 @@ class TrainerConfig(JobConfig):
 def _meta(dataset: str) -> dict[str, Any]:
     """A dataset's meta.json, read without the dataset store (a config stays light to build)."""
     try:
-        meta = json.loads((Path(dataset) / "meta.json").read_text())
+        meta = json.loads((Path(dataset) / META_FILE).read_text())
     except (OSError, json.JSONDecodeError) as exc:
         raise ConfigError(f"dataset: {dataset}/meta.json is unreadable ({exc})") from None
     return meta if isinstance(meta, dict) else {}
