@@ -41,18 +41,30 @@ def queries_from_recordings(paths: Iterable[str | Path]) -> tuple[dict[str, np.n
     return arrays, meta
 
 
+ARRAYS_FILE = "preferences.npz"
+"""A preference dataset's arrays (the queries, their labels and where they come from)."""
+META_FILE = "preferences.json"
+"""A preference dataset's description (label set, method, dataset id, statistics, segment length)."""
+FILES = (ARRAYS_FILE, META_FILE)
+
+
+def is_preferences(directory: str | Path) -> bool:
+    """Whether ``directory`` holds a preference dataset."""
+    return (Path(directory) / ARRAYS_FILE).exists()
+
+
 def save(directory: str | Path, arrays: dict[str, np.ndarray], meta: dict[str, Any]) -> Path:
     d = Path(directory)
     d.mkdir(parents=True, exist_ok=True)
-    np.savez(d / "preferences.npz", **arrays)
-    (d / "preferences.json").write_text(json.dumps(meta, indent=2, sort_keys=True))
+    np.savez(d / ARRAYS_FILE, **arrays)
+    (d / META_FILE).write_text(json.dumps(meta, indent=2, sort_keys=True))
     return d
 
 
 def load(directory: str | Path) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
     d = Path(directory)
-    if not (d / "preferences.npz").exists():
-        raise FileNotFoundError(f"{d} holds no preferences.npz (run splc label first)")
-    with np.load(d / "preferences.npz", allow_pickle=False) as z:
+    if not is_preferences(d):
+        raise FileNotFoundError(f"{d} holds no {ARRAYS_FILE} (run splc label first)")
+    with np.load(d / ARRAYS_FILE, allow_pickle=False) as z:
         arrays = {k: z[k] for k in z.files}
-    return arrays, json.loads((d / "preferences.json").read_text())
+    return arrays, json.loads((d / META_FILE).read_text())

@@ -25,7 +25,7 @@ import numpy as np
 from adapters import dataset_store, preference_store
 from contracts.errors import SplcError
 from services.label_ui.scenes import segment_scene
-from services.labeller.service import LabellerConfig
+from services.labeller.service import HUMAN_LABELS_FILE, LabellerConfig
 from splc_domain.crowd.config import get_profile
 from splc_domain.preferences.annotation import CHOICE_LABELS, AnnotationBook
 from splc_domain.preferences.labelling import LabelRequest, label
@@ -131,7 +131,7 @@ class LabelSession:
 
     @property
     def labels_path(self) -> Path:
-        return self.out / "human_labels.jsonl"
+        return self.out / HUMAN_LABELS_FILE
 
     def _open_session_file(self) -> dict[str, Any]:
         path = self.out / "session.json"
@@ -198,7 +198,7 @@ class LabelSession:
                           "equal": float(sum(r["label"] == -1 for r in rows))}}
         tmp = self.out / ".preferences.tmp"
         preference_store.save(tmp, arrays, meta)
-        for name in ("preferences.npz", "preferences.json"):
+        for name in preference_store.FILES:
             os.replace(tmp / name, self.out / name)
         tmp.rmdir()
 

@@ -60,11 +60,15 @@ class LabellerConfig(ServiceConfig):
             raise ConfigError("human_labels: needed with method = human")
 
 
+HUMAN_LABELS_FILE = "human_labels.jsonl"
+"""A labelling session's answers as JSON lines ``{start0, start1, label}`` (``splc label-ui --out`` writes it)."""
+
+
 def human_label_file(path: str | Path) -> Path:
     """The JSON-lines file of human labels that ``path`` names: the file itself, or a ``splc label-ui --out``
     directory's human_labels.jsonl."""
     p = Path(path)
-    return p / "human_labels.jsonl" if p.is_dir() else p
+    return p / HUMAN_LABELS_FILE if p.is_dir() else p
 
 
 def read_human_labels(path: str | Path, dataset_id: str, transitions: int, length: int) -> list[dict[str, object]]:

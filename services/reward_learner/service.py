@@ -16,6 +16,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from splc_domain.learning.metrics import collision_vs_goal_report
+from adapters import preference_store
 from adapters.learning.resume_file import RESUME_FILE
 from services.runtime.job_service import JobConfig, JobService
 from services.runtime import ConfigError, opt
@@ -81,8 +82,8 @@ class RewardLearnerConfig(JobConfig):
     def validate(self) -> None:
         if not self.labels:
             raise ConfigError("labels: give the preference dataset directory")
-        if not (Path(self.labels) / "preferences.npz").exists():
-            raise ConfigError(f"labels: {self.labels!r} holds no preferences.npz")
+        if not preference_store.is_preferences(self.labels):
+            raise ConfigError(f"labels: {self.labels!r} holds no {preference_store.ARRAYS_FILE}")
         if self.selection == "auc" and not self.dataset:
             raise ConfigError("dataset: selection 'auc' scores the reward on the dataset the labels index")
         if self.patience and not (self.selection == "auc" or (self.selection == "validation" and self.validation_fraction)):
