@@ -31,8 +31,11 @@ from tests.conftest import REPO, free_port
 pytestmark = [pytest.mark.e2e, pytest.mark.cluster]
 
 RAY = str(Path(sys.executable).with_name("ray"))
+# 400 RL steps with a resume point every 100: the node is killed after the victim's first point (step 100) and a
+# splc status call (2-4 s beside another test worker), so 300 steps (8 s at the MLP's 37 steps/s) must remain; with
+# 300 steps in all the cell once finished before the kill landed.
 SETTINGS = ["--methods", "hr,splc", "--algos", "iql", "--seeds", "0,1", "--transitions", "4000", "--queries", "16",
-            "--reward-steps", "20", "--rl-steps", "300", "--resume-every", "100", "--encoder", "mlp", "--episodes", "6",
+            "--reward-steps", "20", "--rl-steps", "400", "--resume-every", "100", "--encoder", "mlp", "--episodes", "6",
             "--eval-every", "0"]
 TIMINGS = re.compile(r"(wall_s|per_s|^relabel_s|^train_s)$")
 """Keys that measure how long something took, not what it gave."""
@@ -165,7 +168,7 @@ def test_ray_compare_equals_local_on_both_nodes_and_a_killed_nodes_cell_resumes(
     assert proc.returncode == 0 and victim, text[-4000:]
     assert re.search(rf"{victim}: lost node second/\w+ \(\w+\); again from its resume point", text), text[-4000:]
     assert re.search(rf"{victim}: on node head/\w+ \(attempt 2\)", text), text[-4000:]
-    assert re.search(r"train-\S+ \| node (head|second)/\w+: step \d+/300, \d+ steps/s, ETA", text), text[-4000:]
+    assert re.search(r"train-\S+ \| node (head|second)/\w+: step \d+/400, \d+ steps/s, ETA", text), text[-4000:]
     steps = json.loads((out / "steps.json").read_text())
     assert steps[victim]["metrics"]["resumed_from_step"] >= 100
 

@@ -212,4 +212,4 @@ def test_perceive_adds_the_trackers_view_and_the_trainer_learns_on_it(chain: dic
     bare = subprocess.run([sys.executable, "-m", "services.cli.main", "train", "--dataset", str(chain["data"]), "--steps", "5",
                            "--perception", "tracker-replay", "--out", str(tmp / "p-bare")], capture_output=True, text=True,
                           cwd=tmp, timeout=300, env={**os.environ, "PYTHONPATH": str(REPO)})
-    assert bare.returncode == 2 and "perception" in bare.stdout and "splc perceive" in bare.stdout  # refused at start
+    assert bare.returncode == 2 and "perception" in bare.stderr and "splc perceive" in bare.stderr  # refused at start
