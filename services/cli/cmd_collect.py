@@ -18,7 +18,7 @@ def add_collect_arguments(p: argparse.ArgumentParser) -> None:
     add_old_spelling(p, "--profile", world)  # deprecated: PROFILE names deploy profiles (splc up)
     p.add_argument("--transitions", type=int, default=20_000, help="dataset size (the paper: 500000)")
     p.add_argument("--out", type=Path, help="directory for recordings/ and dataset/ (default runs/collect/<world>__<time>)")
-    p.add_argument("--worlds", type=int, default=64, help="worlds stepped together")
+    p.add_argument("--worlds", type=int, help="worlds stepped together (default 64)")
     p.add_argument("--noise", type=float, help=f"behaviour policy action noise std (default: the world's, {_presets('noise_std')})")
     p.add_argument("--safety-space", type=float, help=f"behaviour policy ORCA safety space, m (default: the world's, {_presets('safety_space')})")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -35,7 +35,8 @@ def run_collect(args: argparse.Namespace) -> int:
     out = args.out or default_run_dir("collect", args.world)
     knobs = {k: v for k, v in (("noise_std", args.noise), ("safety_space", args.safety_space)) if v is not None}
     try:
-        info = collect(args.world, args.transitions, out, args.worlds, behaviour=knobs, progress=not args.no_progress,
+        worlds = {"worlds": args.worlds} if args.worlds is not None else {}  # else collect()'s default, declared there
+        info = collect(args.world, args.transitions, out, **worlds, behaviour=knobs, progress=not args.no_progress,
                        bus_config=args.bus_config)
     except CollectError as exc:
         print(f"splc collect: {exc} (logs in {out / 'run' / 'logs'})")

@@ -22,6 +22,8 @@ from typing import Any
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
+from services.reward_learner.service import REPORT_FILE
+
 METRICS = (("heldout_accuracy", "held-out accuracy (200 queries)"),
            ("validation_accuracy", "validation accuracy of the kept state"),
            ("auc_collision_vs_goal", "collision-vs-goal AUC (whole dataset)"))
@@ -41,7 +43,7 @@ def _int(value: Any) -> int | None:
 
 def variant_row(study: Path, name: str) -> dict[str, Any]:
     """One variant's figures (None where a step has not finished)."""
-    report = _read(study / f"reward-{name}" / "report.json") or {}
+    report = _read(study / f"reward-{name}" / REPORT_FILE) or {}
     config = report.get("config", {})
     train = (_read(study / f"iql-{name}.json") or {}).get("metrics", {})
     test = _read(study / f"eval-{name}.json") or {}
@@ -132,7 +134,7 @@ def write_study(study: Path) -> dict[str, Path]:
         raise FileNotFoundError(f"{study}: no reward-* variant directory")
     (study / "study.json").write_text(json.dumps(rows, indent=2))
     (study / "study.md").write_text(study_markdown(rows))
-    curves = {r["variant"]: (_read(study / f"reward-{r['variant']}" / "report.json") or {}).get("history", []) for r in rows}
+    curves = {r["variant"]: (_read(study / f"reward-{r['variant']}" / REPORT_FILE) or {}).get("history", []) for r in rows}
     figure = study_figure(rows, study / "study.png", {k: v for k, v in curves.items() if any(len(h) > 5 for h in v)})
     return {"json": study / "study.json", "markdown": study / "study.md", "figure": figure}
 

@@ -25,6 +25,10 @@ if TYPE_CHECKING:  # the library imports torch: only the job loads it
     from adapters.learning.reward_training import RewardTrainConfig
 
 
+REPORT_FILE = "report.json"
+"""The reward job's report beside its model: the config, the training history, held-out accuracy, the label-free score."""
+
+
 @dataclasses.dataclass(frozen=True)
 class RewardLearnerConfig(JobConfig):
     labels: str = ""
@@ -178,11 +182,11 @@ class RewardLearnerService(JobService):
             report.update(sense)
         out = Path(cfg.out_dir)
         model_path = save_reward_model(out / "reward_model.pt", model, tcfg, report)
-        (out / "report.json").write_text(json.dumps(_plain(report), indent=2, sort_keys=True))
+        (out / REPORT_FILE).write_text(json.dumps(_plain(report), indent=2, sort_keys=True))
         if resume is not None:
             resume.unlink(missing_ok=True)  # the model is written: nothing left to resume
         metrics = {k: float(v) for k, v in report.items() if isinstance(v, (int, float)) and not isinstance(v, bool)}
-        return {"model": str(model_path), "report": str(out / "report.json")}, metrics
+        return {"model": str(model_path), "report": str(out / REPORT_FILE)}, metrics
 
 
 def segment_actions(data: dict[str, np.ndarray], starts: np.ndarray, stored: np.ndarray, frame: str) -> np.ndarray:
