@@ -46,20 +46,24 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from adapters.sim.geometry import StaticScene
+from splc_domain import turtlebot4 as tb4
+
+if TYPE_CHECKING:  # pymunk only where a scene is cast against: a config (a service's defaults) stays light to import
+    from adapters.sim.geometry import StaticScene
 
 
 @dataclass(frozen=True)
 class LidarConfig:
     """An RPLIDAR A1M8-like scanner: 360 beams at ~1 deg, 0.15-12 m, 5.5 Hz."""
 
-    num_beams: int = 360
+    num_beams: int = tb4.LIDAR_BEAMS
     range_min: float = 0.15
     range_max: float = 12.0
-    rate_hz: float = 5.5
+    rate_hz: float = tb4.LIDAR_HZ
     noise_std: float = 0.01
     #: Probability that a beam returns nothing (see the module docstring).
     dropout: float = 0.0
@@ -354,7 +358,7 @@ def _benchmark() -> None:
     import time
 
     from adapters.sim.gait import initial_phase, leg_circles, leg_positions
-    from adapters.sim.geometry import CircleSpec, PolygonSpec, WallSpec
+    from adapters.sim.geometry import CircleSpec, PolygonSpec, StaticScene, WallSpec
 
     rng = np.random.default_rng(0)
     cfg = LidarConfig()

@@ -39,7 +39,7 @@ def run_label(args: argparse.Namespace) -> int:
     human = {"human_labels": str(args.human_labels.resolve())} if args.human_labels else {}
     cfg = LABEL_FLAGS.build({**given, **human, "dataset": str(dataset)})  # a bad value: ConfigError, one line naming the flag
     out = args.out or default_run_dir("label", cfg.method)
-    opts = {k: v for k, v in given.items() if k not in ("method", "queries")}
+    opts = {k: getattr(cfg, k) for k in given if k not in ("method", "queries")}  # typed, as the config read them
     if args.human_labels:
         from adapters.dataset_store import load
         from services.labeller.service import read_human_labels

@@ -65,21 +65,22 @@ def run_reward(config: RewardLearnerConfig, out: Path, *, bus_config: BusConfig)
     return job_result(train_reward(config, out, bus_config), "model")
 
 
-RESUMABLE = {"reward": "reward-", "policy": "train-"}
+REWARD_DIR, POLICY_DIR = "reward", "policy"
+RESUMABLE = {REWARD_DIR: "reward-", POLICY_DIR: "train-"}
 """The folders of a run directory whose trainings write resume points, and the prefix of their steps' names: the
 reward model of method M is step ``reward-M`` in ``reward/M``, the policy of TAG step ``train-TAG`` in ``policy/TAG``."""
 
 
 def reward_step(method: str) -> str:
-    return RESUMABLE["reward"] + method
+    return RESUMABLE[REWARD_DIR] + method
 
 
 def train_step(tag: str) -> str:
-    return RESUMABLE["policy"] + tag
+    return RESUMABLE[POLICY_DIR] + tag
 
 
 def reward_cell(root: Path, method: str, config: RewardLearnerConfig) -> Cell:
-    out = root / "reward" / method
+    out = root / REWARD_DIR / method
     return Cell(reward_step(method), run_reward, {"config": config, "out": out},
                 inputs=(Path(config.labels).resolve(), Path(config.dataset).resolve()), outputs=(out,),
                 gpus=_on_gpu(config.device))
@@ -119,7 +120,7 @@ def run_train(config: TrainerConfig, out: Path, instance: str, *, bus_config: Bu
 
 
 def train_cell(root: Path, tag: str, config: TrainerConfig, instance: str = "") -> Cell:
-    out = root / "policy" / tag
+    out = root / POLICY_DIR / tag
     return Cell(train_step(tag), run_train, {"config": config, "out": out, "instance": instance},
                 inputs=(Path(config.dataset).resolve(),), outputs=(out,), gpus=_on_gpu(config.device))
 

@@ -6,6 +6,7 @@ long the rest takes and whether a run is still moving (the age of its last resum
 from __future__ import annotations
 
 import json
+import math
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -57,12 +58,16 @@ def run_progress(root: Path, now: float | None = None) -> dict[str, Any]:
         name = RESUMABLE[point.parent.parent.name] + point.parent.name
         if name in steps:
             continue  # finished after its last resume point (a trainer's is left behind by an older version)
+        try:
+            written = point.stat().st_mtime  # first: the training removes its point once it has finished
+        except OSError:
+            continue
         read = progress_of(point)
         if read is None:
             unreadable.append(str(point))
             continue
         done, total, train_s = read
-        under_way.append(UnderWay(name, done, total, train_s, max(0.0, now - point.stat().st_mtime)))
+        under_way.append(UnderWay(name, done, total, train_s, max(0.0, now - written)))
     finished = [{"step": name, "wall_s": float(s.get("wall_s", float("nan")))} for name, s in steps.items()]
     return {"root": str(root.resolve()), "config": config, "finished": finished, "under_way": under_way,
             "unreadable": unreadable}
@@ -86,7 +91,8 @@ def progress_markdown(progress: dict[str, Any]) -> str:
         lines.append(f"world {config.get('world', '?')}; " + ", ".join(f"{k} {v:,}" if type(v) is int else f"{k} {v}"
                                                                     for k, v in sorted(sizes.items())))
     finished = progress["finished"]
-    lines.append(f"finished ({len(finished)}, {sum(f['wall_s'] for f in finished) / 3600:.1f} h):")
+    hours = sum(f["wall_s"] for f in finished if math.isfinite(f["wall_s"])) / 3600  # a step logged without its time: none
+    lines.append(f"finished ({len(finished)}, {hours:.1f} h):")
     width = max([len(f["step"]) for f in finished] + [len(u.step) for u in progress["under_way"]] + [4])
     lines += [f"  {f['step']:<{width}}  {f['wall_s'] / 60:7.1f} min" for f in finished]
     lines.append(f"under way ({len(progress['under_way'])}):")

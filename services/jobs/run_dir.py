@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import threading
 import time
@@ -84,7 +85,10 @@ class Run:
         result["wall_s"] = time.perf_counter() - t0
         with self.lock:
             self.steps[name] = result
-            self.state_file.write_text(json.dumps(self.steps, indent=2, default=str))
+            # whole or not at all: a kill mid-write must not leave a cut log for --resume (nor for splc progress)
+            tmp = self.state_file.with_name(self.state_file.name + ".tmp")
+            tmp.write_text(json.dumps(self.steps, indent=2, default=str))
+            os.replace(tmp, self.state_file)
         self.say(f"{name}: done in {result['wall_s']:.0f} s")
         return result
 

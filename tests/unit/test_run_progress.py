@@ -68,6 +68,16 @@ def test_the_command_prints_the_report_and_json(run_dir: Path, capsys: pytest.Ca
     assert {u["step"]: u["remaining_s"] for u in report["under_way"]}["reward-splc"] == pytest.approx(4000.0)
 
 
+def test_a_step_logged_without_its_time_leaves_the_total_and_the_json_well_formed(
+        run_dir: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    (run_dir / "steps.json").write_text(json.dumps({"collect": {"wall_s": 3600.0}, "label-splc": {}}))
+    assert main(["progress", str(run_dir)]) == 0
+    assert "finished (2, 1.0 h)" in capsys.readouterr().out
+    assert main(["progress", str(run_dir), "--json"]) == 0
+    text = capsys.readouterr().out
+    assert "NaN" not in text and json.loads(text)["finished"][1] == {"step": "label-splc", "wall_s": None}
+
+
 def test_a_directory_that_is_no_run_is_refused_with_exit_code_2(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     with pytest.raises(RunDirectoryError):
         run_progress(tmp_path)
