@@ -13,12 +13,20 @@ def _presets(key: str) -> str:
     return ", ".join(f"{world} {preset[key]:g}" for world, preset in BEHAVIOUR_PRESETS.items())
 
 
+def _default_worlds() -> int:
+    import inspect
+
+    from services.jobs.collect import collect  # zenoh is loaded for the parser already
+
+    return int(inspect.signature(collect).parameters["worlds"].default)
+
+
 def add_collect_arguments(p: argparse.ArgumentParser) -> None:
     world = p.add_argument("--world", choices=WORLDS, default=DEFAULT_WORLD, help="world profile")
     add_old_spelling(p, "--profile", world)  # deprecated: PROFILE names deploy profiles (splc up)
     p.add_argument("--transitions", type=int, default=20_000, help="dataset size (the paper: 500000)")
     p.add_argument("--out", type=Path, help="directory for recordings/ and dataset/ (default runs/collect/<world>__<time>)")
-    p.add_argument("--worlds", type=int, help="worlds stepped together (default 64)")
+    p.add_argument("--worlds", type=int, help=f"worlds stepped together (default {_default_worlds()})")
     p.add_argument("--noise", type=float, help=f"behaviour policy action noise std (default: the world's, {_presets('noise_std')})")
     p.add_argument("--safety-space", type=float, help=f"behaviour policy ORCA safety space, m (default: the world's, {_presets('safety_space')})")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")

@@ -7,7 +7,7 @@ import re
 from pathlib import Path
 from typing import Callable
 
-from services.cli.common import DEFAULT_WORLD, WORLDS, InputError, add_json_flag, print_json
+from services.cli.common import WORLDS, InputError, add_json_flag, print_json
 from services.cli.executor_flags import add_executor_arguments, make_executor
 
 
@@ -65,13 +65,15 @@ def _as_flag(message: str) -> str:
 
 
 def add_compare_arguments(p: argparse.ArgumentParser) -> None:
+    from services.jobs.compare import CompareSpec  # its defaults, said in the help (zenoh is loaded for the parser already)
     from services.jobs.sizes import SIZES
 
-    p.add_argument("--methods", type=_names, help="comma-separated rewards: hr,hpr,rpr,splc (and human, with --human-labels; default: the four)")
+    default = CompareSpec()
+    p.add_argument("--methods", type=_names, help=f"comma-separated rewards: hr,hpr,rpr,splc (and human, with --human-labels; default {','.join(default.methods)})")
     p.add_argument("--human-labels", type=Path,
                    help="method human: people's labels of this run's dataset (a splc label-ui --out directory or its human_labels.jsonl)")
-    p.add_argument("--algos", type=_names, help="comma-separated algorithms: iql,cql,td3bc (default: iql,td3bc)")
-    p.add_argument("--seeds", type=lambda t: tuple(int(x) for x in _names(t)), help="comma-separated RL seeds (default: 0,1,2)")
+    p.add_argument("--algos", type=_names, help=f"comma-separated algorithms: iql,cql,td3bc (default {','.join(default.algos)})")
+    p.add_argument("--seeds", type=lambda t: tuple(int(x) for x in _names(t)), help=f"comma-separated RL seeds (default {','.join(map(str, default.seeds))})")
     p.add_argument("--method-seeds", type=_method_seeds, metavar="METHOD=SEED[/SEED...],...",
                    help="seeds of some methods instead of --seeds (e.g. hpr=0,rpr=0: one seed each)")
     p.add_argument("--size", choices=tuple(SIZES), default="quick", help="base sizes (see splc pipeline)")
@@ -86,9 +88,9 @@ def add_compare_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--eval-every", type=int,
                    help="override: periodic evaluation (validation seeds) every N RL steps; with keep-best sizes the best is kept (0: none, the last state)")
     p.add_argument("--resume-every", type=int, help="override: RL steps between a trainer's resume points")
-    p.add_argument("--world", choices=WORLDS, help=f"world profile (default: {DEFAULT_WORLD})")
+    p.add_argument("--world", choices=WORLDS, help=f"world profile (default {default.world})")
     p.add_argument("--device", help="torch device of the reward models and the policies (cpu, cuda)")
-    p.add_argument("--workers", type=int, help="cells trained at once (each its own processes on the bus; default 1)")
+    p.add_argument("--workers", type=int, help=f"cells trained at once (each its own processes on the bus; default {default.workers})")
     p.add_argument("--threads", type=int, help="torch threads per trainer (0: 1 with several workers)")
     p.add_argument("--out", type=Path, help="run directory (default runs/compare/<size>__<time>)")
     p.add_argument("--resume", action="store_true", help="reuse the finished steps and cells of an earlier run in --out")
@@ -101,8 +103,10 @@ def run_compare(args: argparse.Namespace) -> int:
     from services.cli.common import default_run_dir
     from services.jobs.compare import CompareSpec, compare
     from services.jobs.runner import JobError
+    from services.jobs.compare import CompareSpec  # its defaults, said in the help (zenoh is loaded for the parser already)
     from services.jobs.sizes import SIZES
 
+    default = CompareSpec()
     overrides = {k: v for k, v in {"transitions": args.transitions, "queries": args.queries, "reward_steps": args.reward_steps,
                                    "rl_steps": args.rl_steps, "algo_rl_steps": args.algo_rl_steps, "encoder": args.encoder, "eval_episodes": args.episodes,
                                    "eval_every": args.eval_every, "resume_every": args.resume_every}.items() if v is not None}
