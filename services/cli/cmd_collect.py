@@ -13,20 +13,12 @@ def _presets(key: str) -> str:
     return ", ".join(f"{world} {preset[key]:g}" for world, preset in BEHAVIOUR_PRESETS.items())
 
 
-def _default_worlds() -> int:
-    import inspect
-
-    from services.jobs.collect import collect  # zenoh is loaded for the parser already
-
-    return int(inspect.signature(collect).parameters["worlds"].default)
-
-
 def add_collect_arguments(p: argparse.ArgumentParser) -> None:
     world = p.add_argument("--world", choices=WORLDS, default=DEFAULT_WORLD, help="world profile")
     add_old_spelling(p, "--profile", world)  # deprecated: PROFILE names deploy profiles (splc up)
     p.add_argument("--transitions", type=int, default=20_000, help="dataset size (the paper: 500000)")
     p.add_argument("--out", type=Path, help="directory for recordings/ and dataset/ (default runs/collect/<world>__<time>)")
-    p.add_argument("--worlds", type=int, help=f"worlds stepped together (default {_default_worlds()})")
+    p.add_argument("--worlds", type=int, help="worlds stepped together (default: the simulator's worlds setting, python -m services.sim --help)")
     p.add_argument("--noise", type=float, help=f"behaviour policy action noise std (default: the world's, {_presets('noise_std')})")
     p.add_argument("--safety-space", type=float, help=f"behaviour policy ORCA safety space, m (default: the world's, {_presets('safety_space')})")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -43,8 +35,7 @@ def run_collect(args: argparse.Namespace) -> int:
     out = args.out or default_run_dir("collect", args.world)
     knobs = {k: v for k, v in (("noise_std", args.noise), ("safety_space", args.safety_space)) if v is not None}
     try:
-        worlds = {"worlds": args.worlds} if args.worlds is not None else {}  # else collect()'s default, declared there
-        info = collect(args.world, args.transitions, out, **worlds, behaviour=knobs, progress=not args.no_progress,
+        info = collect(args.world, args.transitions, out, args.worlds, behaviour=knobs, progress=not args.no_progress,
                        bus_config=args.bus_config)
     except CollectError as exc:
         print(f"splc collect: {exc} (logs in {out / 'run' / 'logs'})")

@@ -3,11 +3,11 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import re
 from pathlib import Path
 from typing import Callable
 
 from services.cli.common import WORLDS, InputError, add_json_flag, print_json
+from services.cli.config_flags import with_flag
 from services.cli.executor_flags import add_executor_arguments, make_executor
 
 
@@ -54,14 +54,18 @@ def _method_seeds(text: str) -> dict[str, tuple[int, ...]]:
     return _assignments(text, _seed_list, "METHOD=SEED[/SEED...], seeds whole numbers")  # type: ignore[return-value]
 
 
-def _as_flag(message: str) -> str:
-    """A spec's or the sizes' "field: why" (or "field[item]: why") as the user typed it: "--field: why" ("--field
-    item: why"); every such field is a flag of this command."""
-    m = re.match(r"([a-z_]+)(?:\[(\w+)\])?: ", message)
-    if m is None:
-        return message
-    item = f" {m.group(2)}" if m.group(2) else ""
-    return f"--{m.group(1).replace('_', '-')}{item}: {message[m.end():]}"
+_SIZE_FLAGS = {"transitions": "transitions", "queries": "queries", "reward_steps": "reward_steps", "rl_steps": "rl_steps",
+               "algo_rl_steps": "algo_rl_steps", "encoder": "encoder", "eval_episodes": "episodes", "eval_every": "eval_every",
+               "resume_every": "resume_every"}
+"""The sizes' fields this command overrides: PipelineSizes' field -> the flag's dest."""
+_SPEC_FLAGS = ("methods", "algos", "seeds", "method_seeds", "world", "workers", "threads", "device")
+"""CompareSpec's fields that are flags of the same name (and human_labels, given as a path)."""
+
+
+def _flag_of(field: str) -> str | None:
+    """The flag that sets a spec's or the sizes' field (None: a size's own setting, no flag here)."""
+    dest = _SIZE_FLAGS.get(field) or (field if field in (*_SPEC_FLAGS, "human_labels") else None)
+    return None if dest is None else "--" + dest.replace("_", "-")
 
 
 def add_compare_arguments(p: argparse.ArgumentParser) -> None:
@@ -107,16 +111,13 @@ def run_compare(args: argparse.Namespace) -> int:
     from services.jobs.sizes import SIZES
 
     default = CompareSpec()
-    overrides = {k: v for k, v in {"transitions": args.transitions, "queries": args.queries, "reward_steps": args.reward_steps,
-                                   "rl_steps": args.rl_steps, "algo_rl_steps": args.algo_rl_steps, "encoder": args.encoder, "eval_episodes": args.episodes,
-                                   "eval_every": args.eval_every, "resume_every": args.resume_every}.items() if v is not None}
+    overrides = {field: getattr(args, dest) for field, dest in _SIZE_FLAGS.items() if getattr(args, dest) is not None}
     try:
-        given = {k: getattr(args, k) for k in ("methods", "algos", "seeds", "method_seeds", "world", "workers", "threads", "device")
-                 if getattr(args, k) is not None}  # the rest: CompareSpec's defaults, declared there only
+        given = {k: getattr(args, k) for k in _SPEC_FLAGS if getattr(args, k) is not None}  # the rest: CompareSpec's defaults, declared there only
         spec = CompareSpec(**given, human_labels=str(args.human_labels.resolve()) if args.human_labels else "",
                            sizes=dataclasses.replace(SIZES[args.size], **overrides))
     except ValueError as exc:
-        raise InputError(_as_flag(str(exc))) from None
+        raise InputError(with_flag(str(exc), _flag_of)) from None
     out = args.out or default_run_dir("compare", args.size)
     say = lambda s: print(f"compare | {s}", flush=True)  # noqa: E731
     executor = make_executor(args, say)  # a bad --executor setting: InputError, one line from main

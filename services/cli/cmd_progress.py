@@ -4,9 +4,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import math
 from pathlib import Path
-from typing import Any
 
 from services.cli.common import add_json_flag, print_json
 
@@ -16,24 +14,13 @@ def add_progress_arguments(p: argparse.ArgumentParser) -> None:
     add_json_flag(p)
 
 
-def _finite(value: Any) -> Any:
-    if isinstance(value, float):
-        return value if math.isfinite(value) else None
-    if isinstance(value, dict):
-        return {k: _finite(v) for k, v in value.items()}
-    if isinstance(value, list):
-        return [_finite(v) for v in value]
-    return value
-
-
 def run_progress(args: argparse.Namespace) -> int:
     from services.jobs.progress import progress_markdown, run_progress as read
 
     progress = read(args.run_dir)
-    if args.json:  # strict JSON: a figure that is not a number (a step without its time, a rate before step 1) is null
-        print_json(_finite({**progress, "under_way": [dataclasses.asdict(u) | {"steps_per_s": u.steps_per_s,
-                                                                                "remaining_s": u.remaining_s}
-                                                      for u in progress["under_way"]]}))
+    if args.json:  # a figure that is not a number (a step without its time, a rate before step 1) is null
+        print_json({**progress, "under_way": [dataclasses.asdict(u) | {"steps_per_s": u.steps_per_s, "remaining_s": u.remaining_s}
+                                              for u in progress["under_way"]]})
     else:
         print(progress_markdown(progress), end="")
     return 0

@@ -46,7 +46,10 @@ def default_run_dir(kind: str, name: str) -> Path:
 
 
 def print_json(obj: Any) -> None:
-    print(json.dumps(obj, indent=None, sort_keys=True))
+    """``obj`` as one line of strict JSON (no NaN: see ``plain``)."""
+    from services.report.tables import plain
+
+    print(json.dumps(plain(obj), indent=None, sort_keys=True, allow_nan=False))
 
 
 def print_job_result(outputs: Mapping[str, str], metrics: Mapping[str, float], as_json: bool) -> None:

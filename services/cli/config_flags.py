@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-from collections.abc import Mapping
+import re
+from collections.abc import Callable, Mapping
 from typing import Any, Generic, TypeVar
 
 from services.runtime.config import ConfigError, ServiceConfig, add_config_arguments, build_config, flag_values
@@ -50,13 +51,24 @@ class ConfigFlags(Generic[C]):
 
     def build(self, values: Mapping[str, Any]) -> C:
         """The validated config; a bad value's message names the field and its flag."""
+        fields = {f.name for f in dataclasses.fields(self.config)}
         try:
             return build_config(self.config, dict(values))
         except ConfigError as exc:
-            name, sep, why = str(exc).partition(": ")
-            if sep and name not in self.skipped and name in {f.name for f in dataclasses.fields(self.config)}:
-                raise ConfigError(f"{name} ({self.flag(name)}): {why}") from None
-            raise
+            named = with_flag(str(exc), lambda name: self.flag(name) if name in fields and name not in self.skipped else None)
+            raise ConfigError(named) from None
+
+
+def with_flag(message: str, flag_of: Callable[[str], str | None]) -> str:
+    """A settings error "field: why" (or "field[item]: why") with the flag that sets the field, "field (--flag):
+    why" ("field[item] (--flag item): why"), so that the user sees what they typed; other messages, and fields
+    that ``flag_of`` gives no flag (None), as they are."""
+    m = re.match(r"([a-z_]+)(?:\[(\w+)\])?: ", message)
+    flag = flag_of(m.group(1)) if m else None
+    if m is None or flag is None:
+        return message
+    item = f" {m.group(2)}" if m.group(2) else ""
+    return f"{message[:m.end() - 2]} ({flag}{item}): {message[m.end():]}"
 
 
 def field_choices(cls: type[ServiceConfig], name: str) -> tuple[Any, ...]:

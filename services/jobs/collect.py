@@ -20,12 +20,13 @@ CollectError = JobError
 
 
 
-def collect(world_profile: str, transitions: int, out: Path, worlds: int = 64, robot: str = "sim0",
+def collect(world_profile: str, transitions: int, out: Path, worlds: int | None = None, robot: str = "sim0",
             behaviour: dict[str, Any] | None = None, progress: bool = True, deploy_profile: str = "collect", *,
             bus_config: BusConfig) -> dict[str, Any]:
     knobs = {**BEHAVIOUR_PRESETS.get(world_profile, {}), **(behaviour or {})}
     overrides = {
-        "sim": {"profile": world_profile, "transitions": transitions, "worlds": worlds, "require_recorder": True, "robot": robot},
+        "sim": {"profile": world_profile, "transitions": transitions, "require_recorder": True, "robot": robot,
+                **({} if worlds is None else {"worlds": worlds})},  # None: the simulator's own default (SimConfig.worlds)
         "behaviour": {"profile": world_profile, "robot": robot, **knobs},
         "recorder": {"out_dir": str(out / "recordings"), "keys": [keys.stream(robot, c.STREAM) for c in (TransitionBatch, EpisodeEvent, RunFinished)]},
     }

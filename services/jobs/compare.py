@@ -67,6 +67,8 @@ class CompareSpec:
             raise ValueError("human_labels: method human needs --human-labels, and --human-labels needs method human")
         if self.workers < 1:
             raise ValueError(f"workers: at least 1, got {self.workers}")
+        if self.threads < 0:  # the trainer's bound, checked before any step runs
+            raise ValueError(f"threads: must be >= 0, got {self.threads}")
 
     def seeds_of(self, method: str) -> tuple[int, ...]:
         """The RL seeds of ``method``'s cells."""

@@ -9,7 +9,8 @@ from typing import TYPE_CHECKING, Any
 from services.jobs.learning import trainer_world
 from services.relabel.service import RelabelConfig
 from services.reward_learner.service import RewardLearnerConfig
-from services.runtime import build_config
+from services.runtime import ConfigError, build_config
+from services.runtime.config import check_settings
 from services.trainer.service import ALGOS, TrainerConfig
 from splc_domain.crowd.seeds import TEST_SIZE
 from splc_domain.crowd.config import DEFAULT_PROFILE
@@ -17,6 +18,17 @@ from splc_domain.crowd.config import DEFAULT_PROFILE
 if TYPE_CHECKING:
     from adapters.learning.offline_rl.config import OfflineRLConfig
     from adapters.learning.reward_training import RewardTrainConfig
+
+
+REWARD_NORMALISATION = "zscore"
+LEARNED_REWARD_SCALE = 0.1
+"""The z-scored learned rewards enter the RL update at std 0.1: at std 1, IQL's advantage weights
+exp(beta * A) concentrate on few transitions and the policy fell apart (quick data, 200 test episodes:
+39.8% at scale 1 and 15k steps, 80% at scale 0.1 and 20k steps; docs/experiments.md, "What the policy needed")."""
+ACTOR_LR = {"iql": 1e-3}
+"""The policy's Adam learning rate per algorithm where the pipeline departs from CORL's (3e-4): at 3e-4 IQL's actor
+learnt slowly and unevenly over seeds (quick data, trained for the tracker: 38.5% validation success after 12k steps,
+85% at 1e-3; docs/experiments.md, "What the policy needed"). HR and the learned rewards get the same rate."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -51,9 +63,23 @@ class PipelineSizes:
     cell on 2 cores, at 72% of the CPU's matmul roofline (docs/experiments.md, "What the Table III matrix costs")."""
 
     def __post_init__(self) -> None:
+        """A size that no run could finish is refused here, before any step runs (``splc compare --episodes 0``
+        would otherwise collect and label for minutes, then fail in its evaluation), named by its own field."""
         bad = {a: n for a, n in self.algo_rl_steps.items() if a not in ALGOS or not isinstance(n, int) or n < 1}
         if bad:
             raise ValueError(f"algo_rl_steps: {bad} (each an algorithm of {', '.join(ALGOS)} and a positive step count)")
+        for name in ("transitions", "queries", "eval_episodes"):  # counts the jobs take as they are (0 would mean none)
+            if getattr(self, name) < 1:
+                raise ValueError(f"{name}: must be >= 1, got {getattr(self, name)}")
+        # the rest are the reward learner's and the trainer's settings: checked against their fields' bounds
+        checks = [(RewardLearnerConfig, self._reward_values("", "", "", 0, "cpu"), _REWARD_SETTINGS)]
+        checks += [(TrainerConfig, self._trainer_values("", "hr", algo, 0, DEFAULT_PROFILE, 0, "cpu"), _TRAINER_SETTINGS) for algo in ALGOS]
+        for config, values, names in checks:
+            try:
+                check_settings(config, {setting: values[setting] for setting in names})
+            except ConfigError as exc:
+                field, sep, why = str(exc).partition(": ")
+                raise ValueError(f"{names.get(field, field)}: {why}" if sep else str(exc)) from None
 
     def rl_steps_of(self, algo: str) -> int:
         """The RL steps a cell of ``algo`` trains for."""
@@ -71,10 +97,8 @@ class PipelineSizes:
         return RewardLearnerConfig(**self._reward_values("", method, "", seed, device)).train_config()
 
     def _reward_values(self, labels: str, method: str, dataset: str, seed: int, device: str) -> dict[str, Any]:
-        return {"labels": labels, "method": method, "dataset": dataset, "steps": self.reward_steps,
-                "ensemble": self.reward_ensemble, "batch_size": self.reward_batch,
-                "validation_fraction": self.reward_validation, "patience": self.reward_patience,
-                "action_frame": self.reward_action_frame, "seed": seed, "device": device}
+        return {"labels": labels, "method": method, "dataset": dataset, "seed": seed, "device": device,
+                **{setting: getattr(self, size) for setting, size in _REWARD_SETTINGS.items()}}
 
     def trainer_config(self, dataset: Path, reward: str, algo: str, seed: int, world: str, threads: int = 0,
                        device: str = "cpu", perception: str = TrainerConfig.perception) -> TrainerConfig:
@@ -97,6 +121,14 @@ class PipelineSizes:
                 "reward_scale": 1.0 if reward in ("hr", "env") else LEARNED_REWARD_SCALE, "threads": threads,
                 "actor_lr": ACTOR_LR.get(algo, TrainerConfig.actor_lr),
                 "device": device, "resume_every": self.resume_every}
+
+_REWARD_SETTINGS = {"steps": "reward_steps", "ensemble": "reward_ensemble", "batch_size": "reward_batch",
+                    "validation_fraction": "reward_validation", "patience": "reward_patience",
+                    "action_frame": "reward_action_frame"}
+"""The reward learner's settings a size gives: RewardLearnerConfig's field -> PipelineSizes' field."""
+_TRAINER_SETTINGS = {"steps": "rl_steps", "encoder": "encoder", "eval_every": "eval_every",
+                     "eval_episodes": "periodic_episodes", "resume_every": "resume_every"}
+"""The trainer's settings a size gives as they are (TrainerConfig's field -> PipelineSizes' field), for naming a bad one."""
 
 SIZES = {
     # Both sizes train one reward-model member, the reward learner's default (its ``ensemble`` says why).
@@ -151,15 +183,6 @@ def pipeline_perception(world: str) -> str:
     return PIPELINE_PERCEPTION.get(world, "tracker")
 
 
-REWARD_NORMALISATION = "zscore"
-LEARNED_REWARD_SCALE = 0.1
-"""The z-scored learned rewards enter the RL update at std 0.1: at std 1, IQL's advantage weights
-exp(beta * A) concentrate on few transitions and the policy fell apart (quick data, 200 test episodes:
-39.8% at scale 1 and 15k steps, 80% at scale 0.1 and 20k steps; docs/experiments.md, "What the policy needed")."""
-ACTOR_LR = {"iql": 1e-3}
-"""The policy's Adam learning rate per algorithm where the pipeline departs from CORL's (3e-4): at 3e-4 IQL's actor
-learnt slowly and unevenly over seeds (quick data, trained for the tracker: 38.5% validation success after 12k steps,
-85% at 1e-3; docs/experiments.md, "What the policy needed"). HR and the learned rewards get the same rate."""
 METHOD_LABELS = {"splc": ("splc", "splc"), "hpr": ("hpr", "hpr"), "rpr": ("hpr", "rpr"),
                  "human": ("human", "hpr")}  # method -> (label set, reward method); human: people's labels, HPR's model
 

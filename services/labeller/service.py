@@ -17,7 +17,7 @@ from adapters.dataset_store import is_dataset, load
 from contracts import LabelSetFinished, PreferenceQuery, keys
 from services.runtime import ConfigError, Service, ServiceConfig, opt
 from splc_domain.preferences import SegmentPairs, Segment, TeacherParams, load_human_labels
-from splc_domain.preferences.labelling import LabelRequest, LabelledQueries, label
+from splc_domain.preferences.labelling import LabelRequest, LabelledQueries, draw_pairs, label, too_few_pairs
 
 
 @dataclasses.dataclass(frozen=True)
@@ -131,8 +131,11 @@ class LabellerService(Service[LabellerConfig]):
             rows = read_human_labels(cfg.human_labels, self.dataset, len(self.arrays["episode"]), cfg.length)
             return human_queries(self.arrays, rows, cfg.length)
         teacher = TeacherParams(beta=cfg.teacher_beta, gamma=cfg.teacher_gamma, eps_mistake=cfg.teacher_mistake)
-        return label(self.arrays, LabelRequest(cfg.method, cfg.queries, cfg.sampling, cfg.length, cfg.rules, cfg.seed, teacher),
-                     self.dt)
+        request = LabelRequest(cfg.method, cfg.queries, cfg.sampling, cfg.length, cfg.rules, cfg.seed, teacher)
+        pairs = draw_pairs(self.arrays, request)
+        if len(pairs) < cfg.queries:  # a setting this dataset cannot serve: no retry helps (exit 2, as a bad config)
+            raise ConfigError(f"queries: {too_few_pairs(len(pairs), request)}")
+        return label(self.arrays, request, self.dt, pairs)
 
     def run(self) -> None:
         cfg = self.config

@@ -23,8 +23,19 @@ _FINE = ("discomfort", "min_separation_m")  # shown to 3 decimals
 
 
 def plain(value: Any) -> Any:
-    """``value`` as plain JSON data (paths and numpy scalars as text and numbers)."""
-    return json.loads(json.dumps(value, default=str))
+    """``value`` as strict JSON data: paths and numpy scalars as text and numbers, a figure that is no finite
+    number (NaN: a mean time of no success, a rate before its first step) as null, which every JSON reader takes."""
+    return _finite(json.loads(json.dumps(value, default=str)))
+
+
+def _finite(value: Any) -> Any:
+    if isinstance(value, float):
+        return value if math.isfinite(value) else None
+    if isinstance(value, dict):
+        return {k: _finite(v) for k, v in value.items()}
+    if isinstance(value, list):
+        return [_finite(v) for v in value]
+    return value
 
 
 def paper_row(label: str) -> dict[str, float] | None:

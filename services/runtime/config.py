@@ -124,6 +124,15 @@ def _check_bounds(f: dataclasses.Field[Any], value: Any) -> None:
             raise ConfigError(f"{f.name}: must be {word} {m[key]}, got {value!r}")
 
 
+def check_settings(cls: type[ServiceConfig], values: Mapping[str, Any]) -> None:
+    """Each of ``values`` against its field of ``cls`` (type, bounds, choices), without building the config: a
+    caller that sets a few fields checks them before it has the rest (``validate`` may need files not yet made)."""
+    hints = get_type_hints(cls)
+    fields = {f.name: f for f in dataclasses.fields(cls)}
+    for k, v in values.items():
+        _check_bounds(fields[k], _coerce(cls, k, hints[k], v))
+
+
 def build_config(cls: type[C], values: dict[str, Any]) -> C:
     """Coerce, construct and validate; unknown keys are errors naming the key."""
     hints = get_type_hints(cls)

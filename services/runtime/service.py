@@ -211,5 +211,8 @@ def service_main(service_cls: type[Service], argv: Sequence[str] | None = None) 
     install_signal_handlers(service.stopping)
     try:
         return service.execute()
+    except ConfigError as exc:  # a setting that the data it meets refutes (a label file of another dataset): no retry helps
+        print(f"{service_cls.kind}: invalid configuration: {exc}", file=sys.stderr)
+        return EXIT_CONFIG
     except KeyboardInterrupt:
         return 0

@@ -64,17 +64,27 @@ def step_arrays(arrays: Mapping[str, np.ndarray]) -> StepArrays:
     return StepArrays.build(arrays["episode"], collision, arrays["danger"], arrays["goal_dist"], before)
 
 
-def sample_pairs(arrays: Mapping[str, np.ndarray], request: LabelRequest) -> SegmentPairs:
+def draw_pairs(arrays: Mapping[str, np.ndarray], request: LabelRequest) -> SegmentPairs:
+    """Up to ``request.queries`` segment pairs of the dataset: fewer where it holds fewer (see ``too_few_pairs``)."""
     collision = np.asarray(arrays["outcome"]) == OUTCOME_COLLISION
     table = EpisodeTable.from_arrays(arrays["episode"], collision, arrays["step"])
     rng = np.random.default_rng(request.seed)
     if request.sampling == "reference":
-        pairs = sample_reference_pairs(table, rng, num_pairs=request.queries, length=request.length)
-    else:
-        pairs = sample_uniform_pairs(table, rng, request.queries, length=request.length)
+        return sample_reference_pairs(table, rng, num_pairs=request.queries, length=request.length)
+    return sample_uniform_pairs(table, rng, request.queries, length=request.length)
+
+
+def too_few_pairs(found: int, request: LabelRequest) -> str:
+    """Why ``found`` pairs cannot serve ``request`` (the request must change: the labeller's ``queries``)."""
+    return (f"the dataset gives only {found} pairs with {request.sampling} sampling; "
+            f"asked for {request.queries} (the reference scheme needs 5 episodes per query)")
+
+
+def sample_pairs(arrays: Mapping[str, np.ndarray], request: LabelRequest) -> SegmentPairs:
+    """Exactly ``request.queries`` segment pairs of the dataset; ValueError where it holds fewer."""
+    pairs = draw_pairs(arrays, request)
     if len(pairs) < request.queries:
-        raise ValueError(f"the dataset gives only {len(pairs)} pairs with {request.sampling} sampling; "
-                         f"asked for {request.queries} (the reference scheme needs 5 episodes per query)")
+        raise ValueError(too_few_pairs(len(pairs), request))
     return pairs
 
 
@@ -87,9 +97,11 @@ def hr_rewards(arrays: Mapping[str, np.ndarray], dt: float, steps: StepArrays | 
                                episode=arrays["episode"])
 
 
-def label(arrays: Mapping[str, np.ndarray], request: LabelRequest, dt: float) -> LabelledQueries:
+def label(arrays: Mapping[str, np.ndarray], request: LabelRequest, dt: float, pairs: SegmentPairs | None = None) -> LabelledQueries:
+    """The labels of ``pairs`` (default: ``sample_pairs``'s) by ``request.method``: the social preference criteria
+    (splc) or the simulated annotator on the handcrafted reward (hpr)."""
     steps = step_arrays(arrays)
-    pairs = sample_pairs(arrays, request)
+    pairs = sample_pairs(arrays, request) if pairs is None else pairs
     f0, f1 = pair_features(steps, pairs)
     features = {"collided0": f0.collided.astype(np.float64), "collided1": f1.collided.astype(np.float64),
                 "progress0": f0.progress, "progress1": f1.progress, "risk0": f0.risk, "risk1": f1.risk}

@@ -186,14 +186,15 @@ def test_ray_compare_equals_local_on_both_nodes_and_a_killed_nodes_cell_resumes(
 
 
 def test_a_cell_with_a_bad_config_fails_the_run_at_once_with_its_error(cluster: Cluster, tmp_path: Path) -> None:
-    """No query to label: the labeller refuses its config; the run stops there with that message, not after three
-    tries, and no later step starts."""
+    """A dataset too short for the queries asked (what only the labeller, with the dataset, can see: a bad size is
+    refused before any step runs): the labeller refuses its config; the run stops there with that message, not
+    after three tries, and no later step starts."""
     out = tmp_path / "bad"
     cmd = _compare(out, "--executor", "ray", "--ray-address", cluster.address)
-    cmd[cmd.index("--queries") + 1] = "0"
+    cmd[cmd.index("--transitions") + 1] = "30"
     p = subprocess.run(cmd, capture_output=True, text=True, env=cluster.env, timeout=900)
     assert p.returncode == 1, p.stdout[-3000:] + p.stderr[-3000:]
     last = p.stdout.strip().splitlines()[-1]
-    assert last.startswith("splc compare: labeller exited with 2") and "queries: must be >= 1" in last, p.stdout[-3000:]
+    assert last.startswith("splc compare: labeller exited with 2") and "queries: the dataset gives only 0 pairs" in last, p.stdout[-3000:]
     assert "attempt 2" not in p.stdout and "reward-splc ..." not in p.stdout and "Traceback" not in p.stdout + p.stderr
     assert set(json.loads((out / "steps.json").read_text())) == {"collect"}

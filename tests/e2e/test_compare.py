@@ -41,7 +41,7 @@ def test_compare_runs_the_matrix_on_shared_data(matrix: tuple[Path, subprocess.C
         r = rows[label]
         assert r["n"] == 2 and r["seeds"] == [0, 1] and 0.0 <= r["success"] <= 1.0 and "paper" in r
         assert math.isfinite(r["collision_ci95"])  # two seeds give an interval
-    assert rows["RPR-IQL"]["seeds"] == [1] and math.isnan(rows["RPR-IQL"]["collision_ci95"])  # --method-seeds rpr=1
+    assert rows["RPR-IQL"]["seeds"] == [1] and rows["RPR-IQL"]["collision_ci95"] is None  # --method-seeds rpr=1: no interval (JSON null)
     assert len(res["cells"]) == 5 and all(c["eval"]["episodes"] == 6 for c in res["cells"])
     # one dataset and one relabelled copy for every cell, one label set per labelling method
     steps = json.loads((out / "steps.json").read_text())

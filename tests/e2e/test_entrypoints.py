@@ -46,7 +46,7 @@ def test_splc_help_lists_the_commands() -> None:
     (("status",), {"SPLC_HUB": "not-an-endpoint"}, "splc status: SPLC_HUB: bus.hub: 'not-an-endpoint' is not a Zenoh endpoint"),
     (("collect", "--transitions", "0"), {}, "splc collect: --transitions must be >= 1"),
     (("label", "/no/such/dataset"), {}, "splc label: /no/such/dataset is not a dataset"),
-    (("compare", "--algos", "ppo"), {}, "splc compare: --algos: ['ppo'] not in"),
+    (("compare", "--algos", "ppo"), {}, "splc compare: algos (--algos): ['ppo'] not in"),
 ])
 def test_an_error_of_ours_is_one_line_on_stderr_and_exit_code_2(args: tuple[str, ...], env: dict[str, str], message: str,
                                                                   tmp_path: Path) -> None:

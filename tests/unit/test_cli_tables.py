@@ -1,6 +1,9 @@
 """The CLI's plain-text output: `splc status`'s table and `splc bench`'s figures."""
 from __future__ import annotations
 
+import json
+from pathlib import Path
+
 import pytest
 
 from services.cli.cmd_status import print_table
@@ -40,3 +43,17 @@ def test_results_gain_a_tracker_column_only_when_a_row_has_its_success() -> None
     head, rule, a, b = table.strip().splitlines()
     assert head.endswith("| success on the tracker |") and rule.count("|") == head.count("|")
     assert a.endswith("| 87.6% |") and a.count("|") == b.count("|") == head.count("|")
+
+
+def test_json_output_is_strict_json(capsys: pytest.CaptureFixture[str]) -> None:
+    """A figure that is no number (a mean time of no success, one seed's interval) is null in every --json output
+    and in the run directories' JSON: NaN is no JSON, and strict readers (jq, JavaScript) refuse it."""
+    import math
+
+    from services.cli.common import print_json
+    from services.report import plain
+
+    value = {"time": math.nan, "rows": [{"ci": math.inf}, 1.5], "path": Path("/x")}
+    print_json(value)
+    assert json.loads(capsys.readouterr().out) == {"time": None, "rows": [{"ci": None}, 1.5], "path": "/x"}
+    assert plain(value) == {"time": None, "rows": [{"ci": None}, 1.5], "path": "/x"}

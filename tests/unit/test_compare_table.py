@@ -95,9 +95,14 @@ def test_a_method_may_have_its_own_seeds(capsys: pytest.CaptureFixture[str]) -> 
 def test_a_refused_setting_is_named_by_its_flag(capsys: pytest.CaptureFixture[str]) -> None:
     from services.cli.main import main
 
-    for argv, flag in ((["--algo-rl-steps", "xyz=5"], "--algo-rl-steps: {'xyz': 5}"),
-                       (["--methods", "hr", "--method-seeds", "hr=1/1"], "--method-seeds hr: need distinct seeds"),
-                       (["--methods", "hr", "--method-seeds", "rpr=0"], "--method-seeds: ['rpr'] not among the methods"),
-                       (["--algos", "ppo"], "--algos: ['ppo'] not in")):
+    for argv, flag in ((["--algo-rl-steps", "xyz=5"], "algo_rl_steps (--algo-rl-steps): {'xyz': 5}"),
+                       (["--methods", "hr", "--method-seeds", "hr=1/1"], "method_seeds[hr] (--method-seeds hr): need distinct seeds"),
+                       (["--methods", "hr", "--method-seeds", "rpr=0"], "method_seeds (--method-seeds): ['rpr'] not among the methods"),
+                       (["--algos", "ppo"], "algos (--algos): ['ppo'] not in"),
+                       # a size no run could finish is refused before any step runs, named by the flag the user typed
+                       (["--episodes", "0"], "eval_episodes (--episodes): must be >= 1, got 0"),
+                       (["--rl-steps", "0"], "rl_steps (--rl-steps): must be >= 1, got 0"),
+                       (["--encoder", "mlp", "--resume-every", "-1"], "resume_every (--resume-every): must be >= 0, got -1"),
+                       (["--threads", "-1"], "threads (--threads): must be >= 0, got -1")):
         assert main(["compare", *argv]) == 2
         assert flag in capsys.readouterr().err

@@ -22,13 +22,14 @@ def test_a_cell_is_its_steps_and_its_episodes() -> None:
 
 
 def test_the_matrix_is_every_cell_and_every_learned_reward() -> None:
-    sizes = dataclasses.replace(PAPER, rl_steps=3600, eval_every=0, eval_episodes=0, reward_steps=7200)
-    est = matrix_estimate({"iql": 2.0, "cql": 0.5}, 1.0, {"splc": 1.0, "hpr": 2.0, "rpr": 4.0}, sizes, seeds=3)
+    sizes = dataclasses.replace(PAPER, rl_steps=3600, eval_every=0, eval_episodes=1, reward_steps=7200)
+    no_eval = 1e12  # episodes/s: the test episode costs nothing, the figures below are the training's
+    est = matrix_estimate({"iql": 2.0, "cql": 0.5}, no_eval, {"splc": 1.0, "hpr": 2.0, "rpr": 4.0}, sizes, seeds=3)
     assert est["cells_per_hour"] == {"iql": pytest.approx(2.0), "cql": pytest.approx(0.5)}
     assert est["matrix"]["cells"] == 4 * 3 * 2
     # 12 IQL cells of half an hour, 12 CQL cells of 2 hours, rewards 2 + 1 + 0.5 hours
     assert est["matrix_hours"] == pytest.approx(6 + 24 + 3.5)
-    hr_only = matrix_estimate({"iql": 2.0}, 1.0, {}, sizes, methods=("hr",), seeds=1)
+    hr_only = matrix_estimate({"iql": 2.0}, no_eval, {}, sizes, methods=("hr",), seeds=1)
     assert hr_only["matrix_hours"] == pytest.approx(0.5) and hr_only["matrix"]["reward_hours"] == {}
 
 

@@ -282,3 +282,15 @@ def test_the_reference_worlds_policy_learns_on_the_replayed_tracker_view(tmp_pat
     with pytest.raises(RuntimeError, match="enough"):
         pipeline.pipeline("quick", tmp_path / "run", say=lambda _: None, bus_config=BusConfig())
     assert asked == {"perceive": relabelled, "train": (viewed, "tracker-replay", "tracker")}
+
+
+@pytest.mark.parametrize("field,value,why", [("eval_episodes", 0, "must be >= 1"), ("transitions", 0, "must be >= 1"),
+                                             ("queries", -3, "must be >= 1"), ("rl_steps", 0, "must be >= 1"),
+                                             ("reward_steps", 0, "must be >= 1"), ("reward_validation", 1.0, "must be < 1"),
+                                             ("periodic_episodes", 0, "must be >= 1"), ("reward_ensemble", 11, "must be <= 10"),
+                                             ("encoder", "cnn", "'cnn' is not one of")])
+def test_a_size_no_run_could_finish_is_refused_by_its_own_field(field: str, value: Any, why: str) -> None:
+    # the reward learner's and the trainer's bounds, named by the size's field (reward_steps, not the learner's steps)
+    with pytest.raises(ValueError, match=rf"^{field}: {why}"):
+        dataclasses.replace(SIZES["quick"], **{field: value})
+    assert dataclasses.replace(SIZES["quick"], eval_episodes=1, rl_steps=1, reward_steps=1).rl_steps == 1

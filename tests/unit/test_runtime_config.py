@@ -8,7 +8,7 @@ from pathlib import Path
 
 import pytest
 
-from services.runtime.config import (ConfigError, ServiceConfig, add_config_arguments, build_config,
+from services.runtime.config import (ConfigError, ServiceConfig, add_config_arguments, build_config, check_settings,
                                      config_from_args, field_docs, opt)
 
 pytestmark = pytest.mark.unit
@@ -108,3 +108,9 @@ def test_the_robot_path_services_start_with_the_fixed_mmap_threshold() -> None:
     assert "MALLOC_MMAP_THRESHOLD_" not in service_environment("sim", {})  # steps allocate large arrays: default
     assert "MALLOC_MMAP_THRESHOLD_" not in service_environment("trainer", {})
     assert service_environment("recorder", {"MALLOC_MMAP_THRESHOLD_": "65536"})["MALLOC_MMAP_THRESHOLD_"] == "65536"
+
+
+def test_check_settings_checks_some_fields_without_building_the_config() -> None:
+    check_settings(DemoConfig, {"worlds": "3"})  # coerced, in bounds; the other fields are not needed
+    with pytest.raises(ConfigError, match="^worlds: must be"):
+        check_settings(DemoConfig, {"worlds": 0})
