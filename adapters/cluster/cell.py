@@ -88,7 +88,7 @@ class LocalExecutor:
         return cell.fn(bus_config=self.bus_config, **cell.kwargs)
 
     def cancel(self) -> None:
-        pass  # the cells' own jobs stop with their processes
+        pass  # the cells are calls in the caller's threads: the caller stops their jobs (services.jobs.runner.stop_jobs)
 
     def close(self) -> None:
         pass

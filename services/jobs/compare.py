@@ -28,6 +28,7 @@ from adapters.cluster import Executor, LocalExecutor
 from services.jobs.cells import evaluate_cell, reward_step
 from services.jobs.pipeline import shared_data, train_and_evaluate
 from services.jobs.run_dir import Run, manifest, run_config
+from services.jobs.runner import allow_jobs, stop_jobs
 from services.jobs.sizes import SIZES, PipelineSizes
 from services.trainer.service import ALGOS
 from services.report import aggregate, plain, table_markdown
@@ -117,8 +118,13 @@ def compare(spec: CompareSpec, out: Path, resume: bool = False, say: Callable[[s
                 cells.append(cell)
                 e = cell["eval"]
                 say(f"{cell['label']} seed {s}: success {e['success']:.1%}, collision {e['collision']:.1%}, timeout {e['timeout']:.1%}")
-        except BaseException:
-            ex.cancel()  # the cells under way stop too, so that the pool can end
+        except BaseException:  # Ctrl-C, SIGTERM, a failed cell of a fail-fast executor: the cells under way stop too
+            ex.cancel()  # a cluster's
+            stop_jobs()  # this process's, in the pool's threads
+            try:
+                pool.shutdown(wait=True, cancel_futures=True)  # the queued cells never start
+            finally:
+                allow_jobs()
             raise
     behaviour = run.step("evaluate-behaviour", lambda: ex.execute(evaluate_cell(
         out, "behaviour", "behaviour", sizes.eval_episodes, spec.world, "behaviour (dataset policy)")))

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import dataclasses
 import queue
+import threading
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -22,6 +23,22 @@ F = TypeVar("F", bound=Contract)
 
 class JobError(SplcError, RuntimeError):
     pass
+
+
+_stopping = threading.Event()
+"""Set while a run that this process drives ends early. SIGTERM and Ctrl-C reach the main thread only, and the
+services of a job run in their own sessions: a job in a worker thread (``splc compare``'s cells) would train on
+to its end, and the pool would start the cells still queued."""
+
+
+def stop_jobs() -> None:
+    """Every job under way in this process stops within half a second (its services with it), and none starts,
+    until :func:`allow_jobs`."""
+    _stopping.set()
+
+
+def allow_jobs() -> None:
+    _stopping.clear()
 
 
 def service_status(bus: Bus, name: str, timeout_s: float = 2.0) -> ServiceStatus | None:
@@ -54,6 +71,8 @@ def run_job(profile: str, overrides: dict[str, dict[str, Any]], out: Path, finis
     own robot namespace too, so that its streams do not mix with a concurrent run's. ``accept``
     filters finish messages (another job's on the same key is ignored, not taken for ours).
     """
+    if _stopping.is_set():
+        raise JobError(f"{profile} not started: the run is ending")
     out.mkdir(parents=True, exist_ok=True)
     logfile = log or open(out / f"{profile}.log", "a")
     spec, overrides = instanced(load_profile(profile, bus_config), overrides, instance)
@@ -73,6 +92,8 @@ def run_job(profile: str, overrides: dict[str, dict[str, Any]], out: Path, finis
                 break
             except queue.Empty:
                 pass
+            if _stopping.is_set():
+                raise JobError(f"{profile} stopped: the run is ending")
             if launcher.check_children() is not None:
                 raise JobError(launcher.failure or f"a service of {profile} stopped before the job finished")
             if tick is not None:

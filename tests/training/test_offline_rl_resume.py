@@ -54,7 +54,8 @@ def test_a_stopped_training_continued_from_its_point_is_bit_identical(algo: str,
         run(algo, tmp_path / "cut", stop_after=90)
     notes: list = []
     cont, cont_hist, cont_best, res = run(algo, tmp_path / "cut", notes=notes)
-    assert notes == [(80, "")] and res.resumed_from == 80  # the last point before the stop at 90
+    # asked to stop after step 90, it trains on to its next log step (100) and keeps a point there, not at 80
+    assert notes == [(100, "")] and res.resumed_from == 100
     assert torch.equal(params(whole), params(cont))
     strip = lambda h: [{k: v for k, v in r.items() if k not in ("time_s", "steps_per_s")} for r in h]
     assert strip(cont_hist["train"]) == strip(whole_hist["train"]) and cont_hist["eval"] == whole_hist["eval"]

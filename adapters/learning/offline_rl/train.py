@@ -93,7 +93,8 @@ def train(algo: str, arrays: Mapping[str, np.ndarray], rewards: np.ndarray, cfg:
             bounds); its returned dict is stored in the history under "eval".
     best: offered every evaluation; afterwards it holds the state of the best one (the returned agent
           is always the last state).
-    should_stop: asked before every step; yes raises ``TrainingStopped`` (a service shutting down).
+    should_stop: asked before every step; yes raises ``TrainingStopped`` (a service shutting down): at once
+            without ``resume``, else after the next log step, whose resume point it writes first.
     resume: where to keep resume points: written at the first log step ``resume.every`` steps after
             the last one (after that step's evaluation) and at the end. If the file holds a point of
             this config and data, training continues after its step (``resume.resumed_from``).
@@ -146,9 +147,14 @@ def train(algo: str, arrays: Mapping[str, np.ndarray], rewards: np.ndarray, cfg:
 
     window: list[dict[str, float]] = []
     t0 = t_window = time.perf_counter()
+    stop_asked = False
     for step in range(first, steps + 1):
-        if should_stop is not None and should_stop():
-            raise TrainingStopped(f"stopped before step {step} of {steps}")
+        if not stop_asked and should_stop is not None and should_stop():
+            if resume is None:
+                raise TrainingStopped(f"stopped before step {step} of {steps}")
+            # on to the next log step (at most log_every - 1 steps, and its evaluation if one is due): its resume
+            # point keeps the run's records whole, and a stop loses nothing instead of up to resume.every steps
+            stop_asked = True
         batch = buffer.sample(cfg.batch_size)
         window.append(agent.update(augment(batch) if augment is not None else batch))
         logged = step % log_every == 0 or step == steps
@@ -162,10 +168,12 @@ def train(algo: str, arrays: Mapping[str, np.ndarray], rewards: np.ndarray, cfg:
                 progress(step, record)
         if eval_every and (step % eval_every == 0 or step == steps):
             run_eval(step)
-        if resume is not None and logged and (step - last_saved >= resume.every or step == steps):
+        if resume is not None and logged and (step - last_saved >= resume.every or step == steps or stop_asked):
             resume.save(ResumePoint(step=step, time_s=time_before + time.perf_counter() - t0, agent=agent.state_dict(),
                                     buffer_generator=buffer.generator.get_state(), torch_rng=torch.get_rng_state(),
                                     history=history, best=best.to_dict() if best is not None else None,
                                     augment_generator=augment.generator.get_state() if augment is not None else None))
             last_saved = step
+        if stop_asked and logged and step < steps:
+            raise TrainingStopped(f"stopped after step {step} of {steps} (its resume point saved)")
     return agent, history
