@@ -110,7 +110,8 @@ class TrainerConfig(JobConfig):
     """CPU threads for torch (0: torch's default, all cores); ``splc compare`` with several workers sets 1 each."""
     resume_every: int = opt(5000, ge=0)
     """Steps between resume points in ``out_dir/resume.pt`` (0: none; written at log steps, every 100, after that
-    step's evaluation). A job started again with the same config and data continues from the last one."""
+    step's evaluation). A job started again with the same config and data continues from the last one. Asked to
+    stop (SIGTERM), the training goes on to its next log step and writes a point there; a kill loses at most this many steps."""
 
     def validate(self) -> None:
         if not self.dataset or not is_dataset(self.dataset):
