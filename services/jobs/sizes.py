@@ -122,6 +122,7 @@ class PipelineSizes:
                 "actor_lr": ACTOR_LR.get(algo, TrainerConfig.actor_lr),
                 "device": device, "resume_every": self.resume_every}
 
+
 _REWARD_SETTINGS = {"steps": "reward_steps", "ensemble": "reward_ensemble", "batch_size": "reward_batch",
                     "validation_fraction": "reward_validation", "patience": "reward_patience",
                     "action_frame": "reward_action_frame"}
@@ -129,6 +130,7 @@ _REWARD_SETTINGS = {"steps": "reward_steps", "ensemble": "reward_ensemble", "bat
 _TRAINER_SETTINGS = {"steps": "rl_steps", "encoder": "encoder", "eval_every": "eval_every",
                      "eval_episodes": "periodic_episodes", "resume_every": "resume_every"}
 """The trainer's settings a size gives as they are (TrainerConfig's field -> PipelineSizes' field), for naming a bad one."""
+
 
 SIZES = {
     # Both sizes train one reward-model member, the reward learner's default (its ``ensemble`` says why).
