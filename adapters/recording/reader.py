@@ -100,11 +100,11 @@ def damaged_chunk(path: Path) -> tuple[int, str] | None:
 def _iter_file(path: Path, keys: set[str] | None, contract: str | None = None,
                unfinished: list[Unfinished] | None = None) -> Iterator[tuple[int, int, Record]]:
     with open(path, "rb") as f:
-        reader = make_reader(f, validate_crcs=True)  # a flipped byte is an error, never a wrong value
         try:
+            reader = make_reader(f, validate_crcs=True)  # a flipped byte is an error, never a wrong value
             summary = reader.get_summary()  # kept by the reader: iter_messages does not read it again
             finished = True
-        except (McapError, struct.error, ValueError):  # no footer: its writer never finished the file
+        except (McapError, struct.error, ValueError):  # no footer (or not even the magic, a writer killed at once): never finished
             summary, finished = None, False
         if finished:
             try:

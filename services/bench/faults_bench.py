@@ -41,6 +41,7 @@ import numpy as np
 
 from adapters.bus import Bus, BusConfig, free_hub_port
 from adapters.recording import iter_contracts
+from adapters.recording.reader import RecordingUnfinished
 from contracts import Blob, Odometry, keys
 from services.bench.watchdog_bench import REPO, ROBOT, ServiceProcess, WatchdogBench, wait_until
 from services.jobs.runner import service_status
@@ -124,10 +125,22 @@ def _recorder_trial(sig: int, rng: np.random.Generator, work: Path) -> dict[str,
             rec.p.wait(timeout=30)
         finally:
             rec.stop()
-    indices = [m.index for _r, m in iter_contracts(sorted(out.glob("*.mcap")), Blob)]
+    indices = _recorded_indices(out)
     kept = sum(1 for i in indices if i < before)
     return {"loss": float(before - kept), "rate_hz": before / elapsed, "recorded": float(len(indices)),
             "prefix": float(indices == list(range(len(indices))))}
+
+
+def _recorded_indices(out: Path) -> list[int]:
+    """The Blob indices a trial's files hold, in file order. A file with no complete chunk holds none: a recorder
+    killed before its first flush (0.5 s) leaves its file empty, and that trial lost everything sent."""
+    indices: list[int] = []
+    for path in sorted(out.glob("*.mcap")):
+        try:
+            indices += [m.index for _r, m in iter_contracts([path], Blob)]
+        except RecordingUnfinished:
+            pass
+    return indices
 
 
 def recorder_trials(trials: int, rng: np.random.Generator, work: Path, say: Callable[[str], None]) -> dict[str, float]:

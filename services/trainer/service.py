@@ -110,8 +110,10 @@ class TrainerConfig(JobConfig):
     """CPU threads for torch (0: torch's default, all cores); ``splc compare`` with several workers sets 1 each."""
     resume_every: int = opt(5000, ge=0)
     """Steps between resume points in ``out_dir/resume.pt`` (0: none; written at log steps, every 100, after that
-    step's evaluation). A job started again with the same config and data continues from the last one. Asked to
-    stop (SIGTERM), the training goes on to its next log step and writes a point there; a kill loses at most this many steps."""
+    step's evaluation, and at the last step). A job started again with the same config and data continues from the last
+    one. Asked to stop (SIGTERM), the training goes on to its next log step and writes a point there; a kill loses at
+    most this many steps. The last step's point stays once the policy is written (a few MB): a job started again after
+    its end, by a driver that died before it logged the step, writes the same policy without training."""
 
     def validate(self) -> None:
         if not self.dataset or not is_dataset(self.dataset):
@@ -262,8 +264,6 @@ class TrainerService(JobService):
                 self.log.info("keeping step %d (validation success %.3f)", best.step, best.record["success"])
         ckpt = save_checkpoint(out / "policy.pt", agent, {**extra, **selected})
         (out / "history.json").write_text(json.dumps(history, indent=1, default=float))
-        if resume is not None:
-            resume.path.unlink(missing_ok=True)  # the policy is written: nothing left to resume
         last = history["train"][-1] if history["train"] else {}
         resumed = resume.resumed_from if resume is not None else 0
         return {"policy": str(ckpt), "history": str(out / "history.json")}, {

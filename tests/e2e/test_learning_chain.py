@@ -167,11 +167,16 @@ def test_a_stopped_policy_training_resumes_where_it_stopped(chain: dict[str, Pat
     assert not _service_processes(out), "a service outlived the command that was stopped"
     t = splc(*args, cwd=tmp)
     resumed = int(t["metrics"]["resumed_from_step"])  # type: ignore[index]
-    assert resumed >= 200 and resumed % 200 == 0 and resumed < 1000
+    # asked to stop, the trainer went on to its next log step (every 100) and kept a point there
+    assert resumed >= 200 and resumed % 100 == 0 and resumed < 1000
     history = json.loads((out / "history.json").read_text())
     assert [r["step"] for r in history["train"]] == list(range(100, 1001, 100))  # the steps before the stop are kept
-    assert (out / "policy.pt").exists() and not (out / "resume.pt").exists()
+    assert (out / "policy.pt").exists() and (out / "resume.pt").exists()  # the last step's point stays
     assert "resumed at step" in (out / "run" / "logs" / "trainer.log").read_text()
+    # started again after its end (a driver that died before it logged the step): the same policy, no training
+    again = splc(*args, cwd=tmp)
+    assert again["metrics"]["resumed_from_step"] == 1000  # type: ignore[index]
+    assert json.loads((out / "history.json").read_text()) == history
 
 
 def test_the_reward_model_is_relabelled_in_the_action_frame_it_was_trained_in(chain: dict[str, Path]) -> None:

@@ -120,3 +120,14 @@ def test_trial_refuses_a_policy_it_cannot_load_before_starting_anything(tmp_path
     line = one_line_exit_2(splc("trial", "turtlebot-emulated", "--policy", policy, "--episodes", "1", "--out",
                                 str(tmp_path / "t"), cwd=tmp_path))
     assert policy in line and not (tmp_path / "t").exists()
+
+
+@pytest.mark.parametrize("name", ["empty", "short"])
+def test_the_reader_refuses_a_file_killed_before_its_first_chunk_in_one_line(files: dict[str, Path], name: str) -> None:
+    """A recorder killed before its first flush leaves an empty file (found by splc bench faults under load: the
+    empty file raised mcap's bare EndOfFile, not the project's error)."""
+    from adapters.recording import iter_records
+    from adapters.recording.reader import RecordingUnfinished
+
+    with pytest.raises(RecordingUnfinished, match="not one chunk of it is complete"):
+        list(iter_records([files[name]]))

@@ -82,3 +82,13 @@ def test_an_unreadable_point_is_reported_and_training_starts_over(tmp_path: Path
     _, hist, _, res = run("td3bc", tmp_path, notes=notes)
     assert res.resumed_from == 0 and notes[0][1].startswith("unreadable resume point")
     assert hist["train"][-1]["step"] == STEPS
+
+
+def test_a_finished_training_started_again_trains_nothing_and_returns_the_same(tmp_path: Path) -> None:
+    """The last step's point: a job started again after its end (a driver died before it logged the step)."""
+    whole, whole_hist, whole_best, _ = run("iql", tmp_path)
+    notes: list = []
+    again, hist, best, res = run("iql", tmp_path, notes=notes)
+    assert notes == [(STEPS, "")] and res.resumed_from == STEPS
+    assert torch.equal(params(whole), params(again)) and hist == whole_hist
+    assert best.step == whole_best.step and best.record == whole_best.record

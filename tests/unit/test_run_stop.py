@@ -13,6 +13,7 @@ import pytest
 
 from adapters.bus import BusConfig
 from contracts import RunFinished, keys
+from services.cli import main as cli_main
 from services.jobs import compare as compare_job
 from services.jobs import runner
 from services.jobs.compare import CompareSpec
@@ -95,16 +96,21 @@ def test_ctrl_c_in_compare_stops_the_cell_under_way_and_starts_no_other(tmp_path
 
     def train_and_evaluate(run: Any, sizes: Any, trainer: Any, **kw: Any) -> dict[str, Any]:
         cells.append(trainer.seed)
-        if len(cells) == 1:  # Ctrl-C while the first cell's job runs: the signal reaches the main thread only
-            threading.Timer(0.3, os.kill, (os.getpid(), signal.SIGINT)).start()
+        if len(cells) == 1:  # SIGTERM while the first cell's job runs: the signal reaches the main thread only
+            threading.Timer(0.3, os.kill, (os.getpid(), signal.SIGTERM)).start()
         endless_job(tmp_path / f"cell{trainer.seed}")
         raise AssertionError("the job was not stopped")
 
     monkeypatch.setattr(compare_job, "train_and_evaluate", train_and_evaluate)
     spec = CompareSpec(methods=("hr",), algos=("iql",), seeds=(0, 1, 2), sizes=SIZES["quick"])
+    # the CLI's SIGTERM handler (Ctrl-C's way out); SIGINT itself may be ignored here (a background job's, xdist's)
+    before = signal.signal(signal.SIGTERM, cli_main._interrupt)
     t0 = time.monotonic()
-    with pytest.raises(KeyboardInterrupt):
-        compare_job.compare(spec, tmp_path / "run", say=lambda _: None, bus_config=BusConfig())
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            compare_job.compare(spec, tmp_path / "run", say=lambda _: None, bus_config=BusConfig())
+    finally:
+        signal.signal(signal.SIGTERM, before)
     assert time.monotonic() - t0 < 10  # not when the cells would have ended (10 s each, here)
     assert cells == [0] and len(fake_jobs) == 1 and fake_jobs[0].stopped.is_set()
     assert not runner._stopping.is_set()  # the next run of this process may start jobs again
