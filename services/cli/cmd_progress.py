@@ -20,7 +20,8 @@ def run_progress(args: argparse.Namespace) -> int:
     progress = read(args.run_dir)
     if args.json:  # a figure that is not a number (a step without its time, a rate before step 1) is null
         print_json({**progress, "under_way": [dataclasses.asdict(u) | {"steps_per_s": u.steps_per_s, "remaining_s": u.remaining_s}
-                                              for u in progress["under_way"]]})
+                                              for u in progress["under_way"]],
+                    "started": [dataclasses.asdict(t) for t in progress["started"]]})
     else:
         print(progress_markdown(progress), end="")
     return 0

@@ -39,9 +39,19 @@ class UnderWay:
         return (self.total - self.done) / self.steps_per_s if self.done else float("nan")
 
 
+@dataclass(frozen=True)
+class Started:
+    """A training whose folder exists, with neither a resume point yet nor an entry in steps.json (or one that failed
+    before its first point: ``age_s`` tells which)."""
+
+    step: str
+    age_s: float
+    """Seconds since anything in its folder (its logs) was last written."""
+
+
 def run_progress(root: Path, now: float | None = None) -> dict[str, Any]:
     """{"root", "config" (run.json, or {}), "finished": [{"step", "wall_s"}], "under_way": [UnderWay],
-    "unreadable": [resume points that could not be read]}."""
+    "started": [Started], "unreadable": [resume points that could not be read]}."""
     from adapters.learning.resume_file import RESUME_FILE, progress_of
     from services.jobs.cells import RESUMABLE
     from services.jobs.run_dir import CONFIG_FILE, STEPS_FILE
@@ -57,7 +67,7 @@ def run_progress(root: Path, now: float | None = None) -> dict[str, Any]:
     for point in resume_points:
         name = RESUMABLE[point.parent.parent.name] + point.parent.name
         if name in steps:
-            continue  # finished after its last resume point (a trainer's is left behind by an older version)
+            continue  # finished: a trainer keeps its last step's point
         try:
             written = point.stat().st_mtime  # first: the training removes its point once it has finished
         except OSError:
@@ -68,9 +78,25 @@ def run_progress(root: Path, now: float | None = None) -> dict[str, Any]:
             continue
         done, total, train_s = read
         under_way.append(UnderWay(name, done, total, train_s, max(0.0, now - written)))
+    with_points = {p.parent for p in resume_points}
+    started = [Started(RESUMABLE[folder] + d.name, max(0.0, now - _last_written(d)))
+               for folder in RESUMABLE for d in sorted((root / folder).glob("*/"))
+               if d.is_dir() and d not in with_points and RESUMABLE[folder] + d.name not in steps]
     finished = [{"step": name, "wall_s": float(s.get("wall_s", float("nan")))} for name, s in steps.items()]
     return {"root": str(root.resolve()), "config": config, "finished": finished, "under_way": under_way,
-            "unreadable": unreadable}
+            "started": started, "unreadable": unreadable}
+
+
+def _last_written(folder: Path) -> float:
+    """The newest modification time of a file under ``folder`` (the folder's own where it holds none)."""
+    times = []
+    for p in folder.rglob("*"):
+        try:
+            if p.is_file():
+                times.append(p.stat().st_mtime)
+        except OSError:  # removed while we looked
+            pass
+    return max(times) if times else folder.stat().st_mtime
 
 
 def _json_or_empty(path: Path) -> dict[str, Any]:
@@ -93,12 +119,14 @@ def progress_markdown(progress: dict[str, Any]) -> str:
     finished = progress["finished"]
     hours = sum(f["wall_s"] for f in finished if math.isfinite(f["wall_s"])) / 3600  # a step logged without its time: none
     lines.append(f"finished ({len(finished)}, {hours:.1f} h):")
-    width = max([len(f["step"]) for f in finished] + [len(u.step) for u in progress["under_way"]] + [4])
+    width = max([len(f["step"]) for f in finished] + [len(u.step) for u in (*progress["under_way"], *progress["started"])] + [4])
     lines += [f"  {f['step']:<{width}}  {f['wall_s'] / 60:7.1f} min" for f in finished]
-    lines.append(f"under way ({len(progress['under_way'])}):")
+    lines.append(f"under way ({len(progress['under_way']) + len(progress['started'])}):")
     for u in progress["under_way"]:
         lines.append(f"  {u.step:<{width}}  step {u.done:,} of {u.total:,} ({u.done / max(u.total, 1):.0%}), "
                      f"{u.steps_per_s:.2f} steps/s, {u.remaining_s / 3600:.1f} h to go; "
                      f"last resume point {u.age_s / 60:.0f} min ago")
+    lines += [f"  {t.step:<{width}}  started, no resume point yet; last written {t.age_s / 60:.0f} min ago"
+              for t in progress["started"]]
     lines += [f"  unreadable resume point: {p}" for p in progress["unreadable"]]
     return "\n".join(lines) + "\n"

@@ -84,3 +84,20 @@ def test_a_directory_that_is_no_run_is_refused_with_exit_code_2(tmp_path: Path, 
     (tmp_path / "steps.json").write_text("{not json")
     assert main(["progress", str(tmp_path)]) == 2
     assert "steps.json" in capsys.readouterr().err
+
+
+def test_a_training_before_its_first_resume_point_is_started(run_dir: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """The first 5,000 steps of a policy leave no resume point: the cell is listed from its folder, with the age of
+    its last written file, so a run that has just started a cell does not look idle."""
+    log = run_dir / "policy" / "hr-td3bc-s1" / "run" / "logs" / "trainer.log"
+    log.parent.mkdir(parents=True)
+    log.write_text("step 100\n")
+    os.utime(log, (1_000_000.0, 1_000_000.0))
+    progress = run_progress(run_dir, now=1_000_120.0)
+    (started,) = progress["started"]  # the finished hr-iql-s0 and the cells with points are not
+    assert started.step == "train-hr-td3bc-s1" and started.age_s >= 120.0
+    assert main(["progress", str(run_dir)]) == 0
+    text = capsys.readouterr().out
+    assert "under way (3):" in text and "train-hr-td3bc-s1" in text and "started, no resume point yet" in text
+    assert main(["progress", str(run_dir), "--json"]) == 0
+    assert [t["step"] for t in json.loads(capsys.readouterr().out)["started"]] == ["train-hr-td3bc-s1"]
