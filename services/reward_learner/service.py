@@ -80,8 +80,9 @@ class RewardLearnerConfig(JobConfig):
     resume_every: int = opt(100, ge=0)
     """Steps between resume points in ``out_dir/resume.pt`` (0: none; written at log steps, every 100). A job
     started again with the same config, labels and out_dir continues from the last one, so a stop (SIGTERM
-    ends the training before its next step) loses at most this many steps. The file is removed once the
-    model is written."""
+    ends the training before its next step) loses at most this many steps. The last step's point stays once the
+    model is written: a job started again after its end (a driver that died before it logged the step) writes
+    the same model without training."""
 
     def validate(self) -> None:
         if not self.labels:
@@ -183,8 +184,6 @@ class RewardLearnerService(JobService):
         out = Path(cfg.out_dir)
         model_path = save_reward_model(out / "reward_model.pt", model, tcfg, report)
         (out / REPORT_FILE).write_text(json.dumps(_plain(report), indent=2, sort_keys=True))
-        if resume is not None:
-            resume.unlink(missing_ok=True)  # the model is written: nothing left to resume
         metrics = {k: float(v) for k, v in report.items() if isinstance(v, (int, float)) and not isinstance(v, bool)}
         return {"model": str(model_path), "report": str(out / REPORT_FILE)}, metrics
 

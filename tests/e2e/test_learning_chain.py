@@ -85,7 +85,7 @@ def test_reward_validation_split_and_row_permutation(chain: dict[str, Path]) -> 
     report = json.loads((tmp / "r-val" / "report.json").read_text())
     assert report["counts"]["validation"] >= 1 and report["config"]["permute_peds"] is True
     assert report["selected_step"] == 10 and r["metrics"]["validation_accuracy"] == report["validation_accuracy"]  # type: ignore[index]
-    assert report["resumed_from_step"] == 0 and not (tmp / "r-val" / "resume.pt").exists()  # removed once the model is written
+    assert report["resumed_from_step"] == 0 and (tmp / "r-val" / "resume.pt").exists()  # the last step's point stays
 
 
 def test_reward_kept_by_its_label_free_auc(chain: dict[str, Path]) -> None:
@@ -137,7 +137,9 @@ def test_a_stopped_reward_training_resumes_where_it_stopped(chain: dict[str, Pat
     splc(*args, cwd=tmp)
     report = json.loads((out / "report.json").read_text())
     assert report["resumed_from_step"] == 100 and report["steps"] == 200  # the one resume point before the stop
-    assert not (out / "resume.pt").exists()
+    assert (out / "resume.pt").exists()  # the last step's: started again, the job writes the same model untrained
+    again = splc(*args, cwd=tmp)
+    assert again["metrics"]["resumed_from_step"] == 200 and again["metrics"]["heldout_loss"] == report["heldout_loss"]  # type: ignore[index]
 
 
 def test_a_stopped_policy_training_resumes_where_it_stopped(chain: dict[str, Path]) -> None:
