@@ -195,6 +195,8 @@ def test_a_cell_with_a_bad_config_fails_the_run_at_once_with_its_error(cluster: 
     p = subprocess.run(cmd, capture_output=True, text=True, env=cluster.env, timeout=900)
     assert p.returncode == 1, p.stdout[-3000:] + p.stderr[-3000:]
     last = p.stdout.strip().splitlines()[-1]
-    assert last.startswith("splc compare: labeller exited with 2") and "queries: the dataset gives only 0 pairs" in last, p.stdout[-3000:]
+    # exit code 2 before or after the launcher saw it ready (the labeller refuses as soon as it has read the dataset)
+    assert re.match(r"splc compare: labeller (exited with|failed with exit code) 2", last), p.stdout[-3000:]
+    assert "queries: the dataset gives only 0 pairs" in last, p.stdout[-3000:]
     assert "attempt 2" not in p.stdout and "reward-splc ..." not in p.stdout and "Traceback" not in p.stdout + p.stderr
     assert set(json.loads((out / "steps.json").read_text())) == {"collect"}
