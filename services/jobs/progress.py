@@ -50,7 +50,7 @@ class Started:
 
 
 def run_progress(root: Path, now: float | None = None) -> dict[str, Any]:
-    """{"root", "config" (run.json, or {}), "finished": [{"step", "wall_s"}], "under_way": [UnderWay],
+    """{"root", "config" (run.json, or {}), "finished": [{"step", "wall_s", "trained_s"}], "under_way": [UnderWay],
     "started": [Started], "unreadable": [resume points that could not be read]}."""
     from adapters.learning.resume_file import RESUME_FILE, progress_of
     from services.jobs.cells import RESUMABLE
@@ -82,9 +82,24 @@ def run_progress(root: Path, now: float | None = None) -> dict[str, Any]:
     started = [Started(RESUMABLE[folder] + d.name, max(0.0, now - _last_written(d)))
                for folder in RESUMABLE for d in sorted((root / folder).glob("*/"))
                if d.is_dir() and d not in with_points and RESUMABLE[folder] + d.name not in steps]
-    finished = [{"step": name, "wall_s": float(s.get("wall_s", float("nan")))} for name, s in steps.items()]
+    finished = [{"step": name, "wall_s": float(s.get("wall_s", float("nan"))), "trained_s": _trained_s(s)}
+                for name, s in steps.items()]
     return {"root": str(root.resolve()), "config": config, "finished": finished, "under_way": under_way,
             "started": started, "unreadable": unreadable}
+
+
+def _trained_s(step: dict[str, Any]) -> float:
+    """A training step's time over every run it took (resumed ones too), from its metrics: the trainer's history
+    ``time_s``, the reward learner's ``train_seconds``; NaN for a step that is no training. ``wall_s`` is only the
+    last run's."""
+    metrics = step.get("metrics")
+    if not isinstance(metrics, dict):
+        return float("nan")
+    for key in ("time_s", "train_seconds"):
+        value = metrics.get(key)
+        if isinstance(value, (int, float)) and not isinstance(value, bool):
+            return float(value)
+    return float("nan")
 
 
 def _last_written(folder: Path) -> float:
@@ -117,10 +132,14 @@ def progress_markdown(progress: dict[str, Any]) -> str:
         lines.append(f"world {config.get('world', '?')}; " + ", ".join(f"{k} {v:,}" if type(v) is int else f"{k} {v}"
                                                                     for k, v in sorted(sizes.items())))
     finished = progress["finished"]
-    hours = sum(f["wall_s"] for f in finished if math.isfinite(f["wall_s"])) / 3600  # a step logged without its time: none
+    # each step's time over all its runs where its metrics know it (a resumed training), else its last run's wall time
+    spent = [f["trained_s"] if math.isfinite(f["trained_s"]) and not f["trained_s"] < f["wall_s"] else f["wall_s"] for f in finished]
+    hours = sum(t for t in spent if math.isfinite(t)) / 3600  # a step logged without its time: none
     lines.append(f"finished ({len(finished)}, {hours:.1f} h):")
     width = max([len(f["step"]) for f in finished] + [len(u.step) for u in (*progress["under_way"], *progress["started"])] + [4])
-    lines += [f"  {f['step']:<{width}}  {f['wall_s'] / 60:7.1f} min" for f in finished]
+    lines += [f"  {f['step']:<{width}}  {f['wall_s'] / 60:7.1f} min"
+              + (f" (trained {f['trained_s'] / 60:.1f} min over its runs)" if f["trained_s"] > f["wall_s"] * 1.05 else "")
+              for f in finished]
     lines.append(f"under way ({len(progress['under_way']) + len(progress['started'])}):")
     for u in progress["under_way"]:
         lines.append(f"  {u.step:<{width}}  step {u.done:,} of {u.total:,} ({u.done / max(u.total, 1):.0%}), "

@@ -75,7 +75,7 @@ def test_a_step_logged_without_its_time_leaves_the_total_and_the_json_well_forme
     assert "finished (2, 1.0 h)" in capsys.readouterr().out
     assert main(["progress", str(run_dir), "--json"]) == 0
     text = capsys.readouterr().out
-    assert "NaN" not in text and json.loads(text)["finished"][1] == {"step": "label-splc", "wall_s": None}
+    assert "NaN" not in text and json.loads(text)["finished"][1] == {"step": "label-splc", "wall_s": None, "trained_s": None}
 
 
 def test_a_directory_that_is_no_run_is_refused_with_exit_code_2(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
@@ -101,3 +101,19 @@ def test_a_training_before_its_first_resume_point_is_started(run_dir: Path, caps
     assert "under way (3):" in text and "train-hr-td3bc-s1" in text and "started, no resume point yet" in text
     assert main(["progress", str(run_dir), "--json"]) == 0
     assert [t["step"] for t in json.loads(capsys.readouterr().out)["started"]] == ["train-hr-td3bc-s1"]
+
+
+def test_a_resumed_training_counts_its_time_over_every_run(run_dir: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """steps.json's wall_s is the last run's: a reward trained over three sessions showed 28 min of its 2.5 h."""
+    (run_dir / "steps.json").write_text(json.dumps({
+        "collect": {"wall_s": 1800.0},
+        "reward-splc": {"wall_s": 1800.0, "metrics": {"train_seconds": 9000.0}},  # resumed: 2.5 h in all
+        "train-hr-iql-s0": {"wall_s": 3600.0, "metrics": {"time_s": 3500.0}}}))  # one run: its wall time stands
+    progress = run_progress(run_dir)
+    assert [f["trained_s"] for f in progress["finished"]][1:] == [9000.0, 3500.0]
+    assert main(["progress", str(run_dir)]) == 0
+    text = capsys.readouterr().out
+    assert "finished (3, 4.0 h)" in text and "(trained 150.0 min over its runs)" in text
+    assert text.count("over its runs") == 1
+    assert main(["progress", str(run_dir), "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["finished"][0]["trained_s"] is None  # no training: null
