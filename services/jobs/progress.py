@@ -69,7 +69,7 @@ def run_progress(root: Path, now: float | None = None) -> dict[str, Any]:
         if name in steps:
             continue  # finished: a trainer keeps its last step's point
         try:
-            written = point.stat().st_mtime  # first: the training removes its point once it has finished
+            written = point.stat().st_mtime  # before reading: a point deleted meanwhile (a cleared run) is skipped here
         except OSError:
             continue
         read = progress_of(point)
@@ -133,8 +133,8 @@ def progress_markdown(progress: dict[str, Any]) -> str:
                                                                     for k, v in sorted(sizes.items())))
     finished = progress["finished"]
     # each step's time over all its runs where its metrics know it (a resumed training), else its last run's wall time
-    spent = [f["trained_s"] if math.isfinite(f["trained_s"]) and not f["trained_s"] < f["wall_s"] else f["wall_s"] for f in finished]
-    hours = sum(t for t in spent if math.isfinite(t)) / 3600  # a step logged without its time: none
+    spent = [max((t for t in (f["wall_s"], f["trained_s"]) if math.isfinite(t)), default=0.0) for f in finished]
+    hours = sum(spent) / 3600  # a step logged without either time counts none
     lines.append(f"finished ({len(finished)}, {hours:.1f} h):")
     width = max([len(f["step"]) for f in finished] + [len(u.step) for u in (*progress["under_way"], *progress["started"])] + [4])
     lines += [f"  {f['step']:<{width}}  {f['wall_s'] / 60:7.1f} min"
