@@ -64,6 +64,9 @@ class RewardLearnerConfig(JobConfig):
     patience: int = opt(0, ge=0)
     """With a selection score (a validation split, or selection "auc"): stop after this many log steps (100 steps
     each) without a better score; ``steps`` stays the cap. 0: train all steps."""
+    early_stop_accuracy: float = opt(0.0, ge=0, le=1)
+    """Stop at the first log step (every 100 steps) whose mean training accuracy over those steps exceeds this
+    (the reference code's rule, at 0.968); ``steps`` stays the cap. 0: never."""
     permute_peds: bool = False
     """Augment minibatches by shuffling each segment's pedestrian rows (the joint state is a set)."""
     action_frame: str = opt("world", choices=("world", "goal"))
@@ -100,7 +103,7 @@ class RewardLearnerConfig(JobConfig):
         """The library's training config of this job: the method's recipe (``RewardTrainConfig.paper``,
         ``hpr``, ``rpr``) with every setting declared above taken from here, so that a job never runs a
         library default that differs from this config's (the recipes' ensemble is 3; a job's is
-        ``ensemble``). The library says "none" with None where this config says 0 (patience, threads):
+        ``ensemble``). The library says "none" with None where this config says 0 (patience, early_stop_accuracy, threads):
         this is the one place that converts."""
         from adapters.learning.reward_training import RewardTrainConfig
 
@@ -108,7 +111,8 @@ class RewardLearnerConfig(JobConfig):
         per_method = {"model": self.model or None, "lr": self.lr, "weight_decay": self.weight_decay}  # None: the recipe's
         return recipe(ensemble=self.ensemble, steps=self.steps, batch_size=self.batch_size, mixup_alpha=self.mixup_alpha,
                       heldout_fraction=self.heldout_fraction, validation_fraction=self.validation_fraction,
-                      selection=self.selection, patience=self.patience or None, permute_peds=self.permute_peds, action_frame=self.action_frame,
+                      selection=self.selection, patience=self.patience or None,
+                      early_stop_accuracy=self.early_stop_accuracy or None, permute_peds=self.permute_peds, action_frame=self.action_frame,
                       seed=self.seed, device=self.device, num_threads=self.threads or None,
                       **{k: v for k, v in per_method.items() if v is not None})
 

@@ -176,13 +176,14 @@ def test_the_training_library_runs_the_reward_learners_settings(method: str) -> 
     library = service.train_config()
     shared = {f.name for f in dataclasses.fields(RewardLearnerConfig)} & {f.name for f in dataclasses.fields(RewardTrainConfig)}
     assert shared >= {"ensemble", "steps", "batch_size", "heldout_fraction", "validation_fraction", "selection", "patience", "seed"}
-    taken = {n: getattr(library, n) for n in shared - {"model", "lr", "weight_decay", "patience"}}  # None/"": the recipe's
+    taken = {n: getattr(library, n) for n in shared - {"model", "lr", "weight_decay", "patience", "early_stop_accuracy"}}  # None/"": the recipe's
     assert taken == {n: getattr(service, n) for n in taken}
     assert library.ensemble == 1 != RewardTrainConfig().ensemble
-    assert (library.patience, library.num_threads) == (None, None)  # the service's 0 is the library's None
+    assert (library.patience, library.early_stop_accuracy, library.num_threads) == (None, None, None)  # the service's 0 is the library's None
     assert library.model == ("pt" if method == "splc" else "mlp") and library.mixup == (method == "rpr")
-    tuned = RewardLearnerConfig(method=method, patience=5, validation_fraction=0.1, selection="validation", threads=2, lr=1e-3, model="pt").train_config()
-    assert (tuned.patience, tuned.num_threads, tuned.lr, tuned.model) == (5, 2, 1e-3, "pt")
+    tuned = RewardLearnerConfig(method=method, patience=5, validation_fraction=0.1, selection="validation", threads=2, lr=1e-3, model="pt",
+                                early_stop_accuracy=0.968).train_config()
+    assert (tuned.patience, tuned.early_stop_accuracy, tuned.num_threads, tuned.lr, tuned.model) == (5, 0.968, 2, 1e-3, "pt")
 
 
 def test_building_the_splc_parser_does_not_import_torch() -> None:
