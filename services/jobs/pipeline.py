@@ -56,7 +56,7 @@ def shared_data(run: Run, sizes: PipelineSizes, world: str, methods: list[str], 
         # to the time limit). z-scoring fixes the offset at zero; measured in the first quick runs
         # (docs/experiments.md, "Earlier: the reward's offset").
         columns[m] = run.step(f"relabel-{m}", lambda m=m, model=rw["out"]: ex.execute(cells.relabel_cell(
-            root, m, relabel_config(dataset, m, Path(model)))))
+            root, m, relabel_config(dataset, m, Path(model), sizes.reward_window))))
     # Every relabelling adds its column to the one dataset directory: the last one returned holds them all.
     data = columns[methods[-1]]["out"]
     return {"dataset": str(dataset), "data": data, "columns": columns, "collect": col}

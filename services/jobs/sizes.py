@@ -53,6 +53,13 @@ class PipelineSizes:
     """Log steps (100 steps each) without a better validation score before the reward stops early (0: never)."""
     resume_every: int = TrainerConfig.resume_every
     """RL steps between the trainer's resume points (what a stopped run, or a cell whose node was lost, continues from)."""
+    reward_window: str = "episode"
+    """How a learned reward is written into the dataset (the relabel service's ``window``): "episode", each whole
+    episode one window and each step its weighted contribution w_t r_t, the quantity the model was trained on (the
+    reference's reward_from_preference); "sliding", r_t at the end of a 15-step window (the original Preference
+    Transformer's, the service's default). On the paper's data the same reward model gave IQL (12k steps, 500 test
+    episodes, 3 RL seeds) 91.5% with "episode" against 78.3% with "sliding" (docs/experiments.md, "What the reward
+    writes")."""
     reward_action_frame: str = RewardLearnerConfig.action_frame
     """Frame of the actions the reward models read. Goal-frame actions rank the labels better but gave the quick
     size a worse policy (82.6% against 90.8%, one seed each; docs/experiments.md, "What limits the reward's held-out accuracy")."""
@@ -72,7 +79,8 @@ class PipelineSizes:
             if getattr(self, name) < 1:
                 raise ValueError(f"{name}: must be >= 1, got {getattr(self, name)}")
         # the rest are the reward learner's and the trainer's settings: checked against their fields' bounds
-        checks = [(RewardLearnerConfig, self._reward_values("", "", "", 0, "cpu"), _REWARD_SETTINGS)]
+        checks = [(RewardLearnerConfig, self._reward_values("", "", "", 0, "cpu"), _REWARD_SETTINGS),
+                  (RelabelConfig, {"window": self.reward_window}, {"window": "reward_window"})]
         checks += [(TrainerConfig, self._trainer_values("", "hr", algo, 0, DEFAULT_PROFILE, 0, "cpu"), _TRAINER_SETTINGS) for algo in ALGOS]
         for config, values, names in checks:
             try:
@@ -189,7 +197,8 @@ METHOD_LABELS = {"splc": ("splc", "splc"), "hpr": ("hpr", "hpr"), "rpr": ("hpr",
                  "human": ("human", "hpr")}  # method -> (label set, reward method); human: people's labels, HPR's model
 
 
-def relabel_config(dataset: Path, column: str, model: Path | None = None) -> RelabelConfig:
-    """Relabelling of ``dataset`` with ``column``: a learned column is z-scored (REWARD_NORMALISATION), hr is as it is."""
-    learned = {"reward_model": str(model), "normalise": REWARD_NORMALISATION} if model is not None else {}
+def relabel_config(dataset: Path, column: str, model: Path | None = None, window: str = RelabelConfig.window) -> RelabelConfig:
+    """Relabelling of ``dataset`` with ``column``: a learned column is read out over ``window`` (a size's
+    ``reward_window``) and z-scored (REWARD_NORMALISATION); hr is as it is."""
+    learned = {"reward_model": str(model), "normalise": REWARD_NORMALISATION, "window": window} if model is not None else {}
     return build_config(RelabelConfig, {"dataset": str(dataset), "column": column, **learned})

@@ -83,6 +83,7 @@ def test_each_reward_step_gets_the_sizes_settings(tmp_path: Path, monkeypatch: p
     columns = {c.column: c for c in calls["relabel"]}
     assert sorted(columns) == ["hr", "splc"]
     assert columns["splc"].normalise == REWARD_NORMALISATION and columns["splc"].reward_model.endswith("reward_model.pt")
+    assert columns["splc"].window == SIZES["paper"].reward_window == "episode" != RelabelConfig.window  # the pipeline's, not the service's
     assert columns["hr"] == RelabelConfig(dataset=str(tmp_path / "collect" / "dataset"), column="hr")
 
 
@@ -288,7 +289,8 @@ def test_the_reference_worlds_policy_learns_on_the_replayed_tracker_view(tmp_pat
                                              ("queries", -3, "must be >= 1"), ("rl_steps", 0, "must be >= 1"),
                                              ("reward_steps", 0, "must be >= 1"), ("reward_validation", 1.0, "must be < 1"),
                                              ("periodic_episodes", 0, "must be >= 1"), ("reward_ensemble", 11, "must be <= 10"),
-                                             ("encoder", "cnn", "'cnn' is not one of")])
+                                             ("encoder", "cnn", "'cnn' is not one of"),
+                                             ("reward_window", "whole", "'whole' is not one of")])
 def test_a_size_no_run_could_finish_is_refused_by_its_own_field(field: str, value: Any, why: str) -> None:
     # the reward learner's and the trainer's bounds, named by the size's field (reward_steps, not the learner's steps)
     with pytest.raises(ValueError, match=rf"^{field}: {why}"):
