@@ -5,7 +5,9 @@
 # and the plot (services/report/reward_study.py). Resumable: a step whose output exists is skipped, so the same
 # command continues a stopped study. About 3.5 h on 2 cores.
 #   deploy/reward_study.sh OUT            (RL_STEPS=24000, REWARD_STEPS=3000, SEED=0 by default; IQL_SEEDS, e.g.
-#                                          "1 2": more IQL seeds on the same rewards, as iql-s1-NAME, eval-s1-NAME.json)
+#                                          "1 2": more IQL seeds on the same rewards, as iql-s1-NAME, eval-s1-NAME.json;
+#                                          WINDOW: the pipeline's read-out by default (episode); the session-17 table in
+#                                          docs/experiments.md was made with WINDOW=sliding)
 # Beside another job (a compare, `splc up`) give it a hub of its own, SPLC_HUB=tcp/127.0.0.1:PORT: the launcher refuses
 # services whose names a live one on the bus holds. One training at a time on a 2-core machine.
 set -uo pipefail
@@ -14,6 +16,7 @@ cd "$(dirname "$0")/.."
 S=$(mkdir -p "$1" && cd "$1" && pwd)
 if [ -x .venv/bin/splc ]; then SPLC=.venv/bin/splc; PY=.venv/bin/python; else SPLC=splc; PY=python3; fi
 RL_STEPS=${RL_STEPS:-24000}; REWARD_STEPS=${REWARD_STEPS:-3000}; SEED=${SEED:-0}; IQL_SEEDS=${IQL_SEEDS:-}
+WINDOW=${WINDOW:-$("$PY" -c 'from services.jobs.sizes import SIZES; print(SIZES["paper"].reward_window)')}
 log() { echo "$(date +%T) $*" | tee -a "$S/study.log"; }
 step() {  # step NAME OUTPUT command...: runs the command unless OUTPUT exists; its JSON goes to NAME.json
   local name=$1 output=$2; shift 2
@@ -23,11 +26,11 @@ step() {  # step NAME OUTPUT command...: runs the command unless OUTPUT exists; 
 step collect "$S/collect/dataset" $SPLC collect --world reference --transitions 500000 --out "$S/collect" --no-progress
 step label "$S/labels/preferences.npz" $SPLC label "$S/collect" --method splc --queries 2000 --seed "$SEED" --out "$S/labels"
 step relabel-hr "$S/data" $SPLC reward relabel --dataset "$S/collect" --column hr --out "$S/data"
-reward() {  # reward NAME flags...: a reward variant, relabelled into S/data as column NAME (z-scored, as the pipeline's)
+reward() {  # reward NAME flags...: a reward variant, relabelled into S/data as column NAME (z-scored and read out as the pipeline's)
   local name=$1; shift
   step "reward-$name" "$S/reward-$name/reward_model.pt" $SPLC reward train --labels "$S/labels" --dataset "$S/collect" \
     --batch-size 64 --threads 2 --seed "$SEED" "$@" --out "$S/reward-$name"
-  step "relabel-$name" "$S/relabel-$name.json" $SPLC reward relabel --dataset "$S/data" --column "$name" --normalise zscore \
+  step "relabel-$name" "$S/relabel-$name.json" $SPLC reward relabel --dataset "$S/data" --column "$name" --normalise zscore --window "$WINDOW" \
     --model "$S/reward-$name/reward_model.pt" --out "$S/data"
 }
 V="--validation-fraction 0.1 --steps $REWARD_STEPS"
