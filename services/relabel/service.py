@@ -83,11 +83,12 @@ class RelabelService(JobService):
         wall = time.perf_counter() - t0
         dataset_store.add_reward_column(out, cfg.column, rewards, info)
         n = len(rewards)
-        from splc_domain.learning.metrics import collision_vs_goal_report
+        from splc_domain.learning.metrics import collision_vs_goal_report, episode_return_report
 
         sense = collision_vs_goal_report(rewards, arrays, data.dt)  # the reward learner's check, for every column (HR too)
         if not sense:
             self.log.warning("no collision-vs-goal AUC: the dataset lacks goal or collision ends")
         return {"dataset": str(out), "column": str(dataset_store.reward_column_file(out, cfg.column))}, {
             "transitions": float(n), "relabel_s": wall, "relabel_transitions_per_s": n / max(wall, 1e-9),
-            "reward_mean": float(rewards.mean()), "reward_std": float(rewards.std()), **sense}
+            "reward_mean": float(rewards.mean()), "reward_std": float(rewards.std()), **sense,
+            **episode_return_report(rewards, arrays)}

@@ -120,12 +120,16 @@ def table_markdown(rows: list[dict[str, Any]], rewards: dict[str, dict[str, floa
                              "Table III (one run; it gives no discomfort or separation). Discomfort: the share of time a "
                              "pedestrian is within the danger distance; min sep.: the smallest clearance (boundary to boundary) of an episode, mean over episodes.\n")
     if rewards:
-        text += "\n| reward | held-out accuracy | AUC collision vs goal | mean r, last 1 s before goal | mean r, last 1 s before collision |\n|---|---|---|---|---|\n"
+        text += ("\n| reward | held-out accuracy | AUC collision vs goal | AUC episode returns | mean r, last 1 s before goal "
+                 "| mean r, last 1 s before collision |\n|---|---|---|---|---|---|\n")
         for m, info in rewards.items():
             text += (f"| {m.upper()} | {_num(info, 'heldout_accuracy')} | {_num(info, 'auc_collision_vs_goal')} | "
+                     f"{_num(info, 'auc_episode_return')} | "
                      f"{_num(info, 'mean_reward_goal_approach')} | {_num(info, 'mean_reward_before_collision')} |\n")
         text += "\nHR is handcrafted: it has no held-out preference accuracy (-).\n" if "hr" in rewards else ""
-        text += "\nAUC on the reward column the policies trained on (after normalisation; a rank statistic, so z-scoring does not change it).\n"
+        text += ("\nAUC on the reward column the policies trained on (after normalisation; a rank statistic, so z-scoring does "
+                 "not change it): of the steps in the last second before a goal over those before a collision, and of the "
+                 "goal episodes' returns over the collision episodes'.\n")
     return text
 
 

@@ -76,3 +76,19 @@ def collision_vs_goal_report(rewards: np.ndarray, arrays: dict[str, np.ndarray],
     world where the behaviour policy never collides, as the TurtleBot 4 world with its pedestrians' berth)."""
     goal, collision = approach_rows(arrays, dt)
     return _report(rewards, goal, collision) if goal.any() and collision.any() else {}
+
+
+def episode_return_report(rewards: np.ndarray, arrays: dict[str, np.ndarray]) -> dict[str, float]:
+    """AUC of each episode's return (the sum of its rewards) at ranking the episodes that reach the goal above those
+    that end in a collision, or ``{}`` without both kinds. What offline RL maximises is a return, so a reward whose
+    collision episodes out-earn its goal episodes teaches risk; the step-level AUC above cannot see that (the Table III
+    reward written with the sliding read-out: 0.476, with the episode read-out 0.773, HR 0.989;
+    docs/experiments.md, "What the reward writes")."""
+    episode, outcome = np.asarray(arrays["episode"]), np.asarray(arrays["outcome"])
+    ids, run = np.unique(episode, return_inverse=True)
+    returns = np.bincount(run, weights=np.asarray(rewards, dtype=np.float64), minlength=len(ids))
+    end = np.zeros(len(ids), dtype=np.int64)
+    ended = outcome != 0
+    end[run[ended]] = outcome[ended]  # an episode the dataset cuts before its end stays 0: in neither group
+    goal, collision = end == 1, end == 2
+    return {"auc_episode_return": reward_auc(returns, goal, collision)} if goal.any() and collision.any() else {}
