@@ -78,9 +78,10 @@ class PipelineSizes:
         for name in ("transitions", "queries", "eval_episodes"):  # counts the jobs take as they are (0 would mean none)
             if getattr(self, name) < 1:
                 raise ValueError(f"{name}: must be >= 1, got {getattr(self, name)}")
-        # the rest are the reward learner's and the trainer's settings: checked against their fields' bounds
+        # the rest are the reward learner's, the relabelling's and the trainer's settings: checked against their fields' bounds
         checks = [(RewardLearnerConfig, self._reward_values("", "", "", 0, "cpu"), _REWARD_SETTINGS),
-                  (RelabelConfig, {"window": self.reward_window}, {"window": "reward_window"})]
+                  (RelabelConfig, {setting: getattr(self, size) for setting, size in _RELABEL_SETTINGS.items()},
+                   _RELABEL_SETTINGS)]
         checks += [(TrainerConfig, self._trainer_values("", "hr", algo, 0, DEFAULT_PROFILE, 0, "cpu"), _TRAINER_SETTINGS) for algo in ALGOS]
         for config, values, names in checks:
             try:
@@ -131,6 +132,7 @@ class PipelineSizes:
                 "device": device, "resume_every": self.resume_every}
 
 
+_RELABEL_SETTINGS = {"window": "reward_window"}
 _REWARD_SETTINGS = {"steps": "reward_steps", "ensemble": "reward_ensemble", "batch_size": "reward_batch",
                     "validation_fraction": "reward_validation", "patience": "reward_patience",
                     "action_frame": "reward_action_frame"}

@@ -3,6 +3,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from splc_domain.dataset import OUTCOME_COLLISION, OUTCOME_RUNNING, OUTCOME_SUCCESS
+
 APPROACH_S = 1.0
 """The window before an episode's end whose rewards the collision-vs-goal AUC compares, in seconds."""
 
@@ -49,14 +51,14 @@ def approach_rows(arrays: dict[str, np.ndarray], dt: float) -> tuple[np.ndarray,
     """(goal, collision): masks of the rows in the last ``APPROACH_S`` before each kind of episode end."""
     window = max(1, round(APPROACH_S / dt))
     episode, outcome = np.asarray(arrays["episode"]), np.asarray(arrays["outcome"])
-    ends = np.flatnonzero(outcome != 0)
+    ends = np.flatnonzero(outcome != OUTCOME_RUNNING)
     rows = np.arange(len(episode))
     nxt = np.searchsorted(ends, rows)  # the first episode end at or after each row (rows are in episode order)
     has_end = nxt < len(ends)
     end_row = ends[np.minimum(nxt, len(ends) - 1)] if len(ends) else rows
     near = has_end & (episode[end_row] == episode) & (end_row - rows < window)
-    end_outcome = np.where(near, outcome[end_row], 0)
-    return end_outcome == 1, end_outcome == 2
+    end_outcome = np.where(near, outcome[end_row], OUTCOME_RUNNING)
+    return end_outcome == OUTCOME_SUCCESS, end_outcome == OUTCOME_COLLISION
 
 
 def auc_collision_vs_goal(rewards: np.ndarray, arrays: dict[str, np.ndarray], dt: float) -> dict[str, float]:
@@ -87,8 +89,8 @@ def episode_return_report(rewards: np.ndarray, arrays: dict[str, np.ndarray]) ->
     episode, outcome = np.asarray(arrays["episode"]), np.asarray(arrays["outcome"])
     ids, run = np.unique(episode, return_inverse=True)
     returns = np.bincount(run, weights=np.asarray(rewards, dtype=np.float64), minlength=len(ids))
-    end = np.zeros(len(ids), dtype=np.int64)
-    ended = outcome != 0
-    end[run[ended]] = outcome[ended]  # an episode the dataset cuts before its end stays 0: in neither group
-    goal, collision = end == 1, end == 2
+    end = np.full(len(ids), OUTCOME_RUNNING, dtype=np.int64)
+    ended = outcome != OUTCOME_RUNNING
+    end[run[ended]] = outcome[ended]  # an episode the dataset cuts before its end stays running: in neither group
+    goal, collision = end == OUTCOME_SUCCESS, end == OUTCOME_COLLISION
     return {"auc_episode_return": reward_auc(returns, goal, collision)} if goal.any() and collision.any() else {}
