@@ -113,10 +113,14 @@ def test_rmw_zenoh_sample_round_trips_cdr_and_attachment_over_zenoh(open_bus: Ca
                         lambda p, a, _n: got.append((codec.decode_twist(p, TWIST_STAMPED), a, p[:4].hex())), strict=True)
     pub = RosPublisher(tx.session, m, "/cmd_vel", TWIST_STAMPED, gid=b"G" * 16)
     wait_for(pub.matching, 10, "subscriber match")
+    # one sample in flight at a time: the publisher is express with congestion control DROP (cmd_vel must never
+    # queue behind a stall), so a burst on a starved CPU may be dropped by design, which is not what this test checks
     for i in range(3):
         pub.put(codec.encode_twist(Twist2D(0.1 * i, 0.0, -0.2), TWIST_STAMPED, stamp_ns=1000 + i), timestamp_ns=1000 + i)
+        wait_for(lambda n=i + 1: len(got) == n, 10, f"sample {i + 1} accepted")
     tx.session.put(key, codec.encode_twist(Twist2D(9.0, 0.0, 0.0), TWIST_STAMPED))  # no attachment: dropped
-    wait_for(lambda: len(got) == 3 and sub.counters.rejected == 1, 10, "3 accepted + 1 rejected")
+    wait_for(lambda: sub.counters.rejected == 1, 10, "1 rejected")
+    assert len(got) == 3
     assert [g[0].linear_x for g in got] == pytest.approx([0.0, 0.1, 0.2])
     assert [(g[1].seq, g[1].timestamp_ns, g[1].gid) for g in got if g[1]] == [(i + 1, 1000 + i, b"G" * 16) for i in range(3)]
     assert all(g[2] == "00010000" for g in got)  # CDR little-endian encapsulation header
