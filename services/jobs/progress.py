@@ -50,8 +50,8 @@ class Started:
 
 
 def run_progress(root: Path, now: float | None = None) -> dict[str, Any]:
-    """{"root", "config" (run.json, or {}), "finished": [{"step", "wall_s", "trained_s"}], "under_way": [UnderWay],
-    "started": [Started], "unreadable": [resume points that could not be read]}."""
+    """{"root", "config" (run.json, or {}), "finished": [{"step", "wall_s", "trained_s", "result"}],
+    "under_way": [UnderWay], "started": [Started], "unreadable": [resume points that could not be read]}."""
     from adapters.learning.resume_file import RESUME_FILE, progress_of
     from services.jobs.cells import RESUMABLE
     from services.jobs.run_dir import CONFIG_FILE, STEPS_FILE
@@ -82,8 +82,8 @@ def run_progress(root: Path, now: float | None = None) -> dict[str, Any]:
     started = [Started(RESUMABLE[folder] + d.name, max(0.0, now - _last_written(d)))
                for folder in RESUMABLE for d in sorted((root / folder).glob("*/"))
                if d.is_dir() and d not in with_points and RESUMABLE[folder] + d.name not in steps]
-    finished = [{"step": name, "wall_s": float(s.get("wall_s", float("nan"))), "trained_s": _trained_s(s)}
-                for name, s in steps.items()]
+    finished = [{"step": name, "wall_s": float(s.get("wall_s", float("nan"))), "trained_s": _trained_s(s),
+                 "result": _result(s)} for name, s in steps.items()]
     return {"root": str(root.resolve()), "config": config, "finished": finished, "under_way": under_way,
             "started": started, "unreadable": unreadable}
 
@@ -100,6 +100,28 @@ def _trained_s(step: dict[str, Any]) -> float:
         if isinstance(value, (int, float)) and not isinstance(value, bool):
             return float(value)
     return float("nan")
+
+
+def _number(mapping: object, key: str) -> float | None:
+    value = mapping.get(key) if isinstance(mapping, dict) else None
+    return float(value) if isinstance(value, (int, float)) and not isinstance(value, bool) else None
+
+
+def _result(step: dict[str, Any]) -> str | None:
+    """What a finished step gave, in a few words, so a run that takes days can be read as its cells come in: an
+    evaluation's test success, a policy's kept step and its validation success, a reward model's held-out accuracy;
+    None for a step with no such figure (collect, label, relabel)."""
+    success, collision = _number(step, "success"), _number(step, "collision")
+    if success is not None:  # an evaluate step's entry is its results
+        return f"test success {success:.1%}" + (f", collision {collision:.1%}" if collision is not None else "")
+    metrics = step.get("metrics")
+    kept, validation = _number(metrics, "selected_step"), _number(metrics, "selected_success")
+    if kept is not None and validation is not None:
+        return f"kept step {kept:,.0f} (validation success {validation:.1%})"
+    heldout = _number(metrics, "heldout_accuracy")
+    if heldout is not None and math.isfinite(heldout):
+        return f"held-out accuracy {heldout:.3f}"
+    return None
 
 
 def _last_written(folder: Path) -> float:
@@ -139,6 +161,7 @@ def progress_markdown(progress: dict[str, Any]) -> str:
     width = max([len(f["step"]) for f in finished] + [len(u.step) for u in (*progress["under_way"], *progress["started"])] + [4])
     lines += [f"  {f['step']:<{width}}  {f['wall_s'] / 60:7.1f} min"
               + (f" (trained {f['trained_s'] / 60:.1f} min over its runs)" if f["trained_s"] > f["wall_s"] * 1.05 else "")
+              + (f"; {f['result']}" if f.get("result") else "")
               for f in finished]
     lines.append(f"under way ({len(progress['under_way']) + len(progress['started'])}):")
     for u in progress["under_way"]:

@@ -75,7 +75,8 @@ def test_a_step_logged_without_its_time_leaves_the_total_and_the_json_well_forme
     assert "finished (2, 1.0 h)" in capsys.readouterr().out
     assert main(["progress", str(run_dir), "--json"]) == 0
     text = capsys.readouterr().out
-    assert "NaN" not in text and json.loads(text)["finished"][1] == {"step": "label-splc", "wall_s": None, "trained_s": None}
+    assert "NaN" not in text and json.loads(text)["finished"][1] == {"step": "label-splc", "wall_s": None, "trained_s": None,
+                                                            "result": None}
 
 
 def test_a_directory_that_is_no_run_is_refused_with_exit_code_2(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
@@ -117,3 +118,20 @@ def test_a_resumed_training_counts_its_time_over_every_run(run_dir: Path, capsys
     assert text.count("over its runs") == 1
     assert main(["progress", str(run_dir), "--json"]) == 0
     assert json.loads(capsys.readouterr().out)["finished"][0]["trained_s"] is None  # no training: null
+
+
+def test_finished_cells_show_what_they_gave(run_dir: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """A run of days is read as its cells come in: the test success of an evaluation, the kept step of a policy and
+    the held-out accuracy of a reward model, from steps.json alone."""
+    (run_dir / "steps.json").write_text(json.dumps({
+        "collect": {"wall_s": 40.0},
+        "reward-splc": {"wall_s": 1800.0, "metrics": {"train_seconds": 1800.0, "heldout_accuracy": 0.82}},
+        "train-splc-iql-s0": {"wall_s": 2400.0, "metrics": {"selected_step": 85000.0, "selected_success": 0.965}},
+        "evaluate-splc-iql-s0": {"wall_s": 6.0, "success": 0.96, "collision": 0.04, "episodes": 500.0}}))
+    results = {f["step"]: f["result"] for f in run_progress(run_dir)["finished"]}
+    assert results == {"collect": None, "reward-splc": "held-out accuracy 0.820",
+                       "train-splc-iql-s0": "kept step 85,000 (validation success 96.5%)",
+                       "evaluate-splc-iql-s0": "test success 96.0%, collision 4.0%"}
+    assert main(["progress", str(run_dir)]) == 0
+    text = capsys.readouterr().out
+    assert "; test success 96.0%, collision 4.0%" in text and "collect     " in text and "collect; " not in text
