@@ -88,23 +88,21 @@ def run_progress(root: Path, now: float | None = None) -> dict[str, Any]:
             "started": started, "unreadable": unreadable}
 
 
+def _number(mapping: object, key: str) -> float | None:
+    """``mapping[key]`` as a float where ``mapping`` is a dict holding a number there (not a bool), else None."""
+    value = mapping.get(key) if isinstance(mapping, dict) else None
+    return float(value) if isinstance(value, (int, float)) and not isinstance(value, bool) else None
+
+
 def _trained_s(step: dict[str, Any]) -> float:
     """A training step's time over every run it took (resumed ones too), from its metrics: the trainer's history
     ``time_s``, the reward learner's ``train_seconds``; NaN for a step that is no training. ``wall_s`` is only the
     last run's."""
-    metrics = step.get("metrics")
-    if not isinstance(metrics, dict):
-        return float("nan")
     for key in ("time_s", "train_seconds"):
-        value = metrics.get(key)
-        if isinstance(value, (int, float)) and not isinstance(value, bool):
-            return float(value)
+        value = _number(step.get("metrics"), key)
+        if value is not None:
+            return value
     return float("nan")
-
-
-def _number(mapping: object, key: str) -> float | None:
-    value = mapping.get(key) if isinstance(mapping, dict) else None
-    return float(value) if isinstance(value, (int, float)) and not isinstance(value, bool) else None
 
 
 def _result(step: dict[str, Any]) -> str | None:
