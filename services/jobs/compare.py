@@ -31,7 +31,7 @@ from services.jobs.run_dir import Run, manifest, run_config
 from services.jobs.runner import allow_jobs, stop_jobs
 from services.jobs.sizes import SIZES, PipelineSizes
 from services.trainer.service import ALGOS
-from services.report import aggregate, plain, table_markdown
+from services.report import aggregate, paired_differences, pairs_markdown, plain, table_markdown
 from splc_domain.crowd.config import DEFAULT_PROFILE
 
 METHODS = ("hr", "hpr", "rpr", "splc", "human")
@@ -137,9 +137,10 @@ def compare(spec: CompareSpec, out: Path, resume: bool = False, say: Callable[[s
         say(f"the Fig. 4 panels were not drawn: {exc}")
         figures = []
     wall = time.perf_counter() - t0
+    pairs = paired_differences(cells)  # the paper's claim, learned reward against each baseline, seed by seed
     results = {"spec": {**dataclasses.asdict(spec), "sizes": sizes.as_dict()}, "wall_s": wall, "table": rows,
                "rewards": rewards, "cells": [{k: c[k] for k in ("method", "algo", "seed", "label", "policy")} | {"eval": c["eval"]} for c in cells],
-               "failed": failed, "behaviour": behaviour, "figures": figures}
+               "paired": pairs, "failed": failed, "behaviour": behaviour, "figures": figures}
     (out / "compare.json").write_text(json.dumps(plain(results), indent=2, default=str))
     steps = ", ".join(f"{a.upper()} {sizes.rl_steps_of(a):,}" for a in spec.algos)
     steps_s = sum(v.get("wall_s", 0.0) for v in run.steps.values())  # over every run that added to the directory
@@ -148,6 +149,7 @@ def compare(spec: CompareSpec, out: Path, resume: bool = False, say: Callable[[s
                                     f"{steps_s / 60:.1f} min (over every --resume, several at once with --workers).\n\n"
                                     f"RL steps per cell: {steps}; reward steps {sizes.reward_steps:,}.\n\n"
                                     + table_markdown(rows, rewards, behaviour)
+                                    + (f"\n{pairs_markdown(pairs)}" if pairs else "")
                                     + (f"\nFailed cells: {failed}\n" if failed else "")
                                     + "".join(f"\n![{Path(f).stem}]({f})\n" for f in figures))
     (out / "manifest.json").write_text(json.dumps(manifest(run, {"compare": results["spec"]}, ex), indent=2, default=str))

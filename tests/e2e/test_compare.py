@@ -50,6 +50,11 @@ def test_compare_runs_the_matrix_on_shared_data(matrix: tuple[Path, subprocess.C
     assert {k for k in steps if k.startswith("reward-")} == {"reward-rpr", "reward-splc"}
     assert set(res["rewards"]) == {"hr", "rpr", "splc"} and "auc_collision_vs_goal" in res["rewards"]["hr"]
     assert "SPLC-IQL | 2 |" in (out / "compare.md").read_text()
+    # the paper's claim, seed by seed: SPLC against HR over both seeds, against RPR over the one seed they share
+    pairs = {p["baseline"]: p for p in res["paired"]}
+    assert set(pairs) == {"hr", "rpr"} and pairs["hr"]["seeds"] == [0, 1] and pairs["rpr"]["seeds"] == [1]
+    assert pairs["hr"]["mean"] == pytest.approx(rows["SPLC-IQL"]["success"] - rows["HR-IQL"]["success"])
+    assert pairs["rpr"]["verdict"] == "undecided" and "| SPLC vs HR | IQL | 0, 1 |" in (out / "compare.md").read_text()
     # Fig. 4: every method and the behaviour policy on the same test cases
     assert res["figures"] == [f"figures/test_case_{i}.png" for i in range(3)]
     assert all((out / f).stat().st_size > 10_000 for f in res["figures"])

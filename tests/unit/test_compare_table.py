@@ -106,3 +106,31 @@ def test_a_refused_setting_is_named_by_its_flag(capsys: pytest.CaptureFixture[st
                        (["--threads", "-1"], "threads (--threads): must be >= 0, got -1")):
         assert main(["compare", *argv]) == 2
         assert flag in capsys.readouterr().err
+
+
+def test_splc_against_each_baseline_is_paired_by_seed() -> None:
+    from services.report import paired_differences, pairs_markdown
+
+    cells = [_cell("splc", "iql", 0, 0.96), _cell("splc", "iql", 1, 0.99), _cell("splc", "iql", 2, 0.98),
+             _cell("hr", "iql", 0, 0.99), _cell("hr", "iql", 1, 0.98), _cell("hr", "iql", 2, 0.97),
+             _cell("splc", "cql", 0, 0.95), _cell("splc", "cql", 1, 0.96), _cell("hr", "cql", 0, 0.40),
+             _cell("hr", "cql", 1, 0.35), _cell("hr", "cql", 2, 0.30),  # seed 2 has no SPLC-CQL cell: not paired
+             _cell("hpr", "iql", 0, 0.90)]
+    pairs = {(p["algo"], p["baseline"]): p for p in paired_differences(cells)}
+    assert set(pairs) == {("iql", "hr"), ("cql", "hr"), ("iql", "hpr")}  # no RPR cell, no HPR-CQL cell: no pair
+    iql = pairs[("iql", "hr")]
+    assert iql["seeds"] == [0, 1, 2] and iql["differences"] == pytest.approx([-0.03, 0.01, 0.01])
+    assert iql["mean"] == pytest.approx(-1 / 300)
+    assert iql["ci95"] == pytest.approx(4.302653 * 0.023094011 / math.sqrt(3), rel=1e-5)
+    assert iql["verdict"] == "undecided"  # the interval holds zero
+    cql = pairs[("cql", "hr")]
+    assert cql["seeds"] == [0, 1] and cql["mean"] == pytest.approx(0.58) and cql["verdict"] == "ahead"
+    assert pairs[("iql", "hpr")]["verdict"] == "undecided" and math.isnan(pairs[("iql", "hpr")]["ci95"])  # one seed
+    # behind: every seed below, tightly
+    behind = paired_differences([_cell("splc", "td3bc", s, 0.80 + 0.001 * s) for s in range(3)]
+                                + [_cell("hr", "td3bc", s, 0.90) for s in range(3)])
+    assert [p["verdict"] for p in behind] == ["behind"]
+    md = pairs_markdown(list(pairs.values()))
+    assert "| SPLC vs HR | IQL | 0, 1, 2 | -3.0, +1.0, +1.0 | -0.3 ± " in md and "| +58.0 ± " in md
+    assert "| SPLC vs HPR | IQL | 0 | +6.0 | +6.0 | undecided |" in md
+    assert pairs_markdown([]) == ""
