@@ -25,9 +25,10 @@ def paired_differences(cells: list[dict[str, Any]], learned: str = LEARNED,
     out = []
     for algo in dict.fromkeys(c["algo"] for c in cells):  # in the table's order
         for base in baselines:
-            seeds = sorted(s for (m, a, s) in by_cell if m == learned and a == algo and (base, algo, s) in by_cell)
-            diffs = [float(by_cell[(learned, algo, s)]) - float(by_cell[(base, algo, s)]) for s in seeds
-                     if _number(by_cell[(learned, algo, s)]) and _number(by_cell[(base, algo, s)])]
+            # the seeds where both cells have a figure, so that seeds and differences stay aligned
+            seeds = sorted(s for (m, a, s), v in by_cell.items()
+                           if m == learned and a == algo and _number(v) and _number(by_cell.get((base, algo, s))))
+            diffs = [float(by_cell[(learned, algo, s)]) - float(by_cell[(base, algo, s)]) for s in seeds]
             if not diffs:
                 continue
             mean, half = mean_ci95(diffs)
