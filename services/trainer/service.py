@@ -67,6 +67,9 @@ class TrainerConfig(JobConfig):
     """Multiplies the reward column inside each update (CORL's reward_scale); the pipeline gives z-scored learned rewards 0.1."""
     batch_size: int = opt(256, ge=1)
     """Transitions per gradient step."""
+    normalize_obs: bool = False
+    """Z-score the observations by the dataset's per-feature statistics (CORL's and the TD3+BC paper's default; off,
+    the networks read raw features, as the reference's IQL)."""
     actor_lr: float = opt(0.0, ge=0.0, le=1.0)
     """Adam learning rate of the policy network (0: the algorithm's CORL default, 3e-4 for IQL and TD3+BC, 3e-5 for
     CQL, whose ``policy_lr`` it sets); the pipeline gives IQL 1e-3 (``services.jobs.sizes.ACTOR_LR``)."""
@@ -134,7 +137,8 @@ class TrainerConfig(JobConfig):
 
         world = get_profile(self.eval_profile)  # the dataset's world: its robot's actions and its crowd's size
         lr = {("policy_lr" if self.algo == "cql" else "actor_lr"): self.actor_lr} if self.actor_lr else {}
-        return make_config(self.algo, **lr, encoder=self.encoder, batch_size=self.batch_size, seed=self.seed, device=self.device,
+        return make_config(self.algo, **lr, encoder=self.encoder, batch_size=self.batch_size,
+                           normalize_obs=self.normalize_obs, seed=self.seed, device=self.device,
                            kinematics=self.kinematics, max_steps=self.steps, action_frame=self.action_frame,
                            reward_scale=self.reward_scale, perception=AUGMENTATION[self.perception],
                            world_profile=self.eval_profile,

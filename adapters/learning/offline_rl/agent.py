@@ -30,6 +30,7 @@ from adapters.learning.offline_rl.buffer import Batch
 from adapters.learning.offline_rl.config import Kinematics, OfflineRLConfig, action_bounds
 from adapters.learning.offline_rl.encoders import make_encoder
 from splc_domain.control.action_frame import GOAL_FRAME_HALF_RANGE, goal_to_world
+from splc_domain.control.observation import FEATURES, PED_RADIUS_FEATURE
 from splc_domain.crowd.config import DEFAULT_PROFILE
 
 
@@ -62,25 +63,43 @@ class ActionSpace:
 
 
 class ObsNormalizer(nn.Module):
-    """(obs - mean) / std with the statistics kept as buffers (so they are in every checkpoint)."""
+    """(obs - mean) / std with the statistics kept as buffers (so they are in every checkpoint).
 
-    def __init__(self, obs_dim: int, enabled: bool) -> None:
+    The observation is ``obs_dim // feat`` rows of ``feat`` features, one per pedestrian, and the
+    statistics are per feature over every present row of every observation, tiled back to each row:
+    every row is scaled alike, so the set encoders still see a set (per flat dimension, as CORL does on
+    its flat states, row k of one observation would be scaled unlike row k of another that lists the
+    same pedestrians in another order). A row is present when its radius feature is positive
+    (``PED_RADIUS_FEATURE``); absent rows (zeros) stay out of the statistics, and the radius itself is
+    left as it is (mean 0, std 1): the encoders read it to tell present rows from absent ones, and
+    z-scoring a radius that is the same for every pedestrian would make it 0, so every row absent.
+    """
+
+    def __init__(self, obs_dim: int, enabled: bool, feat: int = FEATURES) -> None:
         super().__init__()
-        self.enabled = enabled
+        if obs_dim % feat:
+            raise ValueError(f"obs_dim {obs_dim} is not a whole number of {feat}-feature rows")
+        self.enabled, self.feat = enabled, feat
         self.register_buffer("mean", torch.zeros(obs_dim))
         self.register_buffer("std", torch.ones(obs_dim))
 
     def fit(self, observations: np.ndarray, eps: float = 1e-3, chunk: int = 65536) -> None:
-        """Dataset mean and std (+eps), accumulated in float64 chunks so a memory map is read once."""
-        n = observations.shape[0]
-        s = np.zeros(observations.shape[1]); s2 = np.zeros(observations.shape[1])
+        """Mean and std (+eps) per feature over the present rows, accumulated in float64 chunks so a memory map is
+        read once."""
+        n, dim = observations.shape
+        f = self.feat
+        s = np.zeros(f); s2 = np.zeros(f); count = 0
         for i in range(0, n, chunk):
-            x = np.asarray(observations[i:i + chunk], dtype=np.float64)
-            s += x.sum(0); s2 += (x * x).sum(0)
-        mean = s / n
-        std = np.sqrt(np.maximum(s2 / n - mean ** 2, 0.0)) + eps
-        self.mean.copy_(torch.as_tensor(mean, dtype=torch.float32))
-        self.std.copy_(torch.as_tensor(std, dtype=torch.float32))
+            rows = np.asarray(observations[i:i + chunk], dtype=np.float64).reshape(-1, f)
+            rows = rows[rows[:, PED_RADIUS_FEATURE] > 0]
+            s += rows.sum(0); s2 += (rows * rows).sum(0); count += rows.shape[0]
+        if count == 0:
+            raise ValueError("no observation has a present pedestrian row to normalise by")
+        mean = s / count
+        std = np.sqrt(np.maximum(s2 / count - mean ** 2, 0.0)) + eps
+        mean[PED_RADIUS_FEATURE], std[PED_RADIUS_FEATURE] = 0.0, 1.0
+        self.mean.copy_(torch.as_tensor(np.tile(mean, dim // f), dtype=torch.float32))
+        self.std.copy_(torch.as_tensor(np.tile(std, dim // f), dtype=torch.float32))
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
         return (obs - self.mean) / self.std if self.enabled else obs
@@ -145,7 +164,7 @@ class OfflineAgent:
         self.cfg = cfg
         self.device = torch.device(cfg.device)
         self.space = ActionSpace(cfg.kinematics, self.device, cfg.goal_frame, cfg.world_profile)
-        self.normalizer = ObsNormalizer(cfg.obs_dim, cfg.normalize_obs).to(self.device)
+        self.normalizer = ObsNormalizer(cfg.obs_dim, cfg.normalize_obs, cfg.ped_features).to(self.device)
         self.generator = torch.Generator(device=self.device).manual_seed(int(cfg.seed) + 1)
         self.total_it = 0
         self._parts: dict[str, Any] = {"normalizer": self.normalizer}

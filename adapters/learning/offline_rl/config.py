@@ -50,7 +50,8 @@ class OfflineRLConfig:
     reward_scale: float = 1.0              # r <- r*scale + bias inside update (CORL's modify_reward knobs)
     reward_bias: float = 0.0
     # -- data --
-    normalize_obs: bool = False            # z-score observations (CORL default on; the reference uses none)
+    normalize_obs: bool = False            # z-score observations per feature (CORL default on; the reference uses none;
+    #                                        agent.ObsNormalizer)
     obs_std_eps: float = 1e-3              # added to the std, as CORL
     timeouts_as_terminal: bool = True      # reference: done = terminals, timeouts included
     perception: Literal["truth", "tracker"] = "truth"  # what the policy reads in training: the observations as

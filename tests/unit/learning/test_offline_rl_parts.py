@@ -11,7 +11,9 @@ from torch import nn
 from adapters.learning.offline_rl.agent import ActionSpace, ObsNormalizer, soft_update
 from adapters.learning.offline_rl.buffer import ReplayBuffer
 from adapters.learning.offline_rl.config import action_bounds
+from adapters.learning.offline_rl.encoders import DeepSetsEncoder
 from adapters.learning.offline_rl.synthetic import random_dataset
+from splc_domain.control.observation import PED_RADIUS_FEATURE
 
 pytestmark = pytest.mark.unit
 
@@ -54,15 +56,40 @@ def test_replay_buffer_is_seeded_and_reads_memory_maps(tmp_path) -> None:
         ReplayBuffer(arrays, arrays["rewards"][:10])
 
 
-def test_obs_normalizer_fit_matches_numpy() -> None:
-    x = np.random.default_rng(0).normal(3.0, 2.0, size=(1000, 78)).astype(np.float32)
+def test_obs_normalizer_fit_matches_numpy_per_feature_over_present_rows() -> None:
+    rng = np.random.default_rng(0)
+    x = rng.normal(3.0, 2.0, size=(1000, 78)).astype(np.float32)
+    x[:, PED_RADIUS_FEATURE::13] = 0.3  # every pedestrian's radius: the same, as in the simulator
+    x[:100, 13:] = 0.0  # the first 100 observations see one pedestrian, the others' rows absent
     norm = ObsNormalizer(78, enabled=True)
     norm.fit(x, eps=1e-3, chunk=128)
-    np.testing.assert_allclose(norm.mean.numpy(), x.mean(0), rtol=1e-5, atol=1e-5)
-    np.testing.assert_allclose(norm.std.numpy(), x.std(0) + 1e-3, rtol=1e-5)
+    rows = x.reshape(-1, 13)
+    rows = rows[rows[:, PED_RADIUS_FEATURE] > 0]
+    want_mean, want_std = rows.mean(0), rows.std(0) + 1e-3
+    want_mean[PED_RADIUS_FEATURE], want_std[PED_RADIUS_FEATURE] = 0.0, 1.0
+    np.testing.assert_allclose(norm.mean.numpy(), np.tile(want_mean, 6), rtol=1e-5, atol=1e-5)
+    np.testing.assert_allclose(norm.std.numpy(), np.tile(want_std, 6), rtol=1e-5)
     off = ObsNormalizer(78, enabled=False)
     t = torch.as_tensor(x[:3])
     assert torch.equal(off(t), t)
+
+
+def test_normalised_observations_keep_their_pedestrian_set() -> None:
+    """A set encoder on normalised observations still sees which rows are pedestrians, in any order."""
+    rng = np.random.default_rng(1)
+    x = rng.normal(1.0, 2.0, size=(512, 78)).astype(np.float32)
+    x[:, PED_RADIUS_FEATURE::13] = 0.3
+    for k in range(1, 6):  # every row starts with the same robot features, as the observation builder writes them
+        x[:, 13 * k:13 * k + 6] = x[:, :6]
+    x[:8, 39:] = 0.0  # three pedestrians, three absent rows
+    norm = ObsNormalizer(78, enabled=True)
+    norm.fit(x)
+    z = norm(torch.as_tensor(x[:16]))
+    present = z.reshape(16, 6, 13)[:, :, PED_RADIUS_FEATURE] > 0
+    assert present[8:].all() and present[:8, :3].all() and not present[:8, 3:].any()
+    enc = DeepSetsEncoder()
+    perm = torch.as_tensor(x[:16]).reshape(16, 6, 13)[:, [5, 2, 4, 0, 1, 3]].reshape(16, 78)
+    torch.testing.assert_close(enc(norm(perm))[8:], enc(z)[8:])
 
 
 def test_soft_update() -> None:
