@@ -67,6 +67,9 @@ class TrainerConfig(JobConfig):
     """Multiplies the reward column inside each update (CORL's reward_scale); the pipeline gives z-scored learned rewards 0.1."""
     batch_size: int = opt(256, ge=1)
     """Transitions per gradient step."""
+    critic_layer_norm: bool = False
+    """A LayerNorm after each hidden layer of the Q networks, as ReBRAC's critics (TD3+BC with LayerNorm critics): Q
+    stays bounded at actions far from the data; off, CORL's plain MLP heads."""
     normalize_obs: bool = False
     """Z-score the observations by the dataset's per-feature statistics (CORL's and the TD3+BC paper's default; off,
     the networks read raw features, as the reference's IQL)."""
@@ -138,7 +141,7 @@ class TrainerConfig(JobConfig):
         world = get_profile(self.eval_profile)  # the dataset's world: its robot's actions and its crowd's size
         lr = {("policy_lr" if self.algo == "cql" else "actor_lr"): self.actor_lr} if self.actor_lr else {}
         return make_config(self.algo, **lr, encoder=self.encoder, batch_size=self.batch_size,
-                           normalize_obs=self.normalize_obs, seed=self.seed, device=self.device,
+                           normalize_obs=self.normalize_obs, critic_layer_norm=self.critic_layer_norm, seed=self.seed, device=self.device,
                            kinematics=self.kinematics, max_steps=self.steps, action_frame=self.action_frame,
                            reward_scale=self.reward_scale, perception=AUGMENTATION[self.perception],
                            world_profile=self.eval_profile,

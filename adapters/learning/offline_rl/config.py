@@ -42,6 +42,8 @@ class OfflineRLConfig:
     mlp_enc_hidden: int = 256
     hidden: int = 256                      # head width
     shared_critic_encoder: bool = True     # twin Q heads on one encoder (reference IQL) or one encoder each
+    critic_layer_norm: bool = False        # LayerNorm after each hidden layer of the Q heads (ReBRAC's critics;
+    #                                        networks.QHead); off: CORL's plain MLP heads
     # -- learning --
     gamma: float = 0.99
     tau: float = 0.005                     # Polyak rate of target networks

@@ -72,7 +72,7 @@ class CQL(OfflineAgent):
             self.actor = TanhGaussianActor(self._encoder(), a_dim, cfg.hidden, cfg.actor_hidden_layers,
                                            cfg.log_std_multiplier, cfg.log_std_offset).to(self.device)
             self.qf = TwinQ(self._encoder, a_dim, cfg.hidden, cfg.q_hidden_layers,
-                            shared_encoder=cfg.shared_critic_encoder)
+                            shared_encoder=cfg.shared_critic_encoder, layer_norm=cfg.critic_layer_norm)
             if cfg.orthogonal_init:
                 self.qf.q1.init_orthogonal()
                 self.qf.q2.init_orthogonal()

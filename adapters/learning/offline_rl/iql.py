@@ -59,7 +59,7 @@ class IQL(OfflineAgent):
             self.actor = GaussianActor(self._encoder(), a_dim, cfg.hidden, cfg.hidden_layers,
                                        cfg.log_std_min, cfg.log_std_max).to(self.device)
             self.qf = TwinQ(self._encoder, a_dim, cfg.hidden, cfg.hidden_layers,
-                            shared_encoder=cfg.shared_critic_encoder).to(self.device)
+                            shared_encoder=cfg.shared_critic_encoder, layer_norm=cfg.critic_layer_norm).to(self.device)
             self.vf = ValueNet(self._encoder(), cfg.hidden, cfg.hidden_layers).to(self.device)
         self.q_target = copy.deepcopy(self.qf).requires_grad_(False)
 

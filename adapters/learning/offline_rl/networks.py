@@ -54,17 +54,28 @@ class QHead(nn.Module):
     accepts actions of shape (B, A) or (B, n, A) against z of shape (B, Z).
     Initialised from one nn.Linear(Z + A, hidden), so the distribution of the
     initial weights is that of the unsplit layer.
+
+    ``layer_norm``: a LayerNorm after every hidden ReLU, as ReBRAC's critics
+    (Tarasov et al. 2023, TD3+BC with LayerNorm critics). The last layer then
+    reads features of norm fixed by the LayerNorm's own weights, so Q cannot
+    grow without bound however far an action or state lies from the data
+    (Ball et al. 2023); a critic queried at the policy's actions, as TD3+BC's
+    is, extrapolates exactly there.
     """
 
-    def __init__(self, z_dim: int, action_dim: int, hidden: int = 256, hidden_layers: int = 2) -> None:
+    def __init__(self, z_dim: int, action_dim: int, hidden: int = 256, hidden_layers: int = 2,
+                 layer_norm: bool = False) -> None:
         super().__init__()
         first = nn.Linear(z_dim + action_dim, hidden)
         self.w_obs = nn.Parameter(first.weight.detach()[:, :z_dim].clone())
         self.w_act = nn.Parameter(first.weight.detach()[:, z_dim:].clone())
         self.bias = nn.Parameter(first.bias.detach().clone())
-        rest: list[nn.Module] = [nn.ReLU()]
+        def activation() -> list[nn.Module]:
+            return [nn.ReLU(), nn.LayerNorm(hidden)] if layer_norm else [nn.ReLU()]
+
+        rest: list[nn.Module] = activation()
         for _ in range(hidden_layers - 1):
-            rest += [nn.Linear(hidden, hidden), nn.ReLU()]
+            rest += [nn.Linear(hidden, hidden), *activation()]
         rest.append(nn.Linear(hidden, 1))
         self.rest = nn.Sequential(*rest)
 
@@ -91,13 +102,13 @@ class TwinQ(nn.Module):
     """Two Q heads; one encoder shared by both (reference IQL) or one each (CORL's independent critics)."""
 
     def __init__(self, make_enc: EncoderFactory, action_dim: int, hidden: int = 256, hidden_layers: int = 2,
-                 shared_encoder: bool = True) -> None:
+                 shared_encoder: bool = True, layer_norm: bool = False) -> None:
         super().__init__()
         self.shared = shared_encoder
         self.encoders = nn.ModuleList([make_enc()] if shared_encoder else [make_enc(), make_enc()])
         z_dim = self.encoders[0].out_dim
-        self.q1 = QHead(z_dim, action_dim, hidden, hidden_layers)
-        self.q2 = QHead(z_dim, action_dim, hidden, hidden_layers)
+        self.q1 = QHead(z_dim, action_dim, hidden, hidden_layers, layer_norm)
+        self.q2 = QHead(z_dim, action_dim, hidden, hidden_layers, layer_norm)
 
     def encode(self, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         z1 = self.encoders[0](obs)

@@ -41,7 +41,7 @@ class TD3BC(OfflineAgent):
         with self._init_rng():
             self.actor = DeterministicActor(self._encoder(), a_dim, cfg.hidden, cfg.hidden_layers).to(self.device)
             self.qf = TwinQ(self._encoder, a_dim, cfg.hidden, cfg.hidden_layers,
-                            shared_encoder=cfg.shared_critic_encoder).to(self.device)
+                            shared_encoder=cfg.shared_critic_encoder, layer_norm=cfg.critic_layer_norm).to(self.device)
         self.actor_target = copy.deepcopy(self.actor).requires_grad_(False)
         self.q_target = copy.deepcopy(self.qf).requires_grad_(False)
         self.actor_opt = self._adam(self.actor, cfg.actor_lr)

@@ -108,6 +108,21 @@ def test_split_q_head_equals_linear_on_concatenation() -> None:
     torch.testing.assert_close(head(z, many)[:, 3], head(z, many[:, 3]))
 
 
+def test_layer_norm_q_head_is_bounded_far_from_the_data() -> None:
+    """With layer_norm, |Q| stays under the bound the last layers' weights set, however large the action."""
+    torch.manual_seed(5)
+    plain, normed = QHead(16, 2, hidden=8), QHead(16, 2, hidden=8, layer_norm=True)
+    normed.load_state_dict({k: v for k, v in plain.state_dict().items() if k in ("w_obs", "w_act", "bias")}, strict=False)
+    z, a = torch.randn(5, 16), torch.randn(5, 2)
+    ln, last = normed.rest[-2], normed.rest[-1]
+    assert isinstance(ln, torch.nn.LayerNorm) and isinstance(last, torch.nn.Linear)
+    # LayerNorm's output before its affine map has norm sqrt(hidden): Cauchy-Schwarz gives the bound.
+    bound = (last.weight * ln.weight).norm() * 8 ** 0.5 + (last.weight * ln.bias).sum().abs() + last.bias.abs()
+    far = normed(z, 1e4 * a).abs()
+    assert bool((far <= bound * (1 + 1e-5)).all())
+    assert bool((plain(z, 1e4 * a).abs() > bound).any())  # without it the same action runs away
+
+
 def test_twin_q_shared_and_independent_encoders() -> None:
     shared = TwinQ(lambda: STEncoder(width=16, heads=2, ffn=32), 2, hidden=16, shared_encoder=True)
     apart = TwinQ(lambda: STEncoder(width=16, heads=2, ffn=32), 2, hidden=16, shared_encoder=False)
