@@ -29,6 +29,12 @@ ACTOR_LR = {"iql": 1e-3}
 """The policy's Adam learning rate per algorithm where the pipeline departs from CORL's (3e-4): at 3e-4 IQL's actor
 learnt slowly and unevenly over seeds (quick data, trained for the tracker: 38.5% validation success after 12k steps,
 85% at 1e-3; docs/experiments.md, "What the policy needed"). HR and the learned rewards get the same rate."""
+CRITIC_LAYER_NORM = {"td3bc": True}
+"""Algorithms whose Q networks get a LayerNorm after each hidden layer (ReBRAC's critics), where the pipeline departs
+from CORL's plain MLPs: TD3+BC's DeepSets critics diverged without it (HR, seed 0, mean Q 45.6 at 20k steps and
+39,424 at 100k, against returns of at most ~20) and settled at 12.3 with it (20k steps; 58% validation success against
+0%; docs/experiments.md, "TD3+BC's critic"). IQL's critic is never asked about actions outside the data and CQL's
+penalty holds Q down at the policy's actions, so both keep CORL's."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -129,6 +135,7 @@ class PipelineSizes:
                 "eval_episodes": self.periodic_episodes, "keep_best": self.keep_best and self.eval_every > 0,
                 "reward_scale": 1.0 if reward in ("hr", "env") else LEARNED_REWARD_SCALE, "threads": threads,
                 "actor_lr": ACTOR_LR.get(algo, TrainerConfig.actor_lr),
+                "critic_layer_norm": CRITIC_LAYER_NORM.get(algo, TrainerConfig.critic_layer_norm),
                 "device": device, "resume_every": self.resume_every}
 
 

@@ -69,7 +69,8 @@ class TrainerConfig(JobConfig):
     """Transitions per gradient step."""
     critic_layer_norm: bool = False
     """A LayerNorm after each hidden layer of the Q networks, as ReBRAC's critics (TD3+BC with LayerNorm critics): Q
-    stays bounded at actions far from the data; off, CORL's plain MLP heads."""
+    stays bounded at actions far from the data; off, CORL's plain MLP heads. The pipeline turns it on for TD3+BC, whose
+    critics diverged without it (``services.jobs.sizes.CRITIC_LAYER_NORM``)."""
     normalize_obs: bool = False
     """Z-score the observations by the dataset's per-feature statistics (CORL's and the TD3+BC paper's default; off,
     the networks read raw features, as the reference's IQL)."""

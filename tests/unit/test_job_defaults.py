@@ -221,3 +221,22 @@ def test_the_pipelines_iql_actor_learns_at_1e3_and_the_trainers_default_is_corls
         assert getattr(size.rl_config("hr", algo), field) == pytest.approx(pipeline_lr)  # HR gets the same recipe
     assert getattr(TrainerConfig(algo=algo).rl_config(), field) == pytest.approx(own_default)
     assert getattr(TrainerConfig(algo=algo, actor_lr=5e-4).rl_config(), field) == pytest.approx(5e-4)
+
+
+@pytest.mark.parametrize("algo, pipeline_ln", [("iql", False), ("cql", False), ("td3bc", True)])
+def test_the_pipelines_td3bc_critics_have_layer_norm_and_a_bare_trainer_has_corls(algo: str, pipeline_ln: bool) -> None:
+    # sizes.CRITIC_LAYER_NORM: TD3+BC's DeepSets critics diverged without it; `splc train` keeps CORL's plain heads
+    # unless --critic-layer-norm, and the flag reaches the Q heads.
+    import torch
+
+    from adapters.learning.offline_rl.registry import make_agent
+    from services.jobs.sizes import SIZES
+    from services.trainer.service import TrainerConfig
+
+    for size in SIZES.values():
+        assert size.rl_config("splc", algo).critic_layer_norm is pipeline_ln
+        assert size.rl_config("hr", algo).critic_layer_norm is pipeline_ln
+    assert TrainerConfig(algo=algo).rl_config().critic_layer_norm is False
+    cfg = TrainerConfig(algo=algo, encoder="mlp", critic_layer_norm=True).rl_config()
+    agent = make_agent(algo, cfg)
+    assert any(isinstance(m, torch.nn.LayerNorm) for m in agent.qf.q1.rest)
