@@ -95,7 +95,7 @@ def test_each_training_gets_the_sizes_settings(tmp_path: Path) -> None:
     cfg = quick.trainer_config(tmp_path, "splc", "td3bc", 2, "paper", threads=1)
     asked = {"dataset": str(tmp_path), "reward": "splc", "algo": "td3bc", "seed": 2, "eval_profile": "paper",
              "kinematics": "unicycle", "steps": 24_000, "encoder": "deepsets", "eval_every": 4000, "eval_episodes": 200,
-             "keep_best": True, "reward_scale": LEARNED_REWARD_SCALE, "threads": 1}
+             "keep_best": True, "reward_scale": LEARNED_REWARD_SCALE, "threads": 1, "critic_layer_norm": True}
     assert cfg == dataclasses.replace(TrainerConfig(), **asked)
     assert quick.trainer_config(tmp_path, "hr", "iql", 0, "reference").reward_scale == 1.0  # the handcrafted reward as it is
     no_periodic = dataclasses.replace(quick, eval_every=0)  # splc compare --eval-every 0: the last state, nothing to choose from
