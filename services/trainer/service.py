@@ -202,6 +202,7 @@ class TrainerService(JobService):
     def work(self) -> tuple[dict[str, str], dict[str, float]]:
         from adapters import dataset_store
         from adapters.learning.offline_rl.checkpoint import save_checkpoint
+        from adapters.learning.offline_rl.registry import agent_classes
         from adapters.learning.offline_rl.resume import ResumeFile, data_fingerprint
         from adapters.learning.offline_rl.train import BestPolicy, train
 
@@ -241,11 +242,19 @@ class TrainerService(JobService):
                           "eval_perception": cfg.eval_perception}
             resume = ResumeFile(out / RESUME_FILE, cfg.resume_every, run_config, data_fingerprint(arrays, rewards), on_load)
 
+        diverged: list[int] = []  # the first step whose mean Q passed the bound (train.q_value_bound)
+
         def progress(step: int, record: dict[str, Any]) -> None:
             if "eval" in record:
                 e = record["eval"]
                 self.log.info("step %d: eval success %.2f collision %.2f", step, e.get("success", float("nan")), e.get("collision", float("nan")))
                 return
+            if "q_over_bound" in record and not diverged:
+                diverged.append(step)
+                q = record.get(agent_classes()[cfg.algo].q_stat, float("nan"))
+                self.log.warning("step %d: the critic's mean Q (%.4g) is past the largest any policy can have on this "
+                                 "reward, max|r|/(1 - gamma) = %.4g: the critic is diverging and its policy is not to be "
+                                 "trusted (history.json marks every such step)", step, q, record["q_over_bound"])
             bar.n = step
             bar.set_postfix({k: f"{v:.3g}" for k, v in record.items() if k.endswith("loss")}, refresh=False)
             bar.refresh()
@@ -276,5 +285,5 @@ class TrainerService(JobService):
         resumed = resume.resumed_from if resume is not None else 0
         return {"policy": str(ckpt), "history": str(out / "history.json")}, {
             "steps": float(cfg.steps), "train_s": wall, "steps_per_s": (cfg.steps - resumed) / max(wall, 1e-9),
-            "resumed_from_step": float(resumed),
+            "resumed_from_step": float(resumed), **({"q_over_bound_step": float(diverged[0])} if diverged else {}),
             **{k: float(v) for k, v in last.items() if isinstance(v, (int, float))}, **selected}

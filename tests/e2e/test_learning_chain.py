@@ -65,6 +65,18 @@ def test_train_each_algorithm_and_evaluate(chain: dict[str, Path], algo: str, re
     assert e["episodes"] == 6 and e["success"] + e["collision"] + e["timeout"] == pytest.approx(1.0)  # type: ignore[operator]
 
 
+def test_a_critic_past_its_q_bound_is_reported(chain: dict[str, Path]) -> None:
+    """Rewards scaled to 1e-9 allow |Q| of about 1e-6 at most; the critic says more from the start, so the trainer warns
+    and names the first such step in its metrics and every such step in history.json."""
+    tmp = chain["tmp"]
+    t = splc("train", "--dataset", str(chain["data"]), "--algo", "td3bc", "--reward", "hr", "--steps", "200",
+             "--reward-scale", "1e-9", "--encoder", "mlp", "--out", str(tmp / "p-bound"), cwd=tmp)
+    assert t["metrics"]["q_over_bound_step"] == 100  # type: ignore[index]
+    history = json.loads((tmp / "p-bound" / "history.json").read_text())
+    assert [r["step"] for r in history["train"] if "q_over_bound" in r] == [100, 200]
+    assert "the critic is diverging" in (tmp / "p-bound" / "run" / "logs" / "trainer.log").read_text()
+
+
 def test_keep_best_chooses_among_periodic_evaluations(chain: dict[str, Path]) -> None:
     tmp = chain["tmp"]
     t = splc("train", "--dataset", str(chain["data"]), "--algo", "iql", "--reward", "splc", "--steps", "60",

@@ -356,3 +356,25 @@ def test_td3bc_update_matches_a_plain_corl_style_update() -> None:
     _close(agent.qf, qf)
     _close(agent.q_target, qf_t)
     _close(agent.actor_target, actor_t)
+
+
+# ============================================================================
+# A diverging critic is named in the history
+# ============================================================================
+def test_q_value_bound_is_the_largest_discounted_return() -> None:
+    from adapters.learning.offline_rl.train import q_value_bound
+
+    cfg = tiny("td3bc", gamma=0.9, reward_scale=0.5, reward_bias=-1.0)
+    # scaled rewards: -1.5, -1, 4 -> the largest |r| is 4, so no policy's |Q| passes 4 / (1 - 0.9) = 40
+    assert q_value_bound(np.array([-1.0, 0.0, 10.0]), cfg) == pytest.approx(40.0)
+
+
+@pytest.mark.parametrize("algo", ALGOS)
+def test_train_marks_the_steps_whose_mean_q_passes_the_bound(algo: str) -> None:
+    arrays = random_dataset(256, seed=0)
+    # Rewards of 1e-6 allow |Q| of 1e-4 at most; the freshly initialised critic already says more, so every record is
+    # marked. Rewards of 100 allow 10,000, which a short run's critic does not reach, so none is.
+    _, small = train(algo, arrays, np.full(256, 1e-6, np.float32), tiny(algo), steps=40, log_every=20)
+    assert [r.get("q_over_bound") for r in small["train"]] == [pytest.approx(1e-4)] * 2
+    _, large = train(algo, arrays, np.full(256, 100.0, np.float32), tiny(algo), steps=40, log_every=20)
+    assert not any("q_over_bound" in r for r in large["train"])

@@ -157,6 +157,9 @@ class OfflineAgent:
 
     algo: str = ""
     config_cls: type[OfflineRLConfig] = OfflineRLConfig
+    q_stat: str = ""
+    """The key of ``update``'s statistics that holds the critic's mean Q on the batch (``train`` checks it against
+    ``q_value_bound``)."""
 
     def __init__(self, cfg: OfflineRLConfig) -> None:
         if not isinstance(cfg, self.config_cls):

@@ -63,6 +63,7 @@ def cql_logsumexp(q_rand: torch.Tensor, q_next: torch.Tensor, q_curr: torch.Tens
 class CQL(OfflineAgent):
     algo = "cql"
     config_cls = CQLConfig
+    q_stat = "average_qf1"
 
     def __init__(self, cfg: CQLConfig | None = None, device: str | None = None) -> None:
         cfg = with_device(cfg or CQLConfig(), device)

@@ -50,6 +50,7 @@ def advantage_weights(adv: torch.Tensor, beta: float, max_weight: float) -> torc
 class IQL(OfflineAgent):
     algo = "iql"
     config_cls = IQLConfig
+    q_stat = "q_mean"
 
     def __init__(self, cfg: IQLConfig | None = None, device: str | None = None) -> None:
         cfg = with_device(cfg or IQLConfig(), device)

@@ -33,6 +33,7 @@ def td3bc_lambda(q: torch.Tensor, alpha: float) -> torch.Tensor:
 class TD3BC(OfflineAgent):
     algo = "td3bc"
     config_cls = TD3BCConfig
+    q_stat = "q1_mean"
 
     def __init__(self, cfg: TD3BCConfig | None = None, device: str | None = None) -> None:
         cfg = with_device(cfg or TD3BCConfig(), device)

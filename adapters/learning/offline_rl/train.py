@@ -66,6 +66,13 @@ class BestPolicy:
         self._key = None if d["key"] is None else (float(d["key"][0]), float(d["key"][1]))
 
 
+def q_value_bound(rewards: np.ndarray, cfg: OfflineRLConfig) -> float:
+    """The largest |Q| any policy can have on these rewards: max |scale r + bias| / (1 - gamma), the rewards as the
+    update sees them. A critic's mean Q beyond it is extrapolating, not estimating (a diverging critic)."""
+    r = np.asarray(rewards, dtype=np.float64) * cfg.reward_scale + cfg.reward_bias
+    return float(np.abs(r).max(initial=0.0)) / (1.0 - cfg.gamma)
+
+
 def _mean_logs(logs: list[dict[str, float]]) -> dict[str, float]:
     keys: dict[str, list[float]] = {}
     for d in logs:
@@ -98,7 +105,8 @@ def train(algo: str, arrays: Mapping[str, np.ndarray], rewards: np.ndarray, cfg:
     resume: where to keep resume points: written at the first log step ``resume.every`` steps after
             the last one (after that step's evaluation) and at the end. If the file holds a point of
             this config and data, training continues after its step (``resume.resumed_from``).
-    Returns the agent and {"train": [{step, time_s, steps_per_s, <loss means>}], "eval": [{step, ...}]}.
+    Returns the agent and {"train": [{step, time_s, steps_per_s, <loss means>}], "eval": [{step, ...}]}. A train record
+    whose mean Q lies beyond ``q_value_bound`` carries that bound as ``q_over_bound``.
     """
     cfg = cfg if cfg is not None else make_config(algo)
     if not isinstance(cfg, CONFIGS[algo]):
@@ -112,6 +120,7 @@ def train(algo: str, arrays: Mapping[str, np.ndarray], rewards: np.ndarray, cfg:
         raise ValueError(f"dataset observations have {obs.shape[1]} features, config says {cfg.obs_dim}")
 
     agent = make_agent(algo, cfg)
+    bound = q_value_bound(rewards, cfg)
     if cfg.normalize_obs:
         agent.set_obs_stats(obs)
     buffer = make_buffer(arrays, rewards, cfg)
@@ -162,6 +171,8 @@ def train(algo: str, arrays: Mapping[str, np.ndarray], rewards: np.ndarray, cfg:
             now = time.perf_counter()
             record = {"step": step, "time_s": time_before + now - t0,
                       "steps_per_s": len(window) / max(now - t_window, 1e-9), **_mean_logs(window)}
+            if abs(record.get(agent.q_stat, 0.0)) > bound:  # a diverging critic: say so where the numbers are
+                record["q_over_bound"] = bound
             history["train"].append(record)
             window, t_window = [], now
             if progress is not None:
