@@ -33,7 +33,7 @@ CRITIC_LAYER_NORM = {"td3bc": True}
 """Algorithms whose Q networks get a LayerNorm after each hidden layer (ReBRAC's critics), where the pipeline departs
 from CORL's plain MLPs: TD3+BC's DeepSets critics diverged without it (HR, seed 0, mean Q 45.6 at 20k steps and
 39,424 at 100k, against returns of at most ~20) and settled at 12.3 with it (20k steps; 58% validation success against
-0%; docs/experiments.md, "TD3+BC's critic"). IQL's critic is never asked about actions outside the data and CQL's
+0%); at 100k steps, 12.7 and 72.6% test success against 37.0% (docs/experiments.md, "TD3+BC's critic"). IQL's critic is never asked about actions outside the data and CQL's
 penalty holds Q down at the policy's actions, so both keep CORL's."""
 
 

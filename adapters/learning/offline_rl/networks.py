@@ -70,6 +70,7 @@ class QHead(nn.Module):
         self.w_obs = nn.Parameter(first.weight.detach()[:, :z_dim].clone())
         self.w_act = nn.Parameter(first.weight.detach()[:, z_dim:].clone())
         self.bias = nn.Parameter(first.bias.detach().clone())
+
         def activation() -> list[nn.Module]:
             return [nn.ReLU(), nn.LayerNorm(hidden)] if layer_norm else [nn.ReLU()]
 
