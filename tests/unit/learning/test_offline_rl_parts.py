@@ -72,6 +72,10 @@ def test_obs_normalizer_fit_matches_numpy_per_feature_over_present_rows() -> Non
     off = ObsNormalizer(78, enabled=False)
     t = torch.as_tensor(x[:3])
     assert torch.equal(off(t), t)
+    with pytest.raises(ValueError, match="no observation has a present pedestrian"):
+        ObsNormalizer(78, enabled=True).fit(np.zeros((4, 78), np.float32))  # nothing to take statistics of
+    with pytest.raises(ValueError, match="whole number"):
+        ObsNormalizer(77, enabled=True)
 
 
 def test_normalised_observations_keep_their_pedestrian_set() -> None:
